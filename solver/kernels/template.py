@@ -1,0 +1,480 @@
+"""Template of the time-stepping kernel (Iverson 1997, eq. 1).
+
+This file is not imported as it is: :func:`solver.kernels.build.build_kernel`
+renders it for one set of effects and one scheme, keeping only the blocks
+between ``# @if EXPR`` / ``# @else`` / ``# @end`` markers whose EXPR holds,
+writes the result to the kernel cache and imports it, so an effect a scene
+does not call for is not in the compiled code at all.  The names usable in
+EXPR are the effect names (``bed_friction``, ``pore_pressure``,
+``earth_pressure``, ``viscous``, ``curvature``), ``order2``,
+``frame_material`` and ``frame_flow``; ``LIMITER`` is replaced by the
+scheme's limiter.
+
+Discretisation (finite volumes on a uniform grid along the bed, two ghost
+cells at each end; index i = 2 .. n+1 are the real cells):
+
+* HLL face fluxes (:func:`hll_face`) on reconstructed depth and velocity,
+  piecewise constant (first order) or limited-linear (MUSCL) with SSP-RK2
+  (Shu & Osher 1988, doi:10.1016/0021-9991(88)90177-5) at second order.
+* The longitudinal stress -g cos(th) h [k d/dx((1 - lam) h) + d/dx(lam h)]
+  with k multiplying the gradient: each cell multiplies the difference of its
+  two faces' pressure weights by its own beta = g cos(th) (k (1 - lam) + lam);
+  the rest of the term, -g cos(th) (1 - k) h^2 dlam/dx, is a cell source.
+* Faces between two cells at rest (q = 0 exactly on both sides) carry no mass
+  and no numerical diffusion (:func:`rest_face`), so a heap that friction
+  holds stays exactly at rest.
+* Gravity explicit; Coulomb friction and viscous drag implicit in every stage
+  (:func:`resist`).
+* Only cells within two of the wet region are updated.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from solver.kernels.physics import (  # noqa: F401  (the limiters are picked by name)
+    JIT,
+    desingularise,
+    earth_k,
+    flow_frame_lambda,
+    hll_face,
+    mc,
+    minmod,
+    resist,
+    rest_face,
+    vanleer,
+)
+
+# Rows of the work array w[NWORK, n + 4] that the caller allocates.
+W_V = 0      # velocity (m/s)
+W_LAM = 1    # pore-pressure ratio (-)
+W_BETA = 2   # pressure coefficient g cos(th) K (m/s2)
+W_K = 3      # earth-pressure coefficient (-)
+W_HW = 4     # reconstructed depth, west face (m)
+W_HE = 5     # reconstructed depth, east face (m)
+W_VW = 6     # reconstructed velocity, west face (m/s)
+W_VE = 7     # reconstructed velocity, east face (m/s)
+W_FH = 8     # mass flux at face i (between cells i-1 and i) (m2/s)
+W_FADV = 9   # advective momentum flux (m3/s2)
+W_PW = 10    # pressure weight (m2)
+W_FM = 11    # tracer flux lam * h v (m2/s)
+W_S = 12     # wave speed at face (m/s)
+W_H1 = 13    # stage state
+W_Q1 = 14
+W_M1 = 15
+W_H2 = 16
+W_Q2 = 17
+W_M2 = 18
+NWORK = 19
+
+# Slots of the integer and float status arrays.
+I_STEPS = 0      # steps taken in this call
+I_STATUS = 1     # ST_* below
+I_LO = 2         # first wet cell (ghosted index)
+I_HI = 3         # last wet cell
+I_HYD = 4        # next hydrograph sample
+I_FAIL = 5       # cell where the run failed (ghosted index)
+I_CELLS = 6      # cells actually updated, summed over steps
+NI = 7
+F_T = 0          # time (s)
+F_OUT = 1        # mass out of the downslope end (m2)
+F_DT = 2         # last time step (s)
+F_CLIP = 3       # depth clipped from round-off negatives (m2)
+NF = 4
+
+ST_TIME = 0      # reached t_stop
+ST_STEPS = 1     # reached max_steps
+ST_STOPPED = 2   # every cell at rest and held by friction: a fixed point
+ST_FAILED = 3    # a non-finite or negative value
+ST_EMPTY = 4     # all material has left the domain
+
+EXTENT_FRACTION = 1.0e-3  # the flow's extent: where h > this fraction of max h
+K_NEIGHBOUR = 1.0e-2      # a neighbour thinner than this fraction does not set k
+NEG_TOL = 1.0e-14         # negative depths above -NEG_TOL * max h are round-off
+
+
+@njit(**JIT)
+def fill_ghosts(h, q, m, n):
+    """Wall at the upslope end (mirror), open (copy) at the downslope end."""
+    h[1] = h[2]
+    h[0] = h[3]
+    q[1] = -q[2]
+    q[0] = -q[3]
+    m[1] = m[2]
+    m[0] = m[3]
+    h[n + 2] = h[n + 1]
+    h[n + 3] = h[n + 1]
+    q[n + 2] = q[n + 1]
+    q[n + 3] = q[n + 1]
+    m[n + 2] = m[n + 1]
+    m[n + 3] = m[n + 1]
+
+
+@njit(**JIT)
+def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
+          lam_head, lam_body, head_frac, ramp_frac, h_dry):
+    """Cell coefficients and face fluxes for cells a..b; returns the max speed."""
+    v = w[W_V]
+    lam = w[W_LAM]
+    beta = w[W_BETA]
+    hw = w[W_HW]
+    he = w[W_HE]
+    vw = w[W_VW]
+    ve = w[W_VE]
+    fhs = w[W_FH]
+    fad = w[W_FADV]
+    pws = w[W_PW]
+    spd = w[W_S]
+    lo = a - 2
+    hi = b + 2
+    for i in range(lo, hi + 1):
+        v[i] = desingularise(h[i], q[i], h_dry)
+    # @if frame_flow
+    # Pore pressure laid over the flow's current extent (Iverson 1997, flume run).
+    hmax = 0.0
+    for i in range(a, b + 1):
+        hmax = max(hmax, h[i])
+    h_ext = max(EXTENT_FRACTION * hmax, h_dry)
+    i_tail = b
+    i_front = a
+    for i in range(a, b + 1):
+        if h[i] > h_ext:
+            i_tail = min(i_tail, i)
+            i_front = max(i_front, i)
+    dxc = x[3] - x[2]
+    x_front = x[i_front] + 0.5 * dxc
+    length = max(x_front - (x[i_tail] - 0.5 * dxc), dxc)
+    for i in range(lo, hi + 1):
+        s = (x_front - x[i]) / length
+        lam[i] = flow_frame_lambda(min(max(s, 0.0), 1.0), lam_head, lam_body,
+                                   head_frac, ramp_frac)
+    # @end
+    # @if frame_material
+    # Pore pressure carried by the mass: lam = (lam h) / h.
+    for i in range(lo, hi + 1):
+        if h[i] > h_dry:
+            lam[i] = min(max(m[i] / h[i], 0.0), 1.0)
+        else:
+            lam[i] = 0.0
+    # @end
+    for i in range(lo + 1, hi):
+        # @if earth_pressure
+        hc = h[i]
+        hn_ = max(K_NEIGHBOUR * hc, h_dry)
+        vl = v[i - 1] if h[i - 1] > hn_ else v[i]
+        vr = v[i + 1] if h[i + 1] > hn_ else v[i]
+        k = earth_k(vr - vl, 1.0e-8 * (abs(vl) + abs(vr)) + 1.0e-12, k_a, k_p)
+        w[W_K, i] = k
+        # @if pore_pressure
+        beta[i] = g * cos_t[i] * (k * (1.0 - lam[i]) + lam[i])
+        # @else
+        beta[i] = g * cos_t[i] * k
+        # @end
+        # @else
+        beta[i] = g * cos_t[i]
+        # @end
+    # @if order2
+    for i in range(a - 1, b + 2):
+        sh = LIMITER(h[i] - h[i - 1], h[i + 1] - h[i])
+        hw[i] = h[i] - 0.5 * sh
+        he[i] = h[i] + 0.5 * sh
+        if h[i] > h_dry:
+            dl = v[i] - v[i - 1] if h[i - 1] > h_dry else 0.0
+            dr = v[i + 1] - v[i] if h[i + 1] > h_dry else 0.0
+            sv = LIMITER(dl, dr)
+            vw[i] = v[i] - 0.5 * sv
+            ve[i] = v[i] + 0.5 * sv
+        else:
+            vw[i] = 0.0
+            ve[i] = 0.0
+    # @else
+    for i in range(a - 1, b + 2):
+        hw[i] = h[i]
+        he[i] = h[i]
+        vw[i] = v[i]
+        ve[i] = v[i]
+    # @end
+    for f in range(a, b + 2):
+        bf = max(beta[f - 1], beta[f])
+        if q[f - 1] == 0.0 and q[f] == 0.0:
+            fh, fa, pw, s = rest_face(he[f - 1], hw[f], bf, h_dry)
+        else:
+            fh, fa, pw, s = hll_face(he[f - 1], ve[f - 1], hw[f], vw[f], bf, h_dry)
+        fhs[f] = fh
+        fad[f] = fa
+        pws[f] = pw
+        spd[f] = s
+        # @if frame_material
+        w[W_FM, f] = fh * (lam[f - 1] if fh > 0.0 else lam[f])
+        # @end
+    if a == 2:
+        # The upslope wall: nothing crosses it.
+        fhs[2] = 0.0
+        # @if frame_material
+        w[W_FM, 2] = 0.0
+        # @end
+    smax = 0.0
+    for f in range(a, b + 2):
+        smax = max(smax, spd[f])
+    return smax
+
+
+@njit(**JIT)
+def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
+           g, tan_phi, nu_c, h_dry, h_scale):
+    """One forward-Euler stage for cells a..b into (hn, qn, mn).
+
+    Returns 0 if all is well, else -1 - (first bad cell) for a negative
+    depth (the caller halves dt) or -1 - n4 - (cell) for a non-finite value.
+    """
+    v = w[W_V]
+    lam = w[W_LAM]
+    beta = w[W_BETA]
+    fhs = w[W_FH]
+    fad = w[W_FADV]
+    pws = w[W_PW]
+    r = dt / dx
+    n4 = h.shape[0]
+    neg = -NEG_TOL * h_scale
+    clipped = 0.0
+    for i in range(a, b + 1):
+        hi_ = h[i] - r * (fhs[i + 1] - fhs[i])
+        if hi_ < 0.0:
+            if hi_ < neg:
+                return -1 - i
+            clipped -= hi_
+            hi_ = 0.0
+        qs = (q[i] - r * ((fad[i + 1] - fad[i]) + beta[i] * (pws[i + 1] - pws[i]))
+              + dt * g * sin_t[i] * h[i])
+        # @if earth_pressure and pore_pressure
+        # The part of the longitudinal stress from the pore-pressure gradient
+        # that the face pressure (with lam fixed per cell) does not carry.
+        hc = h[i]
+        if hc > h_dry:
+            hn_ = max(K_NEIGHBOUR * hc, h_dry)
+            ll = lam[i - 1] if h[i - 1] > hn_ else lam[i]
+            lr = lam[i + 1] if h[i + 1] > hn_ else lam[i]
+            qs -= dt * g * cos_t[i] * (1.0 - w[W_K, i]) * hc * hc * (lr - ll) / (2.0 * dx)
+        # @end
+        if hi_ > h_dry:
+            # @if bed_friction
+            gn = g * cos_t[i]
+            # @if curvature
+            # Centripetal acceleration on a curved bed adds to the normal stress.
+            gn += kappa[i] * v[i] * v[i]
+            gn = max(gn, 0.0)
+            # @end
+            # @if pore_pressure
+            tau = gn * (1.0 - lam[i]) * tan_phi
+            # @else
+            tau = gn * tan_phi
+            # @end
+            # @else
+            tau = 0.0
+            # @end
+            # @if viscous
+            nu = nu_c
+            # @else
+            nu = 0.0
+            # @end
+            # @if bed_friction or viscous
+            qq = resist(qs, hi_, dt, tau, nu)
+            # @else
+            qq = qs
+            # @end
+        else:
+            qq = 0.0
+        if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
+            return -1 - n4 - i
+        hn[i] = hi_
+        qn[i] = qq
+        # @if frame_material
+        mm = m[i] - r * (w[W_FM, i + 1] - w[W_FM, i])
+        mn[i] = min(max(mm, 0.0), hi_)
+        # @end
+    w[W_S, 0] = clipped
+    return 0
+
+
+@njit(**JIT)
+def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
+            lam_head, lam_body, head_frac, ramp_frac, h_dry, cfl, t_stop,
+            max_steps, early_stop, gauge_i, gauge_w, threshold, arrival, peak,
+            gprev, gnew, hyd_dt, hyd, st_i, st_f):
+    """Advance the state in place from st_f[F_T] to t_stop.
+
+    Parameters
+    ----------
+    h, q, m : ndarray (n + 4,)
+        Depth (m), momentum (m2/s) and pore-pressure tracer lam h (m), with
+        two ghost cells at each end.
+    w : ndarray (NWORK, n + 4)
+        Work buffers.
+    x, sin_t, cos_t, kappa : ndarray (n + 4,)
+        Cell centres (m), bed slope sine and cosine, bed curvature -dth/dx (1/m).
+    dx, g, tan_phi, k_a, k_p, nu_c : float
+        Cell size (m), gravity (m/s2), tan(phi_bed), earth-pressure
+        coefficients, viscous coefficient v_f (m + 2) mu / rho (m2/s).
+    lam_head, lam_body, head_frac, ramp_frac : float
+        The flow-frame pore-pressure profile.
+    h_dry, cfl, t_stop : float
+        Dry depth (m), Courant number, end time (s).
+    max_steps, early_stop : int
+        Step budget of this call; 1 to end when the flow is at rest for good.
+    gauge_i, gauge_w : ndarray
+        Gauge cell (ghosted, the left of the two interpolated) and weight.
+    threshold : float
+        Arrival depth (m).
+    arrival, peak, gprev, gnew : ndarray (n_gauges,)
+        Arrival times (s, NaN until reached), peak depths (m), the gauge depths
+        at the last step and a buffer.
+    hyd_dt : float
+        Hydrograph sampling interval (s).
+    hyd : ndarray (n_gauges, n_samples)
+        Hydrographs, filled up to the current time.
+    st_i, st_f : ndarray
+        Integer and float status (slots I_* and F_*), read and written.
+    """
+    n = h.shape[0] - 4
+    ng = gauge_i.shape[0]
+    nh = hyd.shape[1]
+    hn = w[W_H1]
+    qn = w[W_Q1]
+    mn = w[W_M1]
+    h2 = w[W_H2]
+    q2 = w[W_Q2]
+    m2 = w[W_M2]
+    t = st_f[F_T]
+    lo = st_i[I_LO]
+    hi = st_i[I_HI]
+    steps = 0
+    cells = 0
+    status = ST_TIME
+    while t < t_stop:
+        if steps >= max_steps:
+            status = ST_STEPS
+            break
+        a = max(2, lo - 2)
+        b = min(n + 1, hi + 2)
+        fill_ghosts(h, q, m, n)
+        at_rest = True
+        h_scale = 0.0
+        for i in range(a, b + 1):
+            if q[i] != 0.0:
+                at_rest = False
+            h_scale = max(h_scale, h[i])
+        smax = faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
+                     lam_head, lam_body, head_frac, ramp_frac, h_dry)
+        if not (smax < 1.0e300):
+            st_i[I_FAIL] = a
+            status = ST_FAILED
+            break
+        if smax <= 0.0:
+            dt = t_stop - t
+        else:
+            dt = min(cfl * dx / smax, t_stop - t)
+        out = 0.0
+        tries = 0
+        while True:
+            bad = update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
+                         g, tan_phi, nu_c, h_dry, h_scale)
+            clip = w[W_S, 0]
+            out = w[W_FH, n + 2] if b == n + 1 else 0.0
+            # @if order2
+            if bad == 0:
+                # Cells beside the range are dry; copy them so stage 2 sees them.
+                for i in range(a - 2, b + 3):
+                    h2[i] = h[i]
+                    q2[i] = q[i]
+                    m2[i] = m[i]
+                for i in range(a, b + 1):
+                    h2[i] = hn[i]
+                    q2[i] = qn[i]
+                    m2[i] = mn[i]
+                fill_ghosts(h2, q2, m2, n)
+                faces(h2, q2, m2, w, a, b, n, x, cos_t, g, k_a, k_p,
+                      lam_head, lam_body, head_frac, ramp_frac, h_dry)
+                bad = update(h2, q2, m2, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t,
+                             kappa, g, tan_phi, nu_c, h_dry, h_scale)
+                clip += w[W_S, 0]
+                if b == n + 1:
+                    out = 0.5 * (out + w[W_FH, n + 2])
+                for i in range(a, b + 1):
+                    hn[i] = 0.5 * (h[i] + hn[i])
+                    qn[i] = 0.5 * (q[i] + qn[i])
+                    mn[i] = 0.5 * (m[i] + mn[i])
+                clip *= 0.5
+            # @end
+            if bad > -1 - (n + 4) and bad < 0 and tries < 20:
+                # A negative depth: the wave-speed estimate was too small.
+                dt *= 0.5
+                tries += 1
+                continue
+            break
+        if bad != 0:
+            c = -1 - bad
+            st_i[I_FAIL] = c if c < n + 4 else c - (n + 4)
+            status = ST_FAILED
+            break
+        moving = False
+        for i in range(a, b + 1):
+            h[i] = hn[i]
+            q[i] = qn[i]
+            # @if frame_material
+            m[i] = mn[i]
+            # @end
+            if qn[i] != 0.0:
+                moving = True
+        st_f[F_OUT] += dt * out
+        st_f[F_CLIP] += dx * clip
+        st_f[F_DT] = dt
+        steps += 1
+        cells += b - a + 1
+        # The wet range can grow by at most one cell a step (CFL <= 1).
+        nlo = b + 1
+        nhi = a - 1
+        for i in range(a, b + 1):
+            if h[i] > 0.0:
+                nlo = min(nlo, i)
+                nhi = max(nhi, i)
+        # Gauges: arrival interpolated within the step; peak over every step.
+        t_new = t + dt
+        for k in range(ng):
+            j = gauge_i[k]
+            d = h[j] * (1.0 - gauge_w[k]) + h[j + 1] * gauge_w[k]
+            gnew[k] = d
+            if d > threshold and math.isnan(arrival[k]):
+                arrival[k] = t + dt * (threshold - gprev[k]) / (d - gprev[k])
+            if d > peak[k]:
+                peak[k] = d
+        kh = st_i[I_HYD]
+        while kh < nh and kh * hyd_dt <= t_new * (1.0 + 1.0e-12):
+            frac = (kh * hyd_dt - t) / dt
+            frac = min(max(frac, 0.0), 1.0)
+            for k in range(ng):
+                hyd[k, kh] = gprev[k] + frac * (gnew[k] - gprev[k])
+            kh += 1
+        st_i[I_HYD] = kh
+        for k in range(ng):
+            gprev[k] = gnew[k]
+        t = t_new
+        if nhi < nlo:
+            status = ST_EMPTY
+            lo = 2
+            hi = 2
+            break
+        lo = nlo
+        hi = nhi
+        if early_stop and at_rest and not moving:
+            # This step started and ended with every cell at rest, so no face
+            # carried mass and friction held every cell: the next step would
+            # repeat it exactly.  The state is final.
+            status = ST_STOPPED
+            break
+    st_f[F_T] = t
+    st_i[I_STEPS] = steps
+    st_i[I_CELLS] = cells
+    st_i[I_STATUS] = status
+    st_i[I_LO] = lo
+    st_i[I_HI] = hi

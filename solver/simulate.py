@@ -1,0 +1,276 @@
+"""Run one scene: unpack it once, drive the compiled kernel, measure, summarise.
+
+The physics (Iverson 1997, eq. 1; doi:10.1029/97RG00426 for the derivation):
+
+    h_t + (h v)_x = 0
+    (h v)_t + (h v^2)_x = g h sin(th) - g_n h (1 - lam) tan(phi_bed) sign(v)
+                          - v_f (m + 2) (mu / rho) v / h
+                          - g cos(th) h [k d/dx((1 - lam) h) + d/dx(lam h)]
+
+with g_n = g cos(th) + kappa v^2 on a curved bed, lam = p_bed / (rho g h cos th)
+the basal pore-pressure ratio and k = k_a or k_p (eq. 1c) by the sign of v_x.
+The kernels are in :mod:`solver.kernels`; this module sets up their arrays,
+calls them between snapshot times, reports progress on long runs, and builds
+the run summary of INTERFACE.md.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from solver.earth import earth_pressure_coefficients
+from solver.errors import SimulationError
+from solver.kernels import template as T
+from solver.kernels.build import build_kernel
+from solver.scene import Scene
+
+UNITS = {
+    "x": "m", "arrival_time": "s", "peak_depth": "m", "runout": "m", "t_end": "s",
+    "t_stop": "s", "wall_time": "s", "cell_updates_per_second": "1/s",
+    "active_cell_updates_per_second": "1/s", "mass": "m2 (per unit width)",
+    "term_scales": "-", "steps": "-", "cells": "-",
+}
+STATUS = {T.ST_TIME: "ok", T.ST_STOPPED: "stopped", T.ST_EMPTY: "left the domain"}
+PROGRESS_AFTER = 2.0  # s of wall time before a run starts printing progress
+CHUNK_STEPS = 4000
+
+
+@dataclass
+class Result:
+    """What a run produced: the summary and the arrays of the run dataset."""
+
+    summary: dict
+    x: np.ndarray
+    times: np.ndarray
+    depth: np.ndarray          # (time, x), m
+    velocity: np.ndarray       # (time, x), m/s
+    pore_ratio: np.ndarray     # (time, x), -
+    gauges: np.ndarray         # m
+    gauge_time: np.ndarray     # s
+    gauge_depth: np.ndarray    # (gauge, gauge_time), m
+    arrival: np.ndarray        # s, NaN where never reached
+    peak: np.ndarray           # m
+
+
+class Problem:
+    """A scene unpacked into the plain arrays and floats the kernel takes."""
+
+    def __init__(self, scene: Scene):
+        d = scene.data
+        self.scene = scene
+        self.effects = scene.effects
+        num, mat, pp, out = d["numerics"], d["material"], d["pore_pressure"], d["output"]
+        self.kernel = build_kernel(self.effects, num["scheme"], pp["frame"])
+        grid = scene.grid()
+        self.grid = grid
+        n = grid.x.size
+        self.n = n
+        pad = lambda a: np.concatenate([a[:1], a[:1], a, a[-1:], a[-1:]])  # noqa: E731
+        dx = grid.dx
+        xg = np.concatenate([grid.x[:1] - 2 * dx, grid.x[:1] - dx, grid.x,
+                             grid.x[-1:] + dx, grid.x[-1:] + 2 * dx])
+        self.x = xg
+        self.sin_t = pad(np.sin(grid.theta))
+        self.cos_t = pad(np.cos(grid.theta))
+        kap = grid.kappa if "curvature" in self.effects else np.zeros(n)
+        self.kappa = pad(kap)
+        self.g = mat["gravity"]
+        self.tan_phi = math.tan(math.radians(mat["phi_bed_deg"]))
+        if "earth_pressure" in self.effects:
+            self.k_a, self.k_p = earth_pressure_coefficients(mat["phi_int_deg"], mat["phi_bed_deg"])
+        else:
+            self.k_a = self.k_p = 1.0
+        self.nu = (mat["fluid_fraction"] * (mat["profile_m"] + 2.0)
+                   * mat["fluid_viscosity"] / mat["density"])
+        pore = "pore_pressure" in self.effects
+        self.lam = (pp["head"], pp["body"], pp["head_fraction"], pp["ramp_fraction"]) if pore \
+            else (0.0, 0.0, 0.0, 0.0)
+        self.h_dry = num["h_dry"]
+        self.cfl = num["cfl"]
+        self.t_end = num["t_end"]
+        self.early_stop = 1 if num["early_stop"] else 0
+        self.threshold = out["depth_threshold"]
+        self.hyd_dt = out["hydrograph_dt"]
+        gx = np.asarray(d["gauges"], dtype=float)
+        self.gauges = gx
+        j = np.clip(np.floor((gx - grid.x[0]) / dx).astype(np.int64), 0, max(n - 2, 0))
+        self.gauge_i = j + 2
+        self.gauge_w = np.clip((gx - grid.x[j]) / dx, 0.0, 1.0)
+        self.times = np.array(sorted(out["times"]), dtype=float)
+
+    def initial_state(self):
+        n = self.n
+        h = np.zeros(n + 4)
+        q = np.zeros(n + 4)
+        m = np.zeros(n + 4)
+        h[2:-2] = self.scene.initial_depth(self.grid)
+        q[2:-2] = h[2:-2] * self.scene.data["release"]["velocity"]
+        if "pore_pressure" in self.effects and self.scene.data["pore_pressure"]["frame"] == "material":
+            m[2:-2] = h[2:-2] * self.lambda_field(h, q, m)[2:-2]
+        return h, q, m
+
+    def new_work(self):
+        return np.zeros((T.NWORK, self.n + 4))
+
+    def lambda_field(self, h, q, m, w=None):
+        """The pore-pressure ratio in every cell for the state (h, q, m)."""
+        if "pore_pressure" not in self.effects:
+            return np.zeros_like(h)
+        w = self.new_work() if w is None else w
+        h2, q2, m2 = h.copy(), q.copy(), m.copy()
+        wet = np.nonzero(h2[2:-2] > 0)[0]
+        if wet.size == 0:
+            return np.zeros_like(h)
+        a = max(2, wet[0] + 2 - 2)
+        b = min(self.n + 1, wet[-1] + 2 + 2)
+        self.kernel.fill_ghosts(h2, q2, m2, self.n)
+        if self.scene.data["pore_pressure"]["frame"] == "material" and not np.any(m2):
+            # Initial material-frame lambda: the flow-frame profile on the release.
+            flow = build_kernel(self.effects, self.scene.data["numerics"]["scheme"], "flow")
+            flow.faces(h2, q2, m2, w, a, b, self.n, self.x, self.cos_t, self.g, self.k_a,
+                       self.k_p, *self.lam, self.h_dry)
+        else:
+            self.kernel.faces(h2, q2, m2, w, a, b, self.n, self.x, self.cos_t, self.g,
+                              self.k_a, self.k_p, *self.lam, self.h_dry)
+        lam = np.zeros_like(h)
+        lam[a:b + 1] = w[T.W_LAM, a:b + 1]
+        lam[h2 <= self.h_dry] = 0.0
+        return lam
+
+
+def run(scene: Scene, progress=None) -> Result:
+    """Simulate ``scene`` to ``numerics.t_end``.
+
+    Parameters
+    ----------
+    scene : Scene
+        A validated scene (:func:`solver.scene.load_scene`).
+    progress : callable or None
+        ``progress(message)`` for long runs; default prints to stderr.
+
+    Raises
+    ------
+    SimulationError
+        If the solution becomes non-finite or negative; says when and where.
+    """
+    p = Problem(scene)
+    if progress is None:
+        progress = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    h, q, m = p.initial_state()
+    w = p.new_work()
+    n, dx = p.n, p.grid.dx
+    mass0 = float(h[2:-2].sum() * dx)
+    ng = p.gauges.size
+    arrival = np.full(ng, np.nan)
+    peak = np.zeros(ng)
+    gprev = h[p.gauge_i] * (1 - p.gauge_w) + h[p.gauge_i + 1] * p.gauge_w
+    peak[:] = gprev
+    for k in range(ng):
+        if gprev[k] > p.threshold:
+            arrival[k] = 0.0
+    gnew = np.zeros(ng)
+    nh = int(math.floor(p.t_end / p.hyd_dt + 1e-9)) + 1
+    gauge_time = p.hyd_dt * np.arange(nh)
+    hyd = np.full((ng, nh), np.nan)
+    if nh:
+        hyd[:, 0] = gprev
+    wet = np.nonzero(h[2:-2] > 0)[0]
+    st_i = np.zeros(T.NI, dtype=np.int64)
+    st_f = np.zeros(T.NF)
+    st_i[T.I_LO] = wet[0] + 2
+    st_i[T.I_HI] = wet[-1] + 2
+    st_i[T.I_HYD] = 1
+    nt = p.times.size
+    depth = np.zeros((nt, n))
+    vel = np.zeros((nt, n))
+    lamf = np.zeros((nt, n))
+
+    def snapshot(k):
+        depth[k] = h[2:-2]
+        hh = h[2:-2]
+        vel[k] = np.where(hh > p.h_dry, q[2:-2] / np.where(hh > 0, hh, 1.0), 0.0)
+        lamf[k] = p.lambda_field(h, q, m)[2:-2]
+
+    k_snap = 0
+    while k_snap < nt and p.times[k_snap] <= 0.0:
+        snapshot(k_snap)
+        k_snap += 1
+    steps = 0
+    cells = 0
+    status = T.ST_TIME
+    t0 = time.perf_counter()
+    last_report = t0
+    kern = p.kernel.advance
+    while st_f[T.F_T] < p.t_end:
+        target = p.times[k_snap] if k_snap < nt else p.t_end
+        kern(h, q, m, w, p.x, p.sin_t, p.cos_t, p.kappa, dx, p.g, p.tan_phi, p.k_a, p.k_p,
+             p.nu, *p.lam, p.h_dry, p.cfl, target, CHUNK_STEPS, p.early_stop, p.gauge_i,
+             p.gauge_w, p.threshold, arrival, peak, gprev, gnew, p.hyd_dt, hyd, st_i, st_f)
+        steps += int(st_i[T.I_STEPS])
+        cells += int(st_i[T.I_CELLS])
+        status = int(st_i[T.I_STATUS])
+        if status == T.ST_FAILED:
+            c = int(st_i[T.I_FAIL]) - 2
+            xc = p.grid.x[min(max(c, 0), n - 1)]
+            raise SimulationError(
+                f"scene {scene.name}: the solution became non-finite or negative at "
+                f"t = {st_f[T.F_T]:.6g} s, x = {xc:.4g} m (cell {c}), after {steps} steps "
+                f"(dt = {st_f[T.F_DT]:.3g} s); try a smaller numerics.cfl or another scheme")
+        while k_snap < nt and p.times[k_snap] <= st_f[T.F_T] * (1 + 1e-12):
+            snapshot(k_snap)
+            k_snap += 1
+        if status in (T.ST_STOPPED, T.ST_EMPTY):
+            break
+        now = time.perf_counter()
+        if now - t0 > PROGRESS_AFTER and now - last_report > PROGRESS_AFTER:
+            last_report = now
+            progress(f"[{scene.name}] t = {st_f[T.F_T]:.3f} / {p.t_end:g} s "
+                     f"({100 * st_f[T.F_T] / p.t_end:.0f}%), {steps} steps, "
+                     f"{now - t0:.1f} s wall")
+    wall = time.perf_counter() - t0
+    t_stop = float(st_f[T.F_T])
+    # A stopped or emptied state is final: later snapshots and samples equal it.
+    while k_snap < nt:
+        snapshot(k_snap)
+        k_snap += 1
+    kh = int(st_i[T.I_HYD])
+    if kh < nh:
+        hyd[:, kh:] = gprev[:, None]
+    mass1 = float(h[2:-2].sum() * dx)
+    outflow = float(st_f[T.F_OUT])
+    final = h[2:-2]
+    over = np.nonzero(final > p.threshold)[0]
+    runout = float(p.grid.x[over[-1]] + 0.5 * dx) if over.size else None
+    summary = {
+        "scene": scene.name,
+        "effects": list(p.effects),
+        "effects_reason": scene.reasons,
+        "term_scales": scene.term_scales,
+        "gauges": [{"x": float(p.gauges[k]),
+                    "arrival_time": None if math.isnan(arrival[k]) else float(arrival[k]),
+                    "peak_depth": float(peak[k])} for k in range(ng)],
+        "runout": runout,
+        "stopped": status == T.ST_STOPPED,
+        "status": STATUS.get(status, "ok"),
+        "t_stop": t_stop,
+        "mass": {"initial": mass0, "final": mass1, "outflow": outflow,
+                 "clipped": float(st_f[T.F_CLIP]),
+                 "relative_error": abs(mass1 + outflow - mass0) / mass0},
+        "scheme": scene.data["numerics"]["scheme"],
+        "cells": n,
+        "steps": steps,
+        "t_end": p.t_end,
+        "wall_time": wall,
+        "cell_updates_per_second": n * steps / wall if wall > 0 else None,
+        "active_cell_updates_per_second": cells / wall if wall > 0 else None,
+        "k_a": p.k_a, "k_p": p.k_p,
+        "units": UNITS,
+    }
+    return Result(summary=summary, x=p.grid.x.copy(), times=p.times.copy(), depth=depth,
+                  velocity=vel, pore_ratio=lamf, gauges=p.gauges.copy(), gauge_time=gauge_time,
+                  gauge_depth=hyd, arrival=arrival.copy(), peak=peak.copy())
