@@ -203,14 +203,18 @@ def run(scene: Scene, progress=None) -> Result:
     steps = 0
     cells = 0
     status = T.ST_TIME
+    kern = p.kernel.advance
+    args = lambda target, steps: (h, q, m, w, p.x, p.sin_t, p.cos_t, p.kappa, dx, p.g,  # noqa
+                                  p.tan_phi, p.k_a, p.k_p, p.nu, *p.lam, p.h_dry, p.cfl, target,
+                                  steps, p.early_stop, p.gauge_i, p.gauge_w, p.threshold,
+                                  arrival, peak, gprev, gnew, p.hyd_dt, hyd, st_i, st_f)
+    kern(*args(p.t_end, 0))  # zero steps: loads the compiled kernels outside the timing
+    p.lambda_field(h, q, m)
     t0 = time.perf_counter()
     last_report = t0
-    kern = p.kernel.advance
     while st_f[T.F_T] < p.t_end:
         target = p.times[k_snap] if k_snap < nt else p.t_end
-        kern(h, q, m, w, p.x, p.sin_t, p.cos_t, p.kappa, dx, p.g, p.tan_phi, p.k_a, p.k_p,
-             p.nu, *p.lam, p.h_dry, p.cfl, target, CHUNK_STEPS, p.early_stop, p.gauge_i,
-             p.gauge_w, p.threshold, arrival, peak, gprev, gnew, p.hyd_dt, hyd, st_i, st_f)
+        kern(*args(target, CHUNK_STEPS))
         steps += int(st_i[T.I_STEPS])
         cells += int(st_i[T.I_CELLS])
         status = int(st_i[T.I_STATUS])

@@ -126,6 +126,8 @@ def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
     fad = w[W_FADV]
     pws = w[W_PW]
     spd = w[W_S]
+    kk = w[W_K]
+    fms = w[W_FM]
     lo = a - 2
     hi = b + 2
     for i in range(lo, hi + 1):
@@ -144,9 +146,9 @@ def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
             i_front = max(i_front, i)
     dxc = x[3] - x[2]
     x_front = x[i_front] + 0.5 * dxc
-    length = max(x_front - (x[i_tail] - 0.5 * dxc), dxc)
+    inv_length = 1.0 / max(x_front - (x[i_tail] - 0.5 * dxc), dxc)
     for i in range(lo, hi + 1):
-        s = (x_front - x[i]) / length
+        s = (x_front - x[i]) * inv_length
         lam[i] = flow_frame_lambda(min(max(s, 0.0), 1.0), lam_head, lam_body,
                                    head_frac, ramp_frac)
     # @end
@@ -165,7 +167,7 @@ def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
         vl = v[i - 1] if h[i - 1] > hn_ else v[i]
         vr = v[i + 1] if h[i + 1] > hn_ else v[i]
         k = earth_k(vr - vl, 1.0e-8 * (abs(vl) + abs(vr)) + 1.0e-12, k_a, k_p)
-        w[W_K, i] = k
+        kk[i] = k
         # @if pore_pressure
         beta[i] = g * cos_t[i] * (k * (1.0 - lam[i]) + lam[i])
         # @else
@@ -206,13 +208,13 @@ def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
         pws[f] = pw
         spd[f] = s
         # @if frame_material
-        w[W_FM, f] = fh * (lam[f - 1] if fh > 0.0 else lam[f])
+        fms[f] = fh * (lam[f - 1] if fh > 0.0 else lam[f])
         # @end
     if a == 2:
         # The upslope wall: nothing crosses it.
         fhs[2] = 0.0
         # @if frame_material
-        w[W_FM, 2] = 0.0
+        fms[2] = 0.0
         # @end
     smax = 0.0
     for f in range(a, b + 2):
@@ -234,6 +236,8 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
     fhs = w[W_FH]
     fad = w[W_FADV]
     pws = w[W_PW]
+    kk = w[W_K]
+    fms = w[W_FM]
     r = dt / dx
     n4 = h.shape[0]
     neg = -NEG_TOL * h_scale
@@ -255,7 +259,7 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
             hn_ = max(K_NEIGHBOUR * hc, h_dry)
             ll = lam[i - 1] if h[i - 1] > hn_ else lam[i]
             lr = lam[i + 1] if h[i + 1] > hn_ else lam[i]
-            qs -= dt * g * cos_t[i] * (1.0 - w[W_K, i]) * hc * hc * (lr - ll) / (2.0 * dx)
+            qs -= dt * g * cos_t[i] * (1.0 - kk[i]) * hc * hc * (lr - ll) * (0.5 / dx)
         # @end
         if hi_ > h_dry:
             # @if bed_friction
@@ -290,7 +294,7 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
         hn[i] = hi_
         qn[i] = qq
         # @if frame_material
-        mm = m[i] - r * (w[W_FM, i + 1] - w[W_FM, i])
+        mm = m[i] - r * (fms[i + 1] - fms[i])
         mn[i] = min(max(mm, 0.0), hi_)
         # @end
     w[W_S, 0] = clipped

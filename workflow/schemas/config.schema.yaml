@@ -1,0 +1,95 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: >
+  The parameter study's configuration (config/config.yaml; INTERFACE.md "Study").
+  Checked once by workflow/rules/common.smk (snakemake.utils.validate, which also fills
+  the defaults below) and again by solver.study.config for use outside Snakemake.
+  The values are then checked against the scene's own rules (solver.study.config.check_study).
+type: object
+additionalProperties: false
+required: [study]
+properties:
+  study:
+    type: object
+    additionalProperties: false
+    required: [name, scene, samples, parameters]
+    properties:
+      name:
+        type: string
+        pattern: "^[A-Za-z0-9][A-Za-z0-9._-]*$"
+        description: results go to results/<name>/ (letters, digits, '.', '_', '-')
+      scene:
+        type: string
+        minLength: 1
+        description: a scene name from `debrisflow scenes` or a YAML file
+      scene_overrides:
+        type: object
+        default: {}
+        description: >
+          dotted scene keys set for every sample (e.g. numerics.cells: 200), applied
+          before the study parameters
+      samples:
+        type: integer
+        minimum: 2
+        description: Sobol base sample count N, a power of two; runs = N (2D + 2) with second order, N (D + 2) without
+      second_order:
+        type: boolean
+        default: true
+      seed:
+        type: integer
+        minimum: 1
+        default: 42
+        description: >
+          seeds SALib's scrambled Sobol sequence and the bootstrap of the confidence
+          intervals (at least 1: SALib ignores a seed of 0 in analyze)
+      parameters:
+        type: object
+        minProperties: 1
+        description: dotted scene keys with [low, high] bounds; null drops a parameter set by an earlier config file
+        additionalProperties:
+          oneOf:
+            - type: "null"
+            - type: array
+              minItems: 2
+              maxItems: 2
+              items: {type: number}
+      outputs:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          type: string
+          enum: [arrival_time, peak_depth]
+        default: [arrival_time, peak_depth]
+      chunk:
+        type: integer
+        minimum: 1
+        default: 64
+        description: runs per dask task and per zarr chunk along `sample`
+      bootstrap:
+        type: integer
+        minimum: 10
+        default: 200
+        description: bootstrap resamples for the confidence intervals
+      conf_level:
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.95
+  dask:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      workers:
+        type: integer
+        minimum: 1
+        default: 2
+        description: worker processes of the local cluster (ignored with scheduler_address)
+      threads_per_worker:
+        type: integer
+        minimum: 1
+        default: 1
+      scheduler_address:
+        type: ["string", "null"]
+        default: null
+        description: e.g. tcp://host:8786 to use an existing dask cluster instead of a local one
