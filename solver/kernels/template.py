@@ -406,7 +406,11 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
                     out = 0.5 * (out + w[W_FH, n + 2])
                 for i in range(a, b + 1):
                     hn[i] = 0.5 * (h[i] + hn[i])
-                    qn[i] = 0.5 * (q[i] + qn[i])
+                    # Friction stopped the cell in both stages, the first of
+                    # them a whole step from q^n: it stops within this step.
+                    # (Averaging would only halve q each step, never reach 0.)
+                    held = q2[i] == 0.0 and qn[i] == 0.0
+                    qn[i] = 0.0 if held else 0.5 * (q[i] + qn[i])
                     mn[i] = 0.5 * (m[i] + mn[i])
                 clip *= 0.5
             # @end

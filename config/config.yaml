@@ -1,0 +1,25 @@
+# The default parameter study (INTERFACE.md "Study"; docs/study.md).
+# `snakemake -j2` runs it to results/<study.name>/report.html.
+# `snakemake -j2 --configfile MY.yaml` overrides keys; a study.parameters given
+# there replaces this set (or set one parameter to null to drop it).
+study:
+  name: flume-sobol              # results go to results/<name>/
+  scene: usgs-flume-1995         # a scene name (config/scenes/) or a YAML file
+  scene_overrides: {}            # dotted scene keys fixed for every sample
+  samples: 256                   # N, a power of two; runs = N (2D + 2) = 3072 here (docs/study.md)
+  second_order: true
+  seed: 42                       # >= 1; seeds the Sobol scrambling and the bootstrap
+  parameters:                    # dotted scene keys: [low, high]
+    material.phi_bed_deg: [24.0, 32.0]     # deg; stays below phi_int's range (eq. 1c)
+    material.phi_int_deg: [36.0, 44.0]     # deg
+    pore_pressure.head: [0.0, 0.3]         # lambda in the dry front
+    pore_pressure.body: [0.5, 0.95]        # lambda in the liquefied body
+    release.aspect_ratio: [0.1, 0.4]       # epsilon = H / L of the release
+  outputs: [arrival_time, peak_depth]
+  chunk: 64                      # runs per dask task and per zarr chunk
+  bootstrap: 200                 # resamples for the confidence intervals
+  conf_level: 0.95
+dask:
+  workers: 2                     # local worker processes (Snakemake threads match)
+  threads_per_worker: 1
+  scheduler_address: null        # e.g. tcp://host:8786 to use an existing dask cluster

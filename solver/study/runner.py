@@ -1,0 +1,261 @@
+"""Step 2: run the study's pending chunks on dask and gather them into ``study.zarr``.
+
+The client (this process) submits one task per pending chunk of samples
+(:func:`solver.study.evaluate.run_chunk`), and as each finishes writes its
+chunk-aligned region of the store, printing progress.  Only this process
+writes, so there is no write race; a chunk is marked done (its ``status``)
+only after its data is in the store.  Hence:
+
+* an interrupted study, started again, redoes only the chunks still pending
+  (the work store's fingerprint -- scene, problem, N, seed, chunking, sample
+  matrix, solver code -- must match, or it is started afresh);
+* a worker that dies mid-study loses only the chunk it was running: dask's
+  scheduler gives it to another worker (a local cluster's nanny also restarts
+  the dead worker), and every finished chunk is already on disk;
+* the numbers do not depend on the number of workers or their order (each
+  sample is its own deterministic run).
+
+The cluster: a :class:`distributed.LocalCluster` of ``workers`` processes
+with ``threads_per_worker`` threads each and single-threaded numeric
+libraries, or, with ``scheduler_address``, an existing cluster (``dask
+scheduler`` + ``dask worker``, dask-jobqueue, ...).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from solver.study import store as S
+from solver.study.evaluate import SINGLE_THREAD_ENV, gauge_layout, run_chunk, warm_up
+
+
+def fmt_duration(s: float) -> str:
+    if not np.isfinite(s):
+        return "?"
+    s = int(round(s))
+    if s < 60:
+        return f"{s}s"
+    if s < 3600:
+        return f"{s // 60}m{s % 60:02d}s"
+    return f"{s // 3600}h{(s % 3600) // 60:02d}m"
+
+
+def _stderr(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+class Progress:
+    """'simulate: 384/1536 runs (25%), 12.3 runs/s, ETA 1m40s' as chunks finish."""
+
+    def __init__(self, total, done, log=_stderr, every=1.0, label="simulate"):
+        self.total, self.done0, self.done = total, done, done
+        self.log, self.every, self.label = log, every, label
+        self.t0 = time.perf_counter()
+        self.last = -np.inf
+
+    def update(self, n, force=False):
+        self.done += n
+        now = time.perf_counter()
+        if not force and now - self.last < self.every and self.done < self.total:
+            return
+        self.last = now
+        el = now - self.t0
+        rate = (self.done - self.done0) / el if el > 0 else float("nan")
+        eta = (self.total - self.done) / rate if rate > 0 else float("nan")
+        self.log(f"{self.label}: {self.done}/{self.total} runs "
+                 f"({100 * self.done / self.total:.0f}%), {rate:.1f} runs/s, "
+                 f"elapsed {fmt_duration(el)}, ETA {fmt_duration(eta)}")
+
+
+def make_client(workers=2, threads_per_worker=1, scheduler_address=None, log=_stderr):
+    """(client, cluster or None): a local process cluster, or the one at the address."""
+    from distributed import Client, LocalCluster
+
+    if scheduler_address:
+        client = Client(scheduler_address, timeout="30s")
+        n = len(client.scheduler_info(n_workers=-1)["workers"])
+        log(f"simulate: using the dask cluster at {scheduler_address} ({n} workers)")
+        return client, None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=threads_per_worker,
+                           processes=True, dashboard_address=None, env=dict(SINGLE_THREAD_ENV),
+                           silence_logs=logging.ERROR)
+    client = Client(cluster)
+    log(f"simulate: local dask cluster of {workers} worker processes x "
+        f"{threads_per_worker} thread(s)")
+    return client, cluster
+
+
+def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr,
+                on_chunk=None) -> dict:
+    """Run the pending chunks of the store at ``path``; write each as it finishes.
+
+    ``on_chunk(i)`` is called after chunk ``i`` is written (tests use it to
+    interrupt).  Returns run statistics of this session.
+    """
+    from distributed import as_completed
+
+    n = X.shape[0]
+    bounds = S.chunk_bounds(n, chunk)
+    pending = S.pending_chunks(path)
+    done_runs = n - sum(bounds[i][1] - bounds[i][0] for i in pending)
+    if not pending:
+        log(f"simulate: all {n} runs already in {path}")
+        return {"runs": 0, "wall": 0.0, "solver_time": 0.0, "workers": 0, "warm_up": 0.0}
+    if done_runs:
+        log(f"simulate: resuming: {done_runs}/{n} runs already done, "
+            f"{len(pending)} of {len(bounds)} chunks to go")
+    t_w = time.perf_counter()
+    warm = client.run(warm_up, model, scene_yaml)
+    t_warm = time.perf_counter() - t_w
+    nworkers = len(warm)
+    log(f"simulate: {nworkers} workers warmed up in {t_warm:.2f} s "
+        f"(kernel loaded in each)")
+    prog = Progress(n, done_runs, log=log)
+    t0 = time.perf_counter()
+    futures = {}
+    for i in pending:
+        a, b = bounds[i]
+        f = client.submit(run_chunk, model, scene_yaml, list(names), X[a:b], pure=False,
+                          key=f"chunk-{i:05d}-{a}-{b}-{time.time_ns()}")
+        futures[f] = i
+    solver_time = 0.0
+    errors = []
+    write_time = 0.0
+    for fut in as_completed(list(futures)):
+        i = futures[fut]
+        a, b = bounds[i]
+        try:
+            res = fut.result()
+        except Exception as e:  # KilledWorker after repeated deaths, lost cluster, ...
+            errors.append((i, f"{type(e).__name__}: {e}"))
+            log(f"simulate: chunk {i} (samples {a}-{b - 1}) did not finish: "
+                f"{type(e).__name__}: {e}")
+            continue
+        tw = time.perf_counter()
+        S.write_chunk(path, a, b, res, chunk, n)
+        write_time += time.perf_counter() - tw
+        solver_time += float(np.nansum(res["wall_time"]))
+        fut.release()
+        prog.update(b - a)
+        if on_chunk is not None:
+            on_chunk(i)
+    wall = time.perf_counter() - t0
+    ran = sum(bounds[i][1] - bounds[i][0] for i in pending) - sum(
+        bounds[i][1] - bounds[i][0] for i, _ in errors)
+    if errors:
+        raise RuntimeError(
+            f"simulate: {len(errors)} chunk(s) did not finish (first: chunk {errors[0][0]}: "
+            f"{errors[0][1]}); the finished ones are kept in {path}: run the study again "
+            "(snakemake -j2) to redo only the unfinished chunks")
+    return {"runs": ran, "wall": wall, "solver_time": solver_time, "workers": nworkers,
+            "warm_up": t_warm, "write_time": write_time,
+            "runs_per_s": ran / wall if wall > 0 else None}
+
+
+def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
+             scheduler_address=None, log=_stderr, client=None, work=None, on_chunk=None):
+    """Run the whole study into ``out`` (``study.zarr``), resuming a partial one.
+
+    The work happens in ``work`` (default ``<out's folder>/.<out's name>.partial``),
+    renamed to ``out`` once every chunk is done, so a build system that
+    deletes an unfinished output never deletes finished samples.
+    """
+    out = Path(out)
+    work = Path(work) if work else out.parent / f".{out.name}.partial"
+    model = spec.get("model", "debrisflow")
+    prob = spec["problem"]
+    names = prob["names"]
+    chunk = int(spec["chunk"])
+    N, seed, so = int(spec["N"]), int(spec["seed"]), bool(spec["second_order"])
+    scene_yaml = spec["scene_yaml"]
+    fp = S.fingerprint(model, scene_yaml, prob, N, seed, so, chunk, X)
+    resume = False
+    if (work / "zarr.json").exists():
+        try:
+            ds = S.open_store(work)
+            resume = ds.attrs.get("fingerprint") == fp
+            ds.close()
+        except Exception:  # an unreadable leftover: start afresh
+            resume = False
+        if not resume:
+            log(f"simulate: {work} is from another study setup (or unreadable): starting afresh")
+    if not resume:
+        if work.exists():
+            shutil.rmtree(work)
+        if model == "ishigami":
+            gauges, gtime, t_end = np.array([0.0]), np.array([0.0]), float("nan")
+        else:
+            gauges, gtime, t_end = gauge_layout(scene_yaml)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        S.create(work, X=X, problem=prob, N=N, seed=seed, second_order=so,
+                 scene_yaml=scene_yaml, gauges=gauges, gauge_time=gtime, t_end=t_end,
+                 chunk=chunk, outputs=spec.get("outputs", ["arrival_time", "peak_depth"]),
+                 model=model, study_name=spec.get("name", "study"),
+                 extra_attrs={"sessions": "[]"})
+        log(f"simulate: {X.shape[0]} runs ({N} x {X.shape[0] // N}) in chunks of {chunk}, "
+            f"store {work}")
+    own = client is None
+    cluster = None
+    if own:
+        client, cluster = make_client(workers, threads_per_worker, scheduler_address, log=log)
+    try:
+        stats = run_pending(work, client, model=model, scene_yaml=scene_yaml, names=names, X=X,
+                            chunk=chunk, log=log, on_chunk=on_chunk)
+    finally:
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    ds = S.open_store(work)
+    sessions = json.loads(ds.attrs.get("sessions", "[]"))
+    status = S.status_array(ds)
+    ds.close()
+    if stats["runs"]:
+        sessions.append({k: stats[k] for k in ("runs", "wall", "solver_time", "workers",
+                                               "warm_up", "runs_per_s")})
+    nfail = int(np.sum(np.char.startswith(status, "failed")))
+    S.set_attrs(work, sessions=json.dumps(sessions), complete=1, failed=nfail)
+    if out.exists():
+        shutil.rmtree(out)
+    work.rename(out)
+    if stats["runs"]:
+        log(f"simulate: {stats['runs']} runs in {stats['wall']:.1f} s wall "
+            f"({stats['runs_per_s']:.1f} runs/s on {stats['workers']} workers; solver time "
+            f"{stats['solver_time']:.1f} s); {nfail} failed; wrote {out}")
+    if nfail:
+        log(f"simulate: {nfail} sample(s) failed (recorded in status); the analysis will stop "
+            "and name them")
+    return stats
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m solver.study.runner",
+                                description="run a study's samples on dask into study.zarr")
+    p.add_argument("--spec", required=True, help="study.json written by the sample step")
+    p.add_argument("--samples", required=True, help="samples.csv written by the sample step")
+    p.add_argument("--out", required=True, help="the study.zarr to write")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--threads-per-worker", type=int, default=1)
+    p.add_argument("--scheduler-address", default=None)
+    a = p.parse_args(argv)
+    from solver.study.sample import read_csv
+
+    spec = json.loads(Path(a.spec).read_text())
+    names, X = read_csv(a.samples)
+    if names != spec["problem"]["names"]:
+        raise SystemExit(f"{a.samples}: columns {names} do not match {a.spec}")
+    simulate(spec, X, a.out, workers=a.workers, threads_per_worker=a.threads_per_worker,
+             scheduler_address=a.scheduler_address or None)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,85 @@
+"""Step 1: the parameter matrix from SALib's scrambled Sobol sequence (Saltelli scheme).
+
+``sample(problem, N, second_order, seed)`` has N (2D + 2) rows with second
+order (N (D + 2) without), in SALib's order: for each base point i the rows
+A_i, AB_i^(1..D), [BA_i^(1..D),] B_i.  Because the scrambled Sobol sequence
+of a seed is one sequence, the first n (2D + 2) rows of a sample of N >= n are
+exactly the sample of n (the prefix property, tested): the convergence of the
+indices with N costs no extra run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from solver.study.config import n_runs
+
+
+def sample(problem: dict, N: int, second_order: bool, seed: int) -> np.ndarray:
+    """The (runs, D) parameter matrix; ``seed`` fixes the scrambling."""
+    from SALib.sample import sobol
+
+    if N < 1 or N & (N - 1):
+        raise ValueError(f"N = {N}: a power of two is needed for the Sobol sequence")
+    X = sobol.sample(problem, N, calc_second_order=second_order, scramble=True, seed=seed)
+    assert X.shape == (n_runs(N, problem["num_vars"], second_order), problem["num_vars"])
+    return X
+
+
+def prefix(X: np.ndarray, n: int, D: int, second_order: bool) -> np.ndarray:
+    """The rows of ``X`` that make the sample of base size ``n`` (prefix property)."""
+    return X[: n_runs(n, D, second_order)]
+
+
+def write_csv(path, problem: dict, X: np.ndarray) -> None:
+    """Write the matrix as CSV with round-trip exact values (repr of each float)."""
+    with open(path, "w") as f:
+        f.write("sample," + ",".join(problem["names"]) + "\n")
+        for i, row in enumerate(X):
+            f.write(f"{i}," + ",".join(repr(float(v)) for v in row) + "\n")
+
+
+def read_csv(path):
+    """(names, X) from :func:`write_csv`'s file."""
+    with open(path) as f:
+        head = f.readline().strip().split(",")
+        rows = [list(map(float, line.split(",")[1:])) for line in f if line.strip()]
+    return head[1:], np.array(rows, dtype=float).reshape(len(rows), len(head) - 1)
+
+
+def study_spec(cfg: dict, model: str = "debrisflow") -> dict:
+    """Everything the later steps need, resolved from a validated, checked config.
+
+    The scene is stored fully resolved (every default filled in) as YAML: the
+    workers and ``debrisflow rerun`` both parse exactly this text.
+    """
+    from solver.study.config import base_scene, problem
+
+    st = cfg["study"]
+    scene_yaml = base_scene(cfg).to_yaml() if model == "debrisflow" else ""
+    return {
+        "name": st["name"], "model": model, "scene": st["scene"],
+        "scene_overrides": st.get("scene_overrides") or {},
+        "scene_yaml": scene_yaml, "problem": problem(cfg), "N": int(st["samples"]),
+        "seed": int(st["seed"]), "second_order": bool(st["second_order"]),
+        "outputs": list(st["outputs"]), "chunk": int(st["chunk"]),
+        "bootstrap": int(st["bootstrap"]), "conf_level": float(st["conf_level"]),
+        "dask": dict(cfg.get("dask") or {}),
+    }
+
+
+def sample_step(cfg: dict, samples_csv, spec_json, log=None) -> np.ndarray:
+    """Rule ``sample``: write the parameter matrix (CSV) and the study spec (JSON)."""
+    import json
+    from pathlib import Path
+
+    spec = study_spec(cfg)
+    X = sample(spec["problem"], spec["N"], spec["second_order"], spec["seed"])
+    Path(samples_csv).parent.mkdir(parents=True, exist_ok=True)
+    write_csv(samples_csv, spec["problem"], X)
+    Path(spec_json).write_text(json.dumps(spec, indent=1) + "\n")
+    if log:
+        log(f"sample: {X.shape[0]} runs = N {spec['N']} x {X.shape[0] // spec['N']} "
+            f"(D = {spec['problem']['num_vars']}, second order {spec['second_order']}), "
+            f"seed {spec['seed']}")
+    return X

@@ -1,0 +1,208 @@
+"""``study.zarr``: created once at its full shape, then filled chunk by chunk.
+
+Layout (INTERFACE.md "Study"): dimensions ``sample``, ``gauge`` (and
+``gauge_time`` for the hydrographs); one variable per study parameter,
+named by its dotted scene key, ``(sample)``; ``arrival_time``,
+``peak_depth``, ``reached`` ``(sample, gauge)``; ``status``, ``wall_time``,
+``steps``, ``runout`` ``(sample)``; ``gauge_depth (sample, gauge,
+gauge_time)``.  Attributes hold the scene (YAML), the SALib problem (JSON),
+N, the seed, second_order and the software versions.
+
+The store is written once with every sample ``pending`` (NaN outputs); each
+finished chunk is then written into its own chunk-aligned region (asserted:
+zarr does not refuse a misaligned numpy region write, it races), data first
+and ``status`` last, so a chunk whose status is not ``pending`` is complete.
+A study started again skips those chunks.  Metadata is never consolidated
+(``consolidated=False`` throughout), so region writes cannot leave it stale.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+PENDING = "pending"
+OK = "ok"
+SAMPLE_VARS = ("arrival_time", "peak_depth", "reached", "gauge_depth", "wall_time", "steps",
+               "runout")
+PACKAGES = ("numpy", "numba", "SALib", "dask", "distributed", "xarray", "zarr", "scipy",
+            "debrisflow")
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for p in PACKAGES:
+        try:
+            out[p] = metadata.version(p)
+        except metadata.PackageNotFoundError:
+            out[p] = "not installed"
+    return out
+
+
+def code_hash() -> str:
+    """A hash of the source that makes a sample's numbers: a resumed study must use the same."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*.py")):
+        rel = p.relative_to(root).parts
+        if rel[0] == "study" and rel[-1] != "evaluate.py":
+            continue  # the study's plumbing does not change a sample's numbers
+        h.update(str(p.relative_to(root)).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def fingerprint(model, scene_yaml, problem, N, seed, second_order, chunk, X) -> str:
+    h = hashlib.sha256()
+    h.update(json.dumps([model, scene_yaml, problem, int(N), int(seed), bool(second_order),
+                         int(chunk), code_hash()], sort_keys=True).encode())
+    h.update(np.ascontiguousarray(X, dtype=np.float64).tobytes())
+    return h.hexdigest()[:24]
+
+
+def create(path, *, X, problem, N, seed, second_order, scene_yaml, gauges, gauge_time, t_end,
+           chunk, outputs, model="debrisflow", study_name="study", extra_attrs=None):
+    """Write the full-shape store at ``path`` (overwriting), every sample pending."""
+    n, D = X.shape
+    ng, nh = len(gauges), len(gauge_time)
+    names = problem["names"]
+    assert D == len(names)
+    data = {}
+    for j, name in enumerate(names):
+        lo, hi = problem["bounds"][j]
+        data[name] = (("sample",), np.asarray(X[:, j], dtype=np.float64),
+                      {"long_name": f"study parameter {name} (scene key)",
+                       "units": _units(name), "bounds": [lo, hi]})
+    data.update({
+        "arrival_time": (("sample", "gauge"), np.full((n, ng), np.nan),
+                         {"units": "s", "long_name": "first time the gauge depth exceeds "
+                          "output.depth_threshold; t_end where never reached (censored)"}),
+        "peak_depth": (("sample", "gauge"), np.full((n, ng), np.nan),
+                       {"units": "m", "long_name": "largest depth at the gauge"}),
+        "reached": (("sample", "gauge"), np.zeros((n, ng), dtype=bool),
+                    {"units": "1", "long_name": "the flow reached the gauge before t_end"}),
+        "gauge_depth": (("sample", "gauge", "gauge_time"),
+                        np.full((n, ng, nh), np.nan, dtype=np.float32),
+                        {"units": "m", "long_name": "flow depth at the gauge (hydrograph, "
+                         "float32)"}),
+        "status": (("sample",), np.array([PENDING] * n, dtype=object),
+                   {"units": "1", "long_name": "ok, pending, or 'failed: <error>'"}),
+        "wall_time": (("sample",), np.full(n, np.nan),
+                      {"units": "s", "long_name": "the solver's wall time for the sample"}),
+        "steps": (("sample",), np.full(n, -1, dtype=np.int64),
+                  {"units": "1", "long_name": "time steps of the run (-1: not run)"}),
+        "runout": (("sample",), np.full(n, np.nan),
+                   {"units": "m", "long_name": "farthest point deeper than the threshold at "
+                    "the end (NaN: none)"}),
+    })
+    coords = {
+        "sample": ("sample", np.arange(n), {"long_name": "sample number (row of the Sobol "
+                                             "matrix)", "units": "1"}),
+        "gauge": ("gauge", np.asarray(gauges, dtype=float),
+                  {"units": "m", "long_name": "gauge position downslope of the gate"}),
+        "gauge_time": ("gauge_time", np.asarray(gauge_time, dtype=float),
+                       {"units": "s", "long_name": "hydrograph sample time"}),
+    }
+    fp = fingerprint(model, scene_yaml, problem, N, seed, second_order, chunk, X)
+    attrs = {
+        "title": f"debrisflow Sobol study {study_name}",
+        "study": study_name,
+        "model": model,
+        "scene": scene_yaml,
+        "problem": json.dumps(problem),
+        "N": int(N),
+        "seed": int(seed),
+        "second_order": int(bool(second_order)),
+        "outputs": json.dumps(list(outputs)),
+        "t_end": float(t_end),
+        "chunk": int(chunk),
+        "runs": int(n),
+        "versions": json.dumps(versions()),
+        "code_hash": code_hash(),
+        "fingerprint": fp,
+        "complete": 0,
+    }
+    attrs.update(extra_attrs or {})
+    ds = xr.Dataset(data, coords=coords, attrs=attrs)
+    enc = {}
+    for v in ds.data_vars:
+        shape = ds[v].shape
+        enc[v] = {"chunks": (min(chunk, n),) + tuple(shape[1:])}
+    ds.to_zarr(str(path), mode="w", consolidated=False, encoding=enc)
+    return fp
+
+
+def _units(name):
+    if name.endswith("_deg"):
+        return "deg"
+    from solver.study.config import _schema_spec
+
+    spec = _schema_spec(name)
+    u = getattr(spec, "units", "1")
+    return "1" if u in ("-", "") else u
+
+
+def open_store(path) -> xr.Dataset:
+    return xr.open_zarr(str(path), consolidated=False)
+
+
+def chunk_bounds(n: int, chunk: int):
+    """[(start, stop)] of the chunks along ``sample``."""
+    return [(a, min(a + chunk, n)) for a in range(0, n, chunk)]
+
+
+def pending_chunks(path):
+    """Indices of the chunks that still hold a pending sample."""
+    ds = open_store(path)
+    status = status_array(ds)
+    chunk = int(ds.attrs["chunk"])
+    out = [i for i, (a, b) in enumerate(chunk_bounds(status.size, chunk))
+           if np.any(status[a:b] == PENDING)]
+    ds.close()
+    return out
+
+
+def write_chunk(path, start: int, stop: int, result: dict, chunk: int, n: int):
+    """Write one finished chunk into its region: data first, ``status`` last."""
+    if start % chunk or stop != min(start + chunk, n):
+        raise AssertionError(f"region [{start}, {stop}) is not aligned to chunks of {chunk} "
+                             f"samples (of {n}): zarr would race on a shared chunk")
+    dims = {"arrival_time": ("sample", "gauge"), "peak_depth": ("sample", "gauge"),
+            "reached": ("sample", "gauge"), "gauge_depth": ("sample", "gauge", "gauge_time"),
+            "wall_time": ("sample",), "steps": ("sample",), "runout": ("sample",)}
+    data = {k: (dims[k], np.asarray(result[k])) for k in SAMPLE_VARS}
+    region = {"sample": slice(start, stop)}
+    xr.Dataset(data).to_zarr(str(path), region=region, consolidated=False)
+    st = np.array([str(s) for s in result["status"]], dtype=object)
+    if st.size != stop - start or np.any(st == PENDING):
+        raise AssertionError("a finished chunk must give every sample a status")
+    xr.Dataset({"status": (("sample",), st)}).to_zarr(str(path), region=region,
+                                                     consolidated=False)
+
+
+def set_attrs(path, **attrs):
+    import zarr
+
+    g = zarr.open_group(str(path), mode="r+")
+    g.attrs.update(attrs)
+
+
+def failed_samples(ds) -> list:
+    """[(sample, status)] of the failed samples."""
+    status = status_array(ds)
+    return [(int(i), status[i]) for i in np.nonzero(np.char.startswith(status, "failed"))[0]]
+
+
+def load_problem(ds) -> dict:
+    return json.loads(ds.attrs["problem"])
+
+
+def status_array(ds) -> np.ndarray:
+    """``status`` as a numpy array of str (zarr 3 gives numpy's StringDType)."""
+    return np.array([str(s) for s in np.asarray(ds["status"].values, dtype=object)], dtype=str)

@@ -1,0 +1,169 @@
+"""A slow, vectorised NumPy re-implementation of one kernel step, for testing.
+
+It follows the discretisation described in :mod:`solver.kernels.template`
+(HLL faces on reconstructed depth and velocity, rest faces between resting
+cells, per-cell pressure coefficient, implicit friction and drag, SSP-RK2 at
+second order) but is written independently with whole-array operations, so a
+slip in the numba kernel's index arithmetic or effect blocks shows up as a
+difference.  All arrays are ghosted (n + 4 cells), as the kernel's.
+"""
+
+import numpy as np
+
+EXTENT_FRACTION = 1.0e-3
+K_NEIGHBOUR = 1.0e-2
+
+
+def limiter(name, a, b):
+    same = a * b > 0
+    if name == "minmod":
+        out = np.where(np.abs(a) < np.abs(b), a, b)
+    elif name == "vanleer":
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = 2 * a * b / (a + b)
+    else:  # mc
+        c = 0.5 * (a + b)
+        s = np.where(np.abs(a) < np.abs(b), 2 * a, 2 * b)
+        out = np.where(np.abs(c) < np.abs(s), c, s)
+    return np.where(same, out, 0.0)
+
+
+def ghosts(h, q, m):
+    n = h.size - 4
+    for arr, sgn in ((h, 1), (q, -1), (m, 1)):
+        arr[1], arr[0] = sgn * arr[2], sgn * arr[3]
+        arr[n + 2] = arr[n + 3] = arr[n + 1]
+
+
+def lam_field(h, m, x, P, a, b):
+    if not P["pore"]:
+        return np.zeros_like(h)
+    if P["frame"] == "material":
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = np.where(h > P["h_dry"], np.clip(m / h, 0, 1), 0.0)
+        return lam
+    hm = h[a:b + 1].max()
+    ext = max(EXTENT_FRACTION * hm, P["h_dry"])
+    idx = np.nonzero(h[a:b + 1] > ext)[0] + a
+    dx = x[3] - x[2]
+    tail, front = (idx[0], idx[-1]) if idx.size else (b, a)
+    xf = x[front] + 0.5 * dx
+    length = max(xf - (x[tail] - 0.5 * dx), dx)
+    s = np.clip((xf - x) / length, 0, 1)
+    head, body, hf, rf = P["lam"]
+    lam = np.where(s <= hf, head,
+                   np.where(s < hf + rf, head + (body - head) * (s - hf) / max(rf, 1e-300), body))
+    return lam
+
+
+def stage(h, q, m, dt, x, P, a, b):
+    """One forward-Euler stage on cells a..b; returns (hn, qn, mn, smax, fh)."""
+    h, q, m = h.copy(), q.copy(), m.copy()
+    ghosts(h, q, m)
+    hd = P["h_dry"]
+    g = P["g"]
+    N = h.size
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(h > hd, q / h, 0.0)
+    lam = lam_field(h, m, x, P, a, b)
+    # earth pressure coefficient per cell
+    hn_ = np.maximum(K_NEIGHBOUR * h, hd)
+    vl = np.where(np.roll(h, 1) > hn_, np.roll(v, 1), v)
+    vr = np.where(np.roll(h, -1) > hn_, np.roll(v, -1), v)
+    if P["earth"]:
+        tol = 1e-8 * (np.abs(vl) + np.abs(vr)) + 1e-12
+        k = np.where(vr - vl < -tol, P["k_p"], P["k_a"])
+        K = k * (1 - lam) + lam if P["pore"] else k
+    else:
+        k = np.ones(N)
+        K = np.ones(N)
+    beta = g * P["cos_t"] * K
+    # reconstruction
+    if P["order2"]:
+        dh_m = h - np.roll(h, 1)
+        dh_p = np.roll(h, -1) - h
+        sh = limiter(P["limiter"], dh_m, dh_p)
+        wet_m = np.roll(h, 1) > hd
+        wet_p = np.roll(h, -1) > hd
+        dv_m = np.where(wet_m, v - np.roll(v, 1), 0.0)
+        dv_p = np.where(wet_p, np.roll(v, -1) - v, 0.0)
+        sv = np.where(h > hd, limiter(P["limiter"], dv_m, dv_p), 0.0)
+        hw, he = h - 0.5 * sh, h + 0.5 * sh
+        vw = np.where(h > hd, v - 0.5 * sv, 0.0)
+        ve = np.where(h > hd, v + 0.5 * sv, 0.0)
+    else:
+        hw = he = h
+        vw = ve = v
+    f = np.arange(a, b + 2)
+    hl, vl_, hr, vr_ = he[f - 1], ve[f - 1], hw[f], vw[f]
+    bf = np.maximum(beta[f - 1], beta[f])
+    wl, wr = hl > hd, hr > hd
+    cl = np.where(wl, np.sqrt(bf * np.where(wl, hl, 0)), 0.0)
+    cr = np.where(wr, np.sqrt(bf * np.where(wr, hr, 0)), 0.0)
+    sl = np.where(~wr, vl_ - cl, np.where(~wl, vr_ - 2 * cr, np.minimum(vl_ - cl, vr_ - cr)))
+    sr = np.where(~wr, vl_ + 2 * cl, np.where(~wl, vr_ + cr, np.maximum(vl_ + cl, vr_ + cr)))
+    ql, qr = hl * vl_, hr * vr_
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / (sr - sl)
+        fh = np.where(sl >= 0, ql, np.where(sr <= 0, qr, (sr * ql - sl * qr + sl * sr * (hr - hl)) * inv))
+        fa = np.where(sl >= 0, ql * vl_, np.where(sr <= 0, qr * vr_,
+                      (sr * ql * vl_ - sl * qr * vr_ + sl * sr * (qr - ql)) * inv))
+        pw = np.where(sl >= 0, 0.5 * hl ** 2, np.where(sr <= 0, 0.5 * hr ** 2,
+                      0.5 * (sr * hl ** 2 - sl * hr ** 2) * inv))
+    spd = np.maximum(np.abs(sl), np.abs(sr))
+    dry = ~wl & ~wr
+    rest = (q[f - 1] == 0) & (q[f] == 0)
+    fh = np.where(dry | rest, 0.0, fh)
+    fa = np.where(dry | rest, 0.0, fa)
+    pw = np.where(dry, 0.0, np.where(rest, 0.25 * (hl ** 2 + hr ** 2), pw))
+    spd = np.where(dry, 0.0, np.where(rest, 2 * np.maximum(cl, cr), spd))
+    fm = fh * np.where(fh > 0, lam[f - 1], lam[f])
+    if a == 2:
+        fh[0] = 0.0
+        fm[0] = 0.0
+    smax = spd.max()
+    FH = np.zeros(N); FA = np.zeros(N); PW = np.zeros(N); FM = np.zeros(N)
+    FH[f], FA[f], PW[f], FM[f] = fh, fa, pw, fm
+    i = np.arange(a, b + 1)
+    r = dt / P["dx"]
+    hn = h[i] - r * (FH[i + 1] - FH[i])
+    hn = np.where((hn < 0) & (hn >= -1e-14 * h[a:b + 1].max()), 0.0, hn)
+    qs = q[i] - r * ((FA[i + 1] - FA[i]) + beta[i] * (PW[i + 1] - PW[i])) + dt * g * P["sin_t"][i] * h[i]
+    if P["earth"] and P["pore"]:
+        hc = h[i]
+        hn2 = np.maximum(K_NEIGHBOUR * hc, hd)
+        ll = np.where(h[i - 1] > hn2, lam[i - 1], lam[i])
+        lr = np.where(h[i + 1] > hn2, lam[i + 1], lam[i])
+        qs = qs - np.where(hc > hd, dt * g * P["cos_t"][i] * (1 - k[i]) * hc * hc * (lr - ll) * (0.5 / P["dx"]), 0.0)
+    gn = g * P["cos_t"][i]
+    if P["curvature"]:
+        gn = np.maximum(gn + P["kappa"][i] * v[i] ** 2, 0.0)
+    tau = gn * (1 - lam[i]) * P["tan_phi"] if P["friction"] else np.zeros(i.size)
+    nu = P["nu"] if P["viscous"] else 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        amag = np.abs(qs) - dt * tau * hn
+        qq = np.where(amag <= 0, 0.0, np.sign(qs) * amag / (1 + dt * nu / hn ** 2))
+    qq = np.where(hn > hd, qq, 0.0)
+    HN, QN, MN = h.copy(), q.copy(), m.copy()
+    HN[i], QN[i] = hn, qq
+    if P["pore"] and P["frame"] == "material":
+        MN[i] = np.minimum(np.maximum(m[i] - r * (FM[i + 1] - FM[i]), 0.0), hn)
+    return HN, QN, MN, smax, FH
+
+
+def step(h, q, m, x, P, a, b):
+    """One whole time step; returns (h, q, m, dt)."""
+    h1, q1, m1, smax, _ = stage(h, q, m, 0.0, x, P, a, b)
+    dt = P["cfl"] * P["dx"] / smax
+    h1, q1, m1, _, _ = stage(h, q, m, dt, x, P, a, b)
+    if not P["order2"]:
+        return h1, q1, m1, dt
+    h2, q2, m2, _, _ = stage(h1, q1, m1, dt, x, P, a, b)
+    i = slice(a, b + 1)
+    hn, qn, mn = h.copy(), q.copy(), m.copy()
+    hn[i] = 0.5 * (h[i] + h2[i])
+    held = (q1[i] == 0) & (q2[i] == 0)
+    qn[i] = np.where(held, 0.0, 0.5 * (q[i] + q2[i]))
+    if P["pore"] and P["frame"] == "material":
+        mn[i] = 0.5 * (m[i] + m2[i])
+    return hn, qn, mn, dt
