@@ -1,14 +1,14 @@
 name: liquefied-viscous
-description: "Hunt's (1994) limit: completely liquefied (lam = 1) viscous mud layer on a 10 deg slope tends to v = rho g sin(th) h^2 / (v_f (m+2) mu)"
+description: "Hunt's (1994) limit: a completely liquefied (lam = 1) viscous mud layer on a 10 deg slope tends to v = rho g sin(th) h^2 / (v_f (m+2) mu)"
 effects: auto
 bed:
   slope_deg: 10.0
-  length: 120.0
+  length: 20.0
 material:
   phi_bed_deg: 30.0
   phi_int_deg: 35.0
   density: 1800.0
-  fluid_viscosity: 1.0
+  fluid_viscosity: 10.0
   fluid_fraction: 0.5
   profile_m: 1.0
 pore_pressure:
@@ -17,14 +17,14 @@ pore_pressure:
   body: 1.0
 release:
   shape: rectangle
-  volume: 3.0
+  volume: 1.0
   width: 1.0
-  aspect_ratio: 0.000833333333333333
-gauges: [20.0, 60.0]
+  aspect_ratio: 0.0025
+gauges: [2.0, 10.0]
 numerics:
   scheme: hll2
-  cells: 900
-  t_end: 15.0
+  cells: 800
+  t_end: 6.0
 output:
-  times: [0.0, 5.0, 10.0, 15.0]
+  times: [0.0, 1.0, 4.0, 6.0]
   depth_threshold: 0.01

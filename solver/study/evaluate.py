@@ -148,4 +148,7 @@ def warm_up(model: str, scene_yaml: str) -> dict:
         d["numerics"]["t_end"] = min(float(d["numerics"]["t_end"]), 0.05)
         d["output"]["times"] = []
         run(load_scene(d), progress=lambda m: None)
-    return {"pid": os.getpid(), "warm_up_s": time.perf_counter() - t0}
+    from solver.study.store import code_hash, versions
+
+    return {"pid": os.getpid(), "warm_up_s": time.perf_counter() - t0, "code_hash": code_hash(),
+            "versions": versions()}

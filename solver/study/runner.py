@@ -116,6 +116,21 @@ def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr
     warm = client.run(warm_up, model, scene_yaml)
     t_warm = time.perf_counter() - t_w
     nworkers = len(warm)
+    ds = S.open_store(path)
+    want, want_v = ds.attrs.get("code_hash"), json.loads(ds.attrs.get("versions", "{}"))
+    ds.close()
+    for addr, w in warm.items():
+        if want and w["code_hash"] != want:
+            raise RuntimeError(
+                f"simulate: worker {addr} runs solver code {w['code_hash']}, the study was "
+                f"started with {want}: the solver's source changed (or the worker has another "
+                "install); the numbers would not be one study's. Run the study again to start "
+                "afresh with the current code")
+        diff = {k: (want_v.get(k), v) for k, v in w["versions"].items()
+                if k != "python" and want_v.get(k) not in (None, v)}
+        if diff:
+            raise RuntimeError(f"simulate: worker {addr} has other software versions than the "
+                               f"study: {diff}")
     log(f"simulate: {nworkers} workers warmed up in {t_warm:.2f} s "
         f"(kernel loaded in each)")
     prog = Progress(n, done_runs, log=log)

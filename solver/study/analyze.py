@@ -1,0 +1,235 @@
+"""Step 3: Sobol indices (S1, ST, S2) with bootstrap intervals, into ``sobol.zarr``.
+
+:func:`sobol_indices` wraps SALib's ``sobol.analyze`` with the traps closed:
+Y must be finite (a single NaN silently gives all-zero indices in SALib), the
+bootstrap seed must be >= 1 (SALib ignores a seed of 0), and an output that is
+the same for every sample has no variance to apportion (its indices are
+undefined: NaN, flagged ``constant``, never a number).
+
+:func:`analyze_store` refuses a study with failed or pending samples, naming
+them and the command that reruns one, instead of returning wrong indices.
+Arrival times are analysed as stored: censored at ``t_end`` where the flow
+never reached the gauge (``reached`` false); the count is in ``sobol.zarr``
+(``censored``) and in the report.
+
+The convergence of the indices with N comes from the prefix property of the
+Sobol sample: the first n (2D + 2) runs are the study of base size n, so the
+indices for n = 8, 16, ..., N are computed from the same runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from solver.errors import DebrisflowError
+from solver.study import store as S
+from solver.study.config import OUTPUTS, n_runs
+
+
+class StudyIncomplete(DebrisflowError):
+    """Failed or unfinished samples: the indices would be wrong (exit 3)."""
+
+    exit_code = 3
+
+
+def sobol_indices(problem: dict, Y, *, N: int, second_order: bool, seed: int,
+                  num_resamples: int = 200, conf_level: float = 0.95) -> dict:
+    """S1, S1_conf, ST, ST_conf (D,) and S2, S2_conf (D, D) of the outputs ``Y``.
+
+    ``Y`` is the model output for SALib's sample of base size ``N`` (same row
+    order).  The ``_conf`` values are the half-widths of the bootstrap
+    confidence intervals at ``conf_level``.  Returns also ``constant``.
+    """
+    from SALib.analyze import sobol
+
+    Y = np.asarray(Y, dtype=float)
+    D = problem["num_vars"]
+    if Y.shape != (n_runs(N, D, second_order),):
+        raise ValueError(f"Y has shape {Y.shape}; the sample of N = {N}, D = {D} "
+                         f"(second order {second_order}) has {n_runs(N, D, second_order)} rows")
+    if not np.all(np.isfinite(Y)):
+        bad = np.nonzero(~np.isfinite(Y))[0]
+        raise ValueError(f"{bad.size} non-finite outputs (rows {bad[:10].tolist()}...): SALib "
+                         "would silently return wrong indices")
+    if int(seed) < 1:
+        raise ValueError(f"seed {seed}: SALib ignores a seed of 0 (use >= 1)")
+    nan2 = np.full((D, D), np.nan)
+    if np.ptp(Y) == 0.0:
+        out = {k: np.full(D, np.nan) for k in ("S1", "S1_conf", "ST", "ST_conf")}
+        out.update(S2=nan2.copy(), S2_conf=nan2.copy(), constant=True)
+        return out
+    r = sobol.analyze(problem, Y, calc_second_order=second_order, num_resamples=num_resamples,
+                      conf_level=conf_level, print_to_console=False, seed=int(seed))
+    out = {k: np.asarray(r[k], dtype=float) for k in ("S1", "S1_conf", "ST", "ST_conf")}
+    if second_order:
+        out["S2"] = np.asarray(r["S2"], dtype=float)
+        out["S2_conf"] = np.asarray(r["S2_conf"], dtype=float)
+    else:
+        out["S2"], out["S2_conf"] = nan2.copy(), nan2.copy()
+    out["constant"] = False
+    return out
+
+
+def convergence_sizes(N: int, smallest: int = 8) -> list:
+    """The base sizes n = smallest, 2 smallest, ..., N (powers of two)."""
+    out = []
+    n = min(smallest, N)
+    while n <= N:
+        out.append(n)
+        n *= 2
+    return out
+
+
+def check_complete(ds, store_path="results/<study>/study.zarr"):
+    """Raise :class:`StudyIncomplete` if any sample failed or is pending."""
+    status = S.status_array(ds)
+    failed = S.failed_samples(ds)
+    pending = np.nonzero(status == S.PENDING)[0]
+    if failed:
+        nums = [i for i, _ in failed]
+        shown = ", ".join(map(str, nums[:20])) + (" ..." if len(nums) > 20 else "")
+        first = failed[0][1]
+        raise StudyIncomplete(
+            f"analyze: {len(failed)} of {status.size} samples failed (samples {shown}); the "
+            f"Sobol indices would be wrong without them, so none were computed.\n"
+            f"  first failure, sample {nums[0]}: {first}\n"
+            f"  rerun one to see it: debrisflow rerun {store_path} {nums[0]}\n"
+            f"  (each: debrisflow rerun {store_path} SAMPLE; or narrow study.parameters / "
+            f"change study.scene_overrides, e.g. a smaller numerics.cfl, and run the study again)")
+    if pending.size:
+        raise StudyIncomplete(
+            f"analyze: {pending.size} of {status.size} samples were never run (first: "
+            f"{pending[0]}); run the study again (snakemake -j2) to finish them")
+
+
+def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
+                    convergence_resamples=100) -> xr.Dataset:
+    """The ``sobol.zarr`` dataset of a finished study dataset ``ds``."""
+    check_complete(ds, store_path or "results/<study>/study.zarr")
+    prob = S.load_problem(ds)
+    N, seed = int(ds.attrs["N"]), int(ds.attrs["seed"])
+    so = bool(int(ds.attrs["second_order"]))
+    outputs = json.loads(ds.attrs["outputs"])
+    names = prob["names"]
+    D = len(names)
+    gauges = ds["gauge"].values
+    G, O = gauges.size, len(outputs)
+    shape1, shape2 = (O, G, D), (O, G, D, D)
+    res = {k: np.full(shape1, np.nan) for k in ("S1", "S1_conf", "ST", "ST_conf")}
+    res.update({k: np.full(shape2, np.nan) for k in ("S2", "S2_conf")})
+    constant = np.zeros((O, G), dtype=bool)
+    variance = np.zeros((O, G))
+    sizes = convergence_sizes(N)
+    conv = {k: np.full((len(sizes), O, G, D), np.nan) for k in ("S1", "S1_conf", "ST", "ST_conf")}
+    reached = ds["reached"].values
+    censored = (~reached).sum(axis=0).astype(np.int64)
+    for o, out in enumerate(outputs):
+        Yall = ds[out].values
+        for g in range(G):
+            Y = Yall[:, g]
+            r = sobol_indices(prob, Y, N=N, second_order=so, seed=seed,
+                              num_resamples=num_resamples, conf_level=conf_level)
+            for k in res:
+                res[k][o, g] = r[k]
+            constant[o, g] = r["constant"]
+            variance[o, g] = float(np.var(Y))
+            for c, n in enumerate(sizes):
+                rc = sobol_indices(prob, Y[: n_runs(n, D, so)], N=n, second_order=so,
+                                   seed=seed, num_resamples=convergence_resamples,
+                                   conf_level=conf_level)
+                for k in conv:
+                    conv[k][c, o, g] = rc[k]
+    units = {o: OUTPUTS.get(o, "1") for o in outputs}
+    dims1, dims2 = ("output", "gauge", "parameter"), ("output", "gauge", "parameter",
+                                                      "parameter_2")
+    half = f"half-width of the {100 * conf_level:g}% bootstrap confidence interval"
+    data = {
+        "S1": (dims1, res["S1"], {"units": "1", "long_name": "first-order Sobol index"}),
+        "S1_conf": (dims1, res["S1_conf"], {"units": "1", "long_name": f"S1 {half}"}),
+        "ST": (dims1, res["ST"], {"units": "1", "long_name": "total-order Sobol index"}),
+        "ST_conf": (dims1, res["ST_conf"], {"units": "1", "long_name": f"ST {half}"}),
+        "S2": (dims2, res["S2"], {"units": "1", "long_name": "second-order Sobol index "
+                                  "(upper triangle; NaN elsewhere)"}),
+        "S2_conf": (dims2, res["S2_conf"], {"units": "1", "long_name": f"S2 {half}"}),
+        "constant": (("output", "gauge"), constant,
+                     {"units": "1", "long_name": "the output is the same for every sample: "
+                      "its indices are undefined (NaN)"}),
+        "variance": (("output", "gauge"), variance,
+                     {"units": "output units squared", "long_name": "variance of the output "
+                      "over the samples"}),
+        "censored": (("gauge",), censored,
+                     {"units": "1", "long_name": "samples whose flow never reached the gauge "
+                      "(arrival time censored at t_end)"}),
+        "S1_convergence": (("n_base",) + dims1, conv["S1"],
+                           {"units": "1", "long_name": "S1 from the first n_base (2D+2) runs"}),
+        "S1_conf_convergence": (("n_base",) + dims1, conv["S1_conf"],
+                                {"units": "1", "long_name": f"S1 {half}, by n_base"}),
+        "ST_convergence": (("n_base",) + dims1, conv["ST"],
+                           {"units": "1", "long_name": "ST from the first n_base (2D+2) runs"}),
+        "ST_conf_convergence": (("n_base",) + dims1, conv["ST_conf"],
+                                {"units": "1", "long_name": f"ST {half}, by n_base"}),
+    }
+    coords = {
+        "output": ("output", np.array(outputs, dtype=object),
+                   {"long_name": "study output", "units_of_each": json.dumps(units)}),
+        "gauge": ("gauge", gauges, {"units": "m", "long_name": "gauge position"}),
+        "parameter": ("parameter", np.array(names, dtype=object),
+                      {"long_name": "study parameter (dotted scene key)"}),
+        "parameter_2": ("parameter_2", np.array(names, dtype=object),
+                        {"long_name": "second parameter of S2"}),
+        "n_base": ("n_base", np.array(sizes), {"units": "1", "long_name": "Sobol base sample "
+                                               "count N of the prefix"}),
+    }
+    attrs = {"N": N, "seed": seed, "second_order": int(so), "conf_level": conf_level,
+             "num_resamples": num_resamples, "convergence_resamples": convergence_resamples,
+             "problem": ds.attrs["problem"], "runs": int(ds.sizes["sample"]),
+             "study": ds.attrs.get("study", ""), "t_end": ds.attrs.get("t_end"),
+             "method": "SALib.analyze.sobol (Saltelli 2002, 2010) on SALib.sample.sobol"}
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def analyze_store(study_path, out_path, *, num_resamples=200, conf_level=0.95, log=None):
+    """Rule ``analyze``: read ``study.zarr``, write ``sobol.zarr``; return the dataset."""
+    ds = S.open_store(study_path).load()
+    res = analyze_dataset(ds, num_resamples=num_resamples, conf_level=conf_level,
+                          store_path=str(study_path))
+    res.to_zarr(str(out_path), mode="w", consolidated=False)
+    if log:
+        for g, gx in enumerate(res["gauge"].values):
+            if res["censored"].values[g]:
+                log(f"analyze: gauge {gx:g} m: {int(res['censored'].values[g])} of "
+                    f"{res.attrs['runs']} samples never reached it (arrival censored at "
+                    f"t_end = {res.attrs['t_end']:g} s)")
+        log(f"analyze: Sobol indices of {list(res['output'].values)} at "
+            f"{res.sizes['gauge']} gauges, N = {res.attrs['N']}, wrote {out_path}")
+    return res
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m solver.study.analyze")
+    p.add_argument("--study", required=True, help="study.zarr")
+    p.add_argument("--out", required=True, help="sobol.zarr to write")
+    p.add_argument("--bootstrap", type=int, default=200)
+    p.add_argument("--conf-level", type=float, default=0.95)
+    a = p.parse_args(argv)
+    log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+    if not Path(a.study).exists():
+        log(f"analyze: {a.study}: no such study store")
+        return 2
+    try:
+        analyze_store(a.study, a.out, num_resamples=a.bootstrap, conf_level=a.conf_level,
+                      log=log)
+    except StudyIncomplete as e:
+        log(str(e))
+        return e.exit_code
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
