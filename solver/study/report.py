@@ -1,0 +1,421 @@
+"""Step 4: ``results/<study>/report.html``, one self-contained page.
+
+Figures (matplotlib, PNG): the Sobol indices with their intervals per output
+and gauge, the second-order indices, each output against each parameter, the
+hydrograph envelope of all samples at each gauge with the base scene, the
+convergence of the indices as N grows (free, from the Sobol prefix property),
+and the run statistics.  Each figure is embedded in the page as a base64
+``data:`` URI, so the page needs nothing else, and is also written beside it
+in ``figures/`` (the page does not point there: nothing outside the page is
+needed, and nothing outside the results folder is referenced).
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import html
+import io
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from solver.study import store as S
+from solver.study.config import OUTPUTS
+
+LABELS = {"arrival_time": "arrival time", "peak_depth": "peak depth"}
+
+
+def _units(name):
+    from solver.study.store import _units as u
+
+    return u(name)
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({"font.size": 9, "axes.titlesize": 9, "figure.dpi": 100})
+    return plt
+
+
+def _short(name):
+    return name.split(".")[-1]
+
+
+def fig_indices(sob):
+    plt = _plt()
+    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
+                                                                       "parameter"))
+    O, G, D = len(outs), len(gauges), len(params)
+    fig, axes = plt.subplots(O, G, figsize=(3.4 * G, 2.8 * O), squeeze=False, sharey=True)
+    x = np.arange(D)
+    for o in range(O):
+        for g in range(G):
+            ax = axes[o, g]
+            if bool(sob["constant"].values[o, g]):
+                ax.text(0.5, 0.5, "constant output:\nindices undefined", ha="center",
+                        va="center", transform=ax.transAxes)
+            ax.bar(x - 0.18, sob["S1"].values[o, g], 0.36, yerr=sob["S1_conf"].values[o, g],
+                   capsize=2, label="S1 (first order)", color="#4477aa")
+            ax.bar(x + 0.18, sob["ST"].values[o, g], 0.36, yerr=sob["ST_conf"].values[o, g],
+                   capsize=2, label="ST (total)", color="#ee6677")
+            ax.axhline(0, color="k", lw=0.5)
+            ax.set_xticks(x, [_short(p) for p in params], rotation=30, ha="right")
+            ax.set_title(f"{LABELS.get(outs[o], outs[o])}, gauge {float(gauges[g]):g} m")
+            if g == 0:
+                ax.set_ylabel("Sobol index (1)")
+    axes[0, 0].legend(loc="upper left", fontsize=7)
+    fig.suptitle(f"Sobol indices with {100 * float(sob.attrs['conf_level']):g}% bootstrap "
+                 f"intervals (N = {sob.attrs['N']})")
+    fig.tight_layout()
+    return fig
+
+
+def fig_s2(sob):
+    plt = _plt()
+    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
+                                                                       "parameter"))
+    O, G, D = len(outs), len(gauges), len(params)
+    fig, axes = plt.subplots(O, G, figsize=(3.2 * G, 3.0 * O), squeeze=False)
+    for o in range(O):
+        for g in range(G):
+            ax = axes[o, g]
+            m = sob["S2"].values[o, g]
+            c = sob["S2_conf"].values[o, g]
+            im = ax.imshow(np.where(np.isfinite(m), m, np.nan), vmin=-0.1, vmax=0.5,
+                           cmap="viridis")
+            for i in range(D):
+                for j in range(D):
+                    if np.isfinite(m[i, j]):
+                        ax.text(j, i, f"{m[i, j]:.2f}\n±{c[i, j]:.2f}", ha="center",
+                                va="center", fontsize=6, color="w")
+            ax.set_xticks(range(D), [_short(p) for p in params], rotation=45, ha="right",
+                          fontsize=7)
+            ax.set_yticks(range(D), [_short(p) for p in params], fontsize=7)
+            ax.set_title(f"S2 {LABELS.get(outs[o], outs[o])}, {float(gauges[g]):g} m")
+    fig.colorbar(im, ax=axes, shrink=0.6, label="second-order index (1)")
+    return fig
+
+
+def fig_scatter(ds, output):
+    plt = _plt()
+    names = S.load_problem(ds)["names"]
+    gauges = ds["gauge"].values
+    G, D = gauges.size, len(names)
+    Y = ds[output].values
+    reached = ds["reached"].values
+    u = OUTPUTS.get(output, "1")
+    fig, axes = plt.subplots(G, D, figsize=(2.3 * D, 2.0 * G), squeeze=False, sharey="row")
+    for g in range(G):
+        for j, name in enumerate(names):
+            ax = axes[g, j]
+            xv = ds[name].values
+            r = reached[:, g]
+            ax.plot(xv[r], Y[r, g], ".", ms=1.5, alpha=0.5, color="#4477aa")
+            if np.any(~r):
+                ax.plot(xv[~r], Y[~r, g], "x", ms=2.5, color="#cc3311",
+                        label="never reached (censored)")
+            if g == G - 1:
+                ax.set_xlabel(f"{_short(name)} ({_units(name)})")
+            if j == 0:
+                ax.set_ylabel(f"{LABELS.get(output, output)} ({u})\nat {gauges[g]:g} m")
+    fig.suptitle(f"{LABELS.get(output, output)} against each parameter "
+                 f"({ds.sizes['sample']} runs)")
+    fig.tight_layout()
+    return fig
+
+
+def base_run(ds):
+    """The base scene (no study parameter changed) run once: its hydrographs."""
+    import yaml
+
+    from solver.scene import load_scene
+    from solver.simulate import run
+
+    return run(load_scene(yaml.safe_load(ds.attrs["scene"])), progress=lambda m: None)
+
+
+def fig_envelope(ds, base=None):
+    plt = _plt()
+    gauges = ds["gauge"].values
+    t = ds["gauge_time"].values
+    H = ds["gauge_depth"].values  # (sample, gauge, time)
+    G = gauges.size
+    fig, axes = plt.subplots(1, G, figsize=(3.6 * G, 3.0), squeeze=False, sharey=True)
+    for g in range(G):
+        ax = axes[0, g]
+        h = H[:, g, :].astype(float)
+        ok = np.all(np.isfinite(h), axis=1)
+        h = h[ok]
+        if h.size:
+            lo, p5, p50, p95, hi = np.percentile(h, [0, 5, 50, 95, 100], axis=0)
+            ax.fill_between(t, lo, hi, color="#bbccee", label="all samples (min-max)")
+            ax.fill_between(t, p5, p95, color="#6699cc", label="5-95%")
+            ax.plot(t, p50, color="#224488", lw=1, label="median")
+        if base is not None:
+            ax.plot(base.gauge_time, base.gauge_depth[g], color="#cc3311", lw=1.2,
+                    label="base scene")
+        ax.set_xlabel("time (s)")
+        ax.set_title(f"gauge {gauges[g]:g} m ({int(ok.sum())} samples)")
+        if g == 0:
+            ax.set_ylabel("flow depth (m)")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("hydrograph envelope of all samples")
+    fig.tight_layout()
+    return fig
+
+
+def fig_convergence(sob):
+    plt = _plt()
+    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
+                                                                       "parameter"))
+    O, G, D = len(outs), len(gauges), len(params)
+    n = sob["n_base"].values
+    fig, axes = plt.subplots(O, G, figsize=(3.4 * G, 2.7 * O), squeeze=False, sharex=True,
+                             sharey=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for o in range(O):
+        for g in range(G):
+            ax = axes[o, g]
+            for j in range(D):
+                st = sob["ST_convergence"].values[:, o, g, j]
+                cf = sob["ST_conf_convergence"].values[:, o, g, j]
+                s1 = sob["S1_convergence"].values[:, o, g, j]
+                c = colors[j % len(colors)]
+                ax.plot(n, st, "-o", ms=2.5, color=c, label=f"ST {_short(params[j])}")
+                ax.fill_between(n, st - cf, st + cf, color=c, alpha=0.15)
+                ax.plot(n, s1, ":", color=c, lw=0.9)
+            ax.set_xscale("log", base=2)
+            ax.set_title(f"{LABELS.get(outs[o], outs[o])}, gauge {float(gauges[g]):g} m")
+            if o == O - 1:
+                ax.set_xlabel("base sample count N (runs = N (2D+2))")
+            if g == 0:
+                ax.set_ylabel("index (1)")
+    axes[0, -1].legend(fontsize=6, loc="upper right")
+    fig.suptitle("convergence: ST (solid, with interval) and S1 (dotted) from the first "
+                 "N (2D+2) runs")
+    fig.tight_layout()
+    return fig
+
+
+def run_stats(ds) -> dict:
+    status = S.status_array(ds)
+    wall = ds["wall_time"].values
+    sessions = json.loads(ds.attrs.get("sessions", "[]"))
+    study_wall = sum(s["wall"] for s in sessions)
+    runs_timed = sum(s["runs"] for s in sessions)
+    reached = ds["reached"].values
+    return {
+        "runs": int(status.size),
+        "ok": int(np.sum(status == S.OK)),
+        "failed": int(np.sum(np.char.startswith(status, "failed"))),
+        "pending": int(np.sum(status == S.PENDING)),
+        "censored": {float(g): int((~reached[:, k]).sum())
+                     for k, g in enumerate(ds["gauge"].values)},
+        "solver_time_total": float(np.nansum(wall)),
+        "solver_time_mean": float(np.nanmean(wall)) if np.any(np.isfinite(wall)) else np.nan,
+        "solver_time_median": float(np.nanmedian(wall)) if np.any(np.isfinite(wall))
+        else np.nan,
+        "solver_time_max": float(np.nanmax(wall)) if np.any(np.isfinite(wall)) else np.nan,
+        "study_wall": study_wall,
+        "runs_per_s": runs_timed / study_wall if study_wall > 0 else np.nan,
+        "sessions": sessions,
+        "workers": max([s["workers"] for s in sessions], default=0),
+    }
+
+
+def fig_runstats(ds):
+    plt = _plt()
+    wall = ds["wall_time"].values * 1e3
+    steps = ds["steps"].values
+    fig, axes = plt.subplots(1, 2, figsize=(8, 2.8))
+    ok = np.isfinite(wall)
+    axes[0].hist(wall[ok], bins=40, color="#4477aa")
+    axes[0].set_xlabel("solver wall time per run (ms)")
+    axes[0].set_ylabel("runs")
+    axes[1].plot(steps[ok], wall[ok], ".", ms=2, alpha=0.5)
+    axes[1].set_xlabel("time steps per run")
+    axes[1].set_ylabel("solver wall time (ms)")
+    fig.suptitle("run statistics")
+    fig.tight_layout()
+    return fig
+
+
+def _png(fig, path=None) -> str:
+    plt = _plt()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    data = buf.getvalue()
+    if path is not None:
+        Path(path).write_bytes(data)
+    return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
+
+
+CSS = """
+body{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0 1em;color:#222}
+h1{font-size:1.5em} h2{font-size:1.2em;margin-top:1.6em;border-bottom:1px solid #ccc}
+table{border-collapse:collapse;margin:0.5em 0} td,th{border:1px solid #ccc;padding:2px 8px;
+text-align:right;font-size:0.9em} th{background:#f0f0f0} td.l,th.l{text-align:left}
+img{max-width:100%;display:block;margin:0.5em 0} .note{color:#555;font-size:0.9em}
+.warn{color:#a00}
+"""
+
+CHECK_JS = """
+window.addEventListener('load', function () {
+  var imgs = document.querySelectorAll('img'), ok = 0;
+  for (var i = 0; i < imgs.length; i++) {
+    if (imgs[i].complete && imgs[i].naturalWidth > 0) ok++;
+  }
+  document.body.setAttribute('data-figures-loaded', ok + '/' + imgs.length);
+});
+"""
+
+
+def _table(head, rows, left=1):
+    h = "".join(f"<th class='l'>{html.escape(str(c))}</th>" if i < left else
+                f"<th>{html.escape(str(c))}</th>" for i, c in enumerate(head))
+    body = ""
+    for r in rows:
+        body += "<tr>" + "".join(
+            f"<td class='l'>{html.escape(str(c))}</td>" if i < left else
+            f"<td>{html.escape(str(c))}</td>" for i, c in enumerate(r)) + "</tr>"
+    return f"<table><tr>{h}</tr>{body}</table>"
+
+
+def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, log=None):
+    """Rule ``report``: write the page (and its figures into ``figures_dir``)."""
+    import xarray as xr
+
+    ds = S.open_store(study_path).load()
+    sob = xr.open_zarr(str(sobol_path), consolidated=False).load()
+    out_html = Path(out_html)
+    out_html.parent.mkdir(parents=True, exist_ok=True)
+    fdir = Path(figures_dir) if figures_dir else out_html.parent / "figures"
+    fdir.mkdir(parents=True, exist_ok=True)
+    prob = S.load_problem(ds)
+    stats = run_stats(ds)
+    name = ds.attrs.get("study", "study")
+    base_res = base_run(ds) if base and ds.attrs.get("model", "debrisflow") == "debrisflow" \
+        else None
+    figs = [("indices", "Sobol indices per output and gauge", fig_indices(sob),
+             "First-order (S1) and total (ST) indices: the share of the output's variance due "
+             "to each parameter alone, and with all its interactions. Bars: the estimate; "
+             "whiskers: the bootstrap confidence interval."),
+            ("s2", "Second-order indices", fig_s2(sob),
+             "S2[i, j]: the share of variance due to the interaction of two parameters only.")]
+    for o in map(str, sob["output"].values):
+        figs.append((f"scatter_{o}", f"{LABELS.get(o, o)} against each parameter",
+                     fig_scatter(ds, o), "Each dot is one run. Red crosses: the flow never "
+                     "reached the gauge (arrival censored at t_end)."))
+    figs.append(("envelope", "Hydrograph envelope at each gauge", fig_envelope(ds, base_res),
+                 "Flow depth at each gauge over time: the range of all samples, their 5-95% "
+                 "band and median, and the base scene (no parameter changed)."))
+    figs.append(("convergence", "Convergence with N", fig_convergence(sob),
+                 "The indices from the first N (2D+2) runs, N = 8, 16, ...: the scrambled "
+                 "Sobol sample of a smaller N is the prefix of the larger one, so this costs "
+                 "no extra run."))
+    figs.append(("runstats", "Run statistics", fig_runstats(ds), ""))
+    parts = []
+    for key, title, fig, caption in figs:
+        uri = _png(fig, fdir / f"{key}.png")
+        parts.append((key, title, uri, caption))
+    D = prob["num_vars"]
+    t_end = float(ds.attrs.get("t_end", np.nan))
+    ptab = _table(["parameter (scene key)", "low", "high", "units"],
+                  [(n, f"{b[0]:g}", f"{b[1]:g}", _units(n)) for n, b in
+                   zip(prob["names"], prob["bounds"])])
+    st = stats
+    cens = ", ".join(f"{c} at {g:g} m" for g, c in st["censored"].items())
+    rtab = _table(["run statistic", "value"], [
+        ("runs", f"{st['runs']} = N {ds.attrs['N']} x {st['runs'] // int(ds.attrs['N'])}"),
+        ("succeeded", st["ok"]), ("failed", st["failed"]),
+        ("censored (never reached the gauge)", f"{cens} (arrival set to t_end = {t_end:g} s)"),
+        ("solver time, total", f"{st['solver_time_total']:.1f} s"),
+        ("solver time per run, mean / median / max",
+         f"{1e3 * st['solver_time_mean']:.1f} / {1e3 * st['solver_time_median']:.1f} / "
+         f"{1e3 * st['solver_time_max']:.1f} ms"),
+        ("study wall time (simulate)", f"{st['study_wall']:.1f} s"),
+        ("throughput", f"{st['runs_per_s']:.1f} runs/s on {st['workers']} workers"),
+        ("sessions (a resumed study has more than one)", len(st["sessions"])),
+    ])
+    rows = []
+    for o, out in enumerate(map(str, sob["output"].values)):
+        for g, gx in enumerate(sob["gauge"].values):
+            for j, pn in enumerate(map(str, sob["parameter"].values)):
+                rows.append((LABELS.get(out, out), f"{gx:g} m", pn,
+                             f"{sob['S1'].values[o, g, j]:.3f} ± {sob['S1_conf'].values[o, g, j]:.3f}",
+                             f"{sob['ST'].values[o, g, j]:.3f} ± {sob['ST_conf'].values[o, g, j]:.3f}"))
+    itab = _table(["output", "gauge", "parameter", "S1", "ST"], rows, left=3)
+    versions = json.loads(ds.attrs.get("versions", "{}"))
+    vtxt = ", ".join(f"{k} {v}" for k, v in versions.items())
+    cens_note = ""
+    if any(st["censored"].values()):
+        cens_note = (f"<p class='warn'>Some flows never reached a gauge ({cens}): their arrival "
+                     f"time is censored at t_end = {t_end:g} s, which enters the indices as "
+                     "that value.</p>")
+    const = [(str(sob["output"].values[o]), float(sob["gauge"].values[g]))
+             for o in range(sob.sizes["output"]) for g in range(sob.sizes["gauge"])
+             if bool(sob["constant"].values[o, g])]
+    const_note = "".join(f"<p class='warn'>{LABELS.get(o, o)} at {g:g} m is the same in every "
+                         "run: its indices are undefined.</p>" for o, g in const)
+    body = [f"<h1>Sobol sensitivity study <code>{html.escape(name)}</code></h1>",
+            f"<p>Scene <code>{html.escape(yaml_name(ds))}</code>, {D} parameters, "
+            f"N = {ds.attrs['N']} (second order {'on' if int(ds.attrs['second_order']) else 'off'}),"
+            f" seed {ds.attrs['seed']}, {st['runs']} runs; outputs "
+            f"{', '.join(LABELS.get(o, o) + ' (' + OUTPUTS.get(o, '1') + ')' for o in map(str, sob['output'].values))}"
+            f" at gauges {', '.join(f'{g:g} m' for g in sob['gauge'].values)}.</p>",
+            ptab, cens_note, const_note, "<h2>Contents</h2><ul>"
+            + "".join(f"<li><a href='#{k}'>{html.escape(t)}</a></li>" for k, t, _, _ in parts)
+            + "<li><a href='#table'>Index table</a></li></ul>"]
+    for key, title, uri, caption in parts:
+        body.append(f"<h2 id='{key}'>{html.escape(title)}</h2>")
+        if key == "runstats":
+            body.append(rtab)
+        body.append(f"<img src='{uri}' alt='{html.escape(title)}'>")
+        if caption:
+            body.append(f"<p class='note'>{html.escape(caption)}</p>")
+    body.append("<h2 id='table'>Index table</h2>" + itab)
+    body.append(f"<p class='note'>Method: {html.escape(str(sob.attrs.get('method', '')))}; "
+                f"{sob.attrs.get('num_resamples')} bootstrap resamples, "
+                f"{100 * float(sob.attrs['conf_level']):g}% intervals. Software: "
+                f"{html.escape(vtxt)}. Rerun any sample exactly: <code>debrisflow rerun "
+                f"{html.escape(str(study_path))} SAMPLE</code>.</p>")
+    page = ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+            f"<title>debrisflow study {html.escape(name)}</title><style>{CSS}</style></head>"
+            "<body>" + "\n".join(body) + f"<script>{CHECK_JS}</script></body></html>")
+    out_html.write_text(page)
+    if log:
+        log(f"report: wrote {out_html} ({len(parts)} figures, {len(page) / 1e6:.1f} MB)")
+    return out_html
+
+
+def yaml_name(ds):
+    import yaml
+
+    try:
+        return str(yaml.safe_load(ds.attrs["scene"]).get("name", ""))
+    except Exception:  # noqa: BLE001
+        return ""
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m solver.study.report")
+    p.add_argument("--study", required=True)
+    p.add_argument("--sobol", required=True)
+    p.add_argument("--out", required=True, help="report.html")
+    p.add_argument("--figures", default=None, help="folder for the PNG files")
+    a = p.parse_args(argv)
+    build_report(a.study, a.sobol, a.out, a.figures,
+                 log=lambda m: print(m, file=sys.stderr, flush=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
