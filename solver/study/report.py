@@ -291,10 +291,8 @@ def _table(head, rows, left=1):
 
 def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, log=None):
     """Rule ``report``: write the page (and its figures into ``figures_dir``)."""
-    import xarray as xr
-
     ds = S.open_store(study_path).load()
-    sob = xr.open_zarr(str(sobol_path), consolidated=False).load()
+    sob = S.open_zarr(sobol_path).load()
     out_html = Path(out_html)
     out_html.parent.mkdir(parents=True, exist_ok=True)
     fdir = Path(figures_dir) if figures_dir else out_html.parent / "figures"

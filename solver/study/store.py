@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
+import warnings
 from importlib import metadata
 from pathlib import Path
 
@@ -148,8 +149,15 @@ def _units(name):
     return "1" if u in ("-", "") else u
 
 
-def open_store(path) -> xr.Dataset:
-    return xr.open_zarr(str(path), consolidated=False)
+def open_zarr(path) -> xr.Dataset:
+    """Open a zarr store lazily (unconsolidated); Snakemake's ``.snakemake_timestamp``
+    file inside a directory output is not a zarr node and is ignored quietly."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*snakemake_timestamp.*")
+        return xr.open_zarr(str(path), consolidated=False)
+
+
+open_store = open_zarr
 
 
 def chunk_bounds(n: int, chunk: int):

@@ -1,0 +1,20 @@
+# debrisflow's Sobol parameter study (issue #3; docs/study.md; INTERFACE.md "Study").
+#
+#   snakemake -j2                         the default study of config/config.yaml
+#   snakemake -j2 --configfile MY.yaml    another study (keys merged; parameters replaced)
+#   snakemake -j2 results/<study>/samples/sample_17.zarr   one sample's full run dataset
+#
+# sample -> simulate (dask) -> analyze (SALib) -> report; the rules are thin: each calls
+# importable, unit-tested code in solver/study/ with explicit arguments.
+
+configfile: "config/config.yaml"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/study.smk"
+
+
+rule all:
+    input:
+        REPORT,
+    default_target: True

@@ -1,0 +1,87 @@
+# The study's rules: input/output/log/params/threads and one call each.
+
+
+rule sample:
+    output:
+        samples=f"{R}/samples.csv",
+        spec=f"{R}/study.json",
+    params:
+        # any change of the study's settings re-samples (Snakemake's params trigger)
+        study=CFG["study"],
+    log:
+        f"{R}/logs/sample.log",
+    run:
+        from solver.study.sample import sample_step
+
+        with open(log[0], "w") as fh:
+
+            def say(msg):
+                print(msg, file=fh, flush=True)
+                print(msg, file=sys.stderr, flush=True)
+
+            sample_step(CFG, output.samples, output.spec, log=say)
+
+
+rule simulate:
+    input:
+        spec=f"{R}/study.json",
+        samples=f"{R}/samples.csv",
+    output:
+        directory(f"{R}/study.zarr"),
+    threads: SIM_THREADS
+    params:
+        workers=DASK["workers"],
+        tpw=DASK["threads_per_worker"],
+        address=f"--scheduler-address {ADDRESS}" if ADDRESS else "",
+    log:
+        f"{R}/logs/simulate.log",
+    shell:
+        "{PY} -m solver.study.runner --spec {input.spec:q} --samples {input.samples:q} "
+        "--out {output:q} --workers {params.workers} --threads-per-worker {params.tpw} "
+        "{params.address} 2>&1 | tee {log:q}"
+
+
+rule analyze:
+    input:
+        f"{R}/study.zarr",
+    output:
+        directory(f"{R}/sobol.zarr"),
+    params:
+        bootstrap=CFG["study"]["bootstrap"],
+        conf=CFG["study"]["conf_level"],
+    log:
+        f"{R}/logs/analyze.log",
+    shell:
+        "{PY} -m solver.study.analyze --study {input:q} --out {output:q} "
+        "--bootstrap {params.bootstrap} --conf-level {params.conf} 2>&1 | tee {log:q}"
+
+
+rule report:
+    input:
+        study=f"{R}/study.zarr",
+        sobol=f"{R}/sobol.zarr",
+    output:
+        html=report(REPORT, caption="../report/report.rst", category="Study"),
+        figures=directory(f"{R}/figures"),
+    log:
+        f"{R}/logs/report.log",
+    shell:
+        "{PY} -m solver.study.report --study {input.study:q} --sobol {input.sobol:q} "
+        "--out {output.html:q} --figures {output.figures:q} 2>&1 | tee {log:q}"
+
+
+rule sample_run:
+    # One sample's full run dataset (snapshots and hydrographs), rerun exactly from
+    # what study.zarr recorded; fails (exit 4) if it does not reproduce the stored values.
+    input:
+        f"{R}/study.zarr",
+    output:
+        zarr=directory(f"{R}/samples/sample_{{n}}.zarr"),
+        summary=f"{R}/samples/sample_{{n}}.json",
+    wildcard_constraints:
+        n=r"\d+",
+    log:
+        f"{R}/logs/sample_{{n}}.log",
+    shell:
+        "{PY} -m solver rerun {input:q} {wildcards.n} --out {output.zarr:q} --json "
+        "> {output.summary:q} 2> >(tee {log:q} >&2)"
