@@ -51,22 +51,18 @@ W_V = 0      # velocity (m/s)
 W_LAM = 1    # pore-pressure ratio (-)
 W_BETA = 2   # pressure coefficient g cos(th) K (m/s2)
 W_K = 3      # earth-pressure coefficient (-)
-W_HW = 4     # reconstructed depth, west face (m)
-W_HE = 5     # reconstructed depth, east face (m)
-W_VW = 6     # reconstructed velocity, west face (m/s)
-W_VE = 7     # reconstructed velocity, east face (m/s)
-W_FH = 8     # mass flux at face i (between cells i-1 and i) (m2/s)
-W_FADV = 9   # advective momentum flux (m3/s2)
-W_PW = 10    # pressure weight (m2)
-W_FM = 11    # tracer flux lam * h v (m2/s)
-W_S = 12     # wave speed at face (m/s)
-W_H1 = 13    # stage state
-W_Q1 = 14
-W_M1 = 15
-W_H2 = 16
-W_Q2 = 17
-W_M2 = 18
-NWORK = 19
+W_FH = 4     # mass flux at face i (between cells i-1 and i) (m2/s)
+W_FADV = 5   # advective momentum flux (m3/s2)
+W_PW = 6     # pressure weight (m2)
+W_FM = 7     # tracer flux lam * h v (m2/s)
+W_S = 8      # wave speed at face (m/s)
+W_H1 = 9     # stage state
+W_Q1 = 10
+W_M1 = 11
+W_H2 = 12
+W_Q2 = 13
+W_M2 = 14
+NWORK = 15
 
 # Slots of the integer and float status arrays.
 I_STEPS = 0      # steps taken in this call
@@ -111,6 +107,24 @@ def fill_ghosts(h, q, m, n):
     m[n + 3] = m[n + 1]
 
 
+# @if order2
+@njit(**JIT)
+def reconstruct(h, v, i, h_dry):
+    """Limited-linear depth and velocity at the west and east faces of cell i.
+
+    Face depths lie between neighbouring cell depths, so they are never
+    negative; velocity slopes ignore dry neighbours.
+    """
+    sh = LIMITER(h[i] - h[i - 1], h[i + 1] - h[i])
+    if h[i] > h_dry:
+        dl = v[i] - v[i - 1] if h[i - 1] > h_dry else 0.0
+        dr = v[i + 1] - v[i] if h[i + 1] > h_dry else 0.0
+        sv = LIMITER(dl, dr)
+        return h[i] - 0.5 * sh, v[i] - 0.5 * sv, h[i] + 0.5 * sh, v[i] + 0.5 * sv
+    return h[i] - 0.5 * sh, 0.0, h[i] + 0.5 * sh, 0.0
+# @end
+
+
 @njit(**JIT)
 def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
           lam_head, lam_body, head_frac, ramp_frac, h_dry):
@@ -118,10 +132,6 @@ def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
     v = w[W_V]
     lam = w[W_LAM]
     beta = w[W_BETA]
-    hw = w[W_HW]
-    he = w[W_HE]
-    vw = w[W_VW]
-    ve = w[W_VE]
     fhs = w[W_FH]
     fad = w[W_FADV]
     pws = w[W_PW]
@@ -177,32 +187,24 @@ def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
         beta[i] = g * cos_t[i]
         # @end
     # @if order2
-    for i in range(a - 1, b + 2):
-        sh = LIMITER(h[i] - h[i - 1], h[i + 1] - h[i])
-        hw[i] = h[i] - 0.5 * sh
-        he[i] = h[i] + 0.5 * sh
-        if h[i] > h_dry:
-            dl = v[i] - v[i - 1] if h[i - 1] > h_dry else 0.0
-            dr = v[i + 1] - v[i] if h[i + 1] > h_dry else 0.0
-            sv = LIMITER(dl, dr)
-            vw[i] = v[i] - 0.5 * sv
-            ve[i] = v[i] + 0.5 * sv
-        else:
-            vw[i] = 0.0
-            ve[i] = 0.0
-    # @else
-    for i in range(a - 1, b + 2):
-        hw[i] = h[i]
-        he[i] = h[i]
-        vw[i] = v[i]
-        ve[i] = v[i]
+    hw_, vw_, hl_next, vl_next = reconstruct(h, v, a - 1, h_dry)
     # @end
     for f in range(a, b + 2):
+        # @if order2
+        hl = hl_next
+        vl = vl_next
+        hr, vr, hl_next, vl_next = reconstruct(h, v, f, h_dry)
+        # @else
+        hl = h[f - 1]
+        vl = v[f - 1]
+        hr = h[f]
+        vr = v[f]
+        # @end
         bf = max(beta[f - 1], beta[f])
         if q[f - 1] == 0.0 and q[f] == 0.0:
-            fh, fa, pw, s = rest_face(he[f - 1], hw[f], bf, h_dry)
+            fh, fa, pw, s = rest_face(hl, hr, bf, h_dry)
         else:
-            fh, fa, pw, s = hll_face(he[f - 1], ve[f - 1], hw[f], vw[f], bf, h_dry)
+            fh, fa, pw, s = hll_face(hl, vl, hr, vr, bf, h_dry)
         fhs[f] = fh
         fad[f] = fa
         pws[f] = pw
@@ -355,6 +357,17 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
     steps = 0
     cells = 0
     status = ST_TIME
+    at_rest = True
+    h_scale = 0.0
+    for i in range(max(2, lo - 2), min(n + 1, hi + 2) + 1):
+        if q[i] != 0.0:
+            at_rest = False
+        h_scale = max(h_scale, h[i])
+    # @if order2
+    s1h, s1q, s1m = h2, q2, m2  # stage 1 feeds stage 2
+    # @else
+    s1h, s1q, s1m = hn, qn, mn
+    # @end
     while t < t_stop:
         if steps >= max_steps:
             status = ST_STEPS
@@ -362,12 +375,6 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         a = max(2, lo - 2)
         b = min(n + 1, hi + 2)
         fill_ghosts(h, q, m, n)
-        at_rest = True
-        h_scale = 0.0
-        for i in range(a, b + 1):
-            if q[i] != 0.0:
-                at_rest = False
-            h_scale = max(h_scale, h[i])
         smax = faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
                      lam_head, lam_body, head_frac, ramp_frac, h_dry)
         if not (smax < 1.0e300):
@@ -381,38 +388,26 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         out = 0.0
         tries = 0
         while True:
-            bad = update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
+            bad = update(h, q, m, s1h, s1q, s1m, w, a, b, dt, dx, sin_t, cos_t, kappa,
                          g, tan_phi, nu_c, h_dry, h_scale)
             clip = w[W_S, 0]
             out = w[W_FH, n + 2] if b == n + 1 else 0.0
             # @if order2
             if bad == 0:
-                # Cells beside the range are dry; copy them so stage 2 sees them.
-                for i in range(a - 2, b + 3):
+                # The two cells beside the range on each side are dry (or
+                # ghosts); give stage 2 their values.
+                for i in (a - 2, a - 1, b + 1, b + 2):
                     h2[i] = h[i]
                     q2[i] = q[i]
                     m2[i] = m[i]
-                for i in range(a, b + 1):
-                    h2[i] = hn[i]
-                    q2[i] = qn[i]
-                    m2[i] = mn[i]
                 fill_ghosts(h2, q2, m2, n)
                 faces(h2, q2, m2, w, a, b, n, x, cos_t, g, k_a, k_p,
                       lam_head, lam_body, head_frac, ramp_frac, h_dry)
                 bad = update(h2, q2, m2, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t,
                              kappa, g, tan_phi, nu_c, h_dry, h_scale)
-                clip += w[W_S, 0]
+                clip = 0.5 * (clip + w[W_S, 0])
                 if b == n + 1:
                     out = 0.5 * (out + w[W_FH, n + 2])
-                for i in range(a, b + 1):
-                    hn[i] = 0.5 * (h[i] + hn[i])
-                    # Friction stopped the cell in both stages, the first of
-                    # them a whole step from q^n: it stops within this step.
-                    # (Averaging would only halve q each step, never reach 0.)
-                    held = q2[i] == 0.0 and qn[i] == 0.0
-                    qn[i] = 0.0 if held else 0.5 * (q[i] + qn[i])
-                    mn[i] = 0.5 * (m[i] + mn[i])
-                clip *= 0.5
             # @end
             if bad > -1 - (n + 4) and bad < 0 and tries < 20:
                 # A negative depth: the wave-speed estimate was too small.
@@ -425,27 +420,43 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
             st_i[I_FAIL] = c if c < n + 4 else c - (n + 4)
             status = ST_FAILED
             break
+        # Commit, and find what the next step needs: the wet range (it can
+        # grow by at most one cell a step, CFL <= 1), whether anything moves,
+        # and the depth scale.
         moving = False
+        nlo = b + 1
+        nhi = a - 1
+        h_scale = 0.0
         for i in range(a, b + 1):
-            h[i] = hn[i]
-            q[i] = qn[i]
+            # @if order2
+            hh = 0.5 * (h[i] + hn[i])
+            # Friction stopped the cell in both stages, the first of them a
+            # whole step from q^n: it stops within this step.  (Averaging
+            # would only halve q each step and never reach 0.)
+            qq = 0.0 if (q2[i] == 0.0 and qn[i] == 0.0) else 0.5 * (q[i] + qn[i])
+            # @if frame_material
+            m[i] = 0.5 * (m[i] + mn[i])
+            # @end
+            # @else
+            hh = hn[i]
+            qq = qn[i]
             # @if frame_material
             m[i] = mn[i]
             # @end
-            if qn[i] != 0.0:
+            # @end
+            h[i] = hh
+            q[i] = qq
+            if qq != 0.0:
                 moving = True
+            if hh > 0.0:
+                nlo = min(nlo, i)
+                nhi = max(nhi, i)
+            h_scale = max(h_scale, hh)
         st_f[F_OUT] += dt * out
         st_f[F_CLIP] += dx * clip
         st_f[F_DT] = dt
         steps += 1
         cells += b - a + 1
-        # The wet range can grow by at most one cell a step (CFL <= 1).
-        nlo = b + 1
-        nhi = a - 1
-        for i in range(a, b + 1):
-            if h[i] > 0.0:
-                nlo = min(nlo, i)
-                nhi = max(nhi, i)
         # Gauges: arrival interpolated within the step; peak over every step.
         t_new = t + dt
         for k in range(ng):
@@ -480,6 +491,7 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
             # repeat it exactly.  The state is final.
             status = ST_STOPPED
             break
+        at_rest = not moving
     st_f[F_T] = t
     st_i[I_STEPS] = steps
     st_i[I_CELLS] = cells
