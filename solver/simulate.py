@@ -132,11 +132,11 @@ class Problem:
         if self.scene.data["pore_pressure"]["frame"] == "material" and not np.any(m2):
             # Initial material-frame lambda: the flow-frame profile on the release.
             flow = build_kernel(self.effects, self.scene.data["numerics"]["scheme"], "flow")
-            flow.faces(h2, q2, m2, w, a, b, self.n, self.x, self.cos_t, self.g, self.k_a,
-                       self.k_p, *self.lam, self.h_dry)
-        else:
-            self.kernel.faces(h2, q2, m2, w, a, b, self.n, self.x, self.cos_t, self.g,
+            flow.coefficients(h2, q2, m2, w, a, b, self.n, self.x, self.cos_t, self.g,
                               self.k_a, self.k_p, *self.lam, self.h_dry)
+        else:
+            self.kernel.coefficients(h2, q2, m2, w, a, b, self.n, self.x, self.cos_t, self.g,
+                                     self.k_a, self.k_p, *self.lam, self.h_dry)
         lam = np.zeros_like(h)
         lam[a:b + 1] = w[T.W_LAM, a:b + 1]
         lam[h2 <= self.h_dry] = 0.0
@@ -186,35 +186,27 @@ def run(scene: Scene, progress=None) -> Result:
     st_i[T.I_HI] = wet[-1] + 2
     st_i[T.I_HYD] = 1
     nt = p.times.size
-    depth = np.zeros((nt, n))
-    vel = np.zeros((nt, n))
-    lamf = np.zeros((nt, n))
-
-    def snapshot(k):
-        depth[k] = h[2:-2]
-        hh = h[2:-2]
-        vel[k] = np.where(hh > p.h_dry, q[2:-2] / np.where(hh > 0, hh, 1.0), 0.0)
-        lamf[k] = p.lambda_field(h, q, m)[2:-2]
-
-    k_snap = 0
-    while k_snap < nt and p.times[k_snap] <= 0.0:
-        snapshot(k_snap)
-        k_snap += 1
+    snap_h = np.zeros((nt, n + 4))
+    snap_q = np.zeros((nt, n + 4))
+    snap_m = np.zeros((nt, n + 4))
+    k0 = int(np.searchsorted(p.times, 0.0, side="right"))  # snapshots at t <= 0
+    snap_h[:k0], snap_q[:k0], snap_m[:k0] = h, q, m
+    st_i[T.I_SNAP] = k0
+    kern = p.kernel.advance
+    args = lambda steps: (h, q, m, w, p.x, p.sin_t, p.cos_t, p.kappa, dx, p.g,  # noqa: E731
+                          p.tan_phi, p.k_a, p.k_p, p.nu, *p.lam, p.h_dry, p.cfl, p.t_end,
+                          steps, p.early_stop, p.gauge_i, p.gauge_w, p.threshold,
+                          arrival, peak, gprev, gnew, p.hyd_dt, hyd, p.times, snap_h, snap_q,
+                          snap_m, st_i, st_f)
+    kern(*args(0))  # zero steps: loads the compiled kernels outside the timing
+    p.lambda_field(h, q, m)
     steps = 0
     cells = 0
     status = T.ST_TIME
-    kern = p.kernel.advance
-    args = lambda target, steps: (h, q, m, w, p.x, p.sin_t, p.cos_t, p.kappa, dx, p.g,  # noqa
-                                  p.tan_phi, p.k_a, p.k_p, p.nu, *p.lam, p.h_dry, p.cfl, target,
-                                  steps, p.early_stop, p.gauge_i, p.gauge_w, p.threshold,
-                                  arrival, peak, gprev, gnew, p.hyd_dt, hyd, st_i, st_f)
-    kern(*args(p.t_end, 0))  # zero steps: loads the compiled kernels outside the timing
-    p.lambda_field(h, q, m)
     t0 = time.perf_counter()
     last_report = t0
     while st_f[T.F_T] < p.t_end:
-        target = p.times[k_snap] if k_snap < nt else p.t_end
-        kern(*args(target, CHUNK_STEPS))
+        kern(*args(CHUNK_STEPS))
         steps += int(st_i[T.I_STEPS])
         cells += int(st_i[T.I_CELLS])
         status = int(st_i[T.I_STATUS])
@@ -225,9 +217,6 @@ def run(scene: Scene, progress=None) -> Result:
                 f"scene {scene.name}: the solution became non-finite or negative at "
                 f"t = {st_f[T.F_T]:.6g} s, x = {xc:.4g} m (cell {c}), after {steps} steps "
                 f"(dt = {st_f[T.F_DT]:.3g} s); try a smaller numerics.cfl or another scheme")
-        while k_snap < nt and p.times[k_snap] <= st_f[T.F_T] * (1 + 1e-12):
-            snapshot(k_snap)
-            k_snap += 1
         if status in (T.ST_STOPPED, T.ST_EMPTY):
             break
         now = time.perf_counter()
@@ -237,14 +226,18 @@ def run(scene: Scene, progress=None) -> Result:
                      f"({100 * st_f[T.F_T] / p.t_end:.0f}%), {steps} steps, "
                      f"{now - t0:.1f} s wall")
     wall = time.perf_counter() - t0
-    t_stop = float(st_f[T.F_T])
     # A stopped or emptied state is final: later snapshots and samples equal it.
-    while k_snap < nt:
-        snapshot(k_snap)
-        k_snap += 1
+    ks = int(st_i[T.I_SNAP])
+    snap_h[ks:], snap_q[ks:], snap_m[ks:] = h, q, m
     kh = int(st_i[T.I_HYD])
     if kh < nh:
         hyd[:, kh:] = gprev[:, None]
+    depth = snap_h[:, 2:-2].copy()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vel = np.where(depth > p.h_dry, snap_q[:, 2:-2] / depth, 0.0)
+    lamf = np.array([p.lambda_field(snap_h[k], snap_q[k], snap_m[k])[2:-2] for k in range(nt)])
+    lamf = lamf.reshape(nt, n)
+    t_stop = float(st_f[T.F_T])
     mass1 = float(h[2:-2].sum() * dx)
     outflow = float(st_f[T.F_OUT])
     final = h[2:-2]

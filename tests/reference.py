@@ -78,6 +78,9 @@ def stage(h, q, m, dt, x, P, a, b):
         k = np.ones(N)
         K = np.ones(N)
     beta = g * P["cos_t"] * K
+    cmax = np.max((np.abs(v) + np.sqrt(beta * h))[a - 1:b + 2])
+    if dt is None:  # MUSCL-Hancock's dt estimate from the cell speeds
+        return cmax
     # reconstruction
     if P["order2"]:
         dh_m = h - np.roll(h, 1)
@@ -91,6 +94,25 @@ def stage(h, q, m, dt, x, P, a, b):
         hw, he = h - 0.5 * sh, h + 0.5 * sh
         vw = np.where(h > hd, v - 0.5 * sv, 0.0)
         ve = np.where(h > hd, v + 0.5 * sv, 0.0)
+        if P["hancock"]:
+            hdx = 0.5 * dt / P["dx"]
+            hs = h - hdx * (v * sh + h * sv)
+            vs = v - hdx * (v * sv + beta * sh) + 0.5 * dt * g * P["sin_t"]
+            gn = g * P["cos_t"]
+            if P["curvature"]:
+                gn = np.maximum(gn + P["kappa"] * v ** 2, 0.0)
+            tau = gn * (1 - lam) * P["tan_phi"] if P["friction"] else 0.0 * h
+            nu = P["nu"] if P["viscous"] else 0.0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                amag = np.abs(vs) - 0.5 * dt * tau
+                vs = np.where(amag <= 0, 0.0, np.sign(vs) * amag / (1 + 0.5 * dt * nu / h ** 2))
+            pw_, pe_ = hs - 0.5 * sh, hs + 0.5 * sh
+            bad = (pw_ < 0) | (pe_ < 0)
+            wet = h > hd
+            hw = np.where(wet, np.where(bad, h, pw_), hw)
+            he = np.where(wet, np.where(bad, h, pe_), he)
+            vw = np.where(wet, np.where(bad, v, vs - 0.5 * sv), 0.0)
+            ve = np.where(wet, np.where(bad, v, vs + 0.5 * sv), 0.0)
     else:
         hw = he = h
         vw = ve = v
@@ -152,7 +174,14 @@ def stage(h, q, m, dt, x, P, a, b):
 
 
 def step(h, q, m, x, P, a, b):
-    """One whole time step; returns (h, q, m, dt)."""
+    """One whole time step (the first of a run); returns (h, q, m, dt)."""
+    if P["hancock"]:
+        dt = P["cfl"] * P["dx"] / stage(h, q, m, None, x, P, a, b)
+        _, _, _, smax, _ = stage(h, q, m, dt, x, P, a, b)
+        if smax * dt > 1.5 * P["cfl"] * P["dx"]:
+            dt = P["cfl"] * P["dx"] / smax
+        h1, q1, m1, _, _ = stage(h, q, m, dt, x, P, a, b)
+        return h1, q1, m1, dt
     h1, q1, m1, smax, _ = stage(h, q, m, 0.0, x, P, a, b)
     dt = P["cfl"] * P["dx"] / smax
     h1, q1, m1, _, _ = stage(h, q, m, dt, x, P, a, b)

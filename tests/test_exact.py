@@ -30,7 +30,8 @@ def dambreak_error(scene, t, K, theta, tan_eff):
 # (scheme, largest L1 error at 1000 cells, smallest observed order): the dry
 # front and the rarefaction's kinks hold a second-order scheme to first order
 # in L1; the first-order scheme smears the kinks further (0.55 then 0.70 measured).
-@pytest.mark.parametrize("scheme,max_err,min_order", [("hll1", 5e-3, 0.65), ("hll2", 2.2e-3, 0.95)])
+@pytest.mark.parametrize("scheme,max_err,min_order", [("hll1", 5e-3, 0.65), ("hll2", 2.0e-3, 0.95),
+                                                     ("hll2-rk2", 2.2e-3, 0.95)])
 def test_dambreak_mangeney_generalised(scheme, max_err, min_order):
     """Coulomb friction, lam = 0.3 and k_a: the generalised Mangeney et al. (2000) solution."""
     errs = []
@@ -91,10 +92,16 @@ def test_stopping_distance():
     j = np.argmin(np.abs(r.x + 20.0))
     v = r.velocity[:, j]
     t = r.times
-    # the interior decelerates uniformly, v = v0 - d t, and stops for good at t = v0 / d
-    moving = t < t_stop - 0.01
+    # the interior decelerates uniformly, v = v0 - d t, and stops for good at t = v0 / d;
+    # snapshots inside the step that stops it are interpolated in time, so leave
+    # out one step, at most cfl dx / sqrt(g cos th k_a h) near the stop
+    from solver.earth import earth_pressure_coefficients
+    k_a = earth_pressure_coefficients(40.0, 20.0)[0]
+    step = 0.45 * (r.x[1] - r.x[0]) / math.sqrt(9.81 * math.cos(math.radians(th2)) * k_a
+                                                 * s.release_height)
+    moving = t < t_stop - step
     np.testing.assert_allclose(v[moving], v0 - d * t[moving], rtol=1e-9, atol=1e-9)
-    assert np.all(v[t > t_stop + 0.01] == 0.0)
+    assert np.all(v[t > t_stop + step] == 0.0)
     dist = np.trapezoid(np.concatenate([[v0], v]), np.concatenate([[0.0], t]))
     assert dist == pytest.approx(stopping_distance(v0, math.radians(th2), mu), rel=2e-3)
 

@@ -36,8 +36,8 @@ def random_state(n, seed, h_dry):
 
 
 def params(p, scheme, effects, frame):
-    order2, lim = SCHEMES[scheme]
-    return dict(g=p.g, dx=p.grid.dx, h_dry=p.h_dry, cfl=p.cfl, k_a=p.k_a, k_p=p.k_p,
+    order2, lim, stepper = SCHEMES[scheme]
+    return dict(hancock=stepper == "hancock", g=p.g, dx=p.grid.dx, h_dry=p.h_dry, cfl=p.cfl, k_a=p.k_a, k_p=p.k_p,
                 tan_phi=p.tan_phi, nu=p.nu, lam=p.lam, cos_t=p.cos_t, sin_t=p.sin_t,
                 kappa=p.kappa, order2=order2, limiter=lim, frame=frame,
                 pore="pore_pressure" in effects, earth="earth_pressure" in effects,
@@ -57,7 +57,9 @@ def one_step(p, h, q, m):
     p.kernel.advance(h, q, m, w, p.x, p.sin_t, p.cos_t, p.kappa, p.grid.dx, p.g, p.tan_phi,
                      p.k_a, p.k_p, p.nu, *p.lam, p.h_dry, p.cfl, 1e9, 1, 0,
                      np.array([10], dtype=np.int64), np.zeros(1), 0.01, np.full(1, np.nan),
-                     np.zeros(1), np.zeros(1), np.zeros(1), 1.0, hyd, st_i, st_f)
+                     np.zeros(1), np.zeros(1), np.zeros(1), 1.0, hyd, np.zeros(0),
+                     np.zeros((0, p.n + 4)), np.zeros((0, p.n + 4)), np.zeros((0, p.n + 4)),
+                     st_i, st_f)
     return st_f[T.F_DT], st_i
 
 
@@ -65,7 +67,7 @@ def one_step(p, h, q, m):
 # (each combination is a kernel numba compiles, a few seconds each).
 CASES = ([(s, ALL, "flow") for s in SCHEMES] + [("hll1", ALL, "material")]
          + [("hll2", e, "flow") for e in EFFECT_SETS[:-1]]
-         + [("hll2", ALL, "material")])
+         + [("hll2", ALL, "material"), ("hll2-rk2", ALL, "material")])
 
 
 @pytest.mark.parametrize("scheme,effects,frame", CASES,
@@ -104,8 +106,9 @@ def test_effects_not_compiled_in():
     for word in ("resist(", "kappa[i] * v", "earth_k(", "nu = nu_c", "fms["):
         assert word in full, word
     assert "minmod(h[i]" in render([], "hll2")
-    assert "LIMITER(" not in render([], "hll2-mc") and "mc(h[i]" in render([], "hll2-mc")
-    assert "W_H2" in render([], "hll1") and "faces(h2" not in render([], "hll1")
+    assert "LIMITER(" not in render([], "hll2-vanleer") and "vanleer(h[i]" in render([], "hll2-vanleer")
+    assert "faces(h2" not in render([], "hll1") and "faces(h2" in render([], "hll2-rk2")
+    assert "predict(" in render([], "hll2") and "predict(" not in render([], "hll2-rk2")
 
 
 @pytest.mark.parametrize("phi_int,phi_bed,ka,kp", [(45, 25, 0.50, 5.5), (40, 30, 0.82, 4.0),

@@ -21,17 +21,17 @@ from pathlib import Path
 
 EFFECTS = ("bed_friction", "pore_pressure", "earth_pressure", "viscous", "curvature")
 
-#: scheme name -> (second order?, limiter plug-in)
+#: scheme name -> (second order in space?, limiter plug-in, time integrator)
 SCHEMES = {
-    "hll1": (False, "minmod"),
-    "hll2": (True, "minmod"),
-    "hll2-vanleer": (True, "vanleer"),
-    "hll2-mc": (True, "mc"),
+    "hll1": (False, "minmod", "euler"),          # first order, forward Euler
+    "hll2": (True, "minmod", "hancock"),         # MUSCL-Hancock, one stage (the default)
+    "hll2-vanleer": (True, "vanleer", "hancock"),
+    "hll2-rk2": (True, "minmod", "rk2"),         # MUSCL with SSP-RK2, two stages
 }
 DEFAULT_SCHEME = "hll2"
 
 _HERE = Path(__file__).resolve().parent
-_MARK = re.compile(r"^\s*# @(if|else|end)\b\s*(.*)$")
+_MARK = re.compile(r"^\s*# @(if|elif|else|end)\b\s*(.*)$")
 _loaded: dict = {}
 
 
@@ -51,26 +51,32 @@ def render(effects, scheme: str, frame: str = "flow") -> str:
     unknown = effects.difference(EFFECTS)
     if unknown:
         raise ValueError(f"unknown effects {sorted(unknown)}; allowed: {list(EFFECTS)}")
-    order2, limiter = SCHEMES[scheme]
+    order2, limiter, stepper = SCHEMES[scheme]
     names = {e: (e in effects) for e in EFFECTS}
     pore = names["pore_pressure"]
-    names.update(order2=order2, frame_material=pore and frame == "material",
+    names.update(order2=order2, rk2=stepper == "rk2", hancock=stepper == "hancock",
+                 frame_material=pore and frame == "material",
                  frame_flow=pore and frame != "material")
     out = []
-    stack = []  # one [keep_this_branch, parent_keep] per open @if
+    stack = []  # per open @if: [a branch was taken, the enclosing block is kept]
     keep = True
     src = (_HERE / "template.py").read_text()
-    for lineno, line in enumerate(src.splitlines(), 1):
+    for line in src.splitlines():
         m = _MARK.match(line)
         if m:
             kind, expr = m.groups()
             if kind == "if":
                 cond = bool(eval(expr, {"__builtins__": {}}, names))  # names are ours
-                stack.append((cond, keep))
+                stack.append([cond, keep])
                 keep = keep and cond
+            elif kind == "elif":
+                taken, parent = stack[-1]
+                cond = not taken and bool(eval(expr, {"__builtins__": {}}, names))
+                stack[-1][0] = taken or cond
+                keep = parent and cond
             elif kind == "else":
-                cond, parent = stack[-1]
-                keep = parent and not cond
+                taken, parent = stack[-1]
+                keep = parent and not taken
             else:
                 _, keep = stack.pop()
             continue

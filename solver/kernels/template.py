@@ -72,7 +72,8 @@ I_HI = 3         # last wet cell
 I_HYD = 4        # next hydrograph sample
 I_FAIL = 5       # cell where the run failed (ghosted index)
 I_CELLS = 6      # cells actually updated, summed over steps
-NI = 7
+I_SNAP = 7       # next snapshot
+NI = 8
 F_T = 0          # time (s)
 F_OUT = 1        # mass out of the downslope end (m2)
 F_DT = 2         # last time step (s)
@@ -125,19 +126,67 @@ def reconstruct(h, v, i, h_dry):
 # @end
 
 
+# @if hancock
 @njit(**JIT)
-def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
-          lam_head, lam_body, head_frac, ramp_frac, h_dry):
-    """Cell coefficients and face fluxes for cells a..b; returns the max speed."""
+def predict(h, v, beta, lam, sin_t, cos_t, kappa, i, h_dry, hdt, hdx, g, tan_phi, nu_c):
+    """MUSCL-Hancock: face values of cell i advanced by half a step.
+
+    The primitive equations h_t = -(v h_x + h v_x), v_t = -(v v_x + beta h_x)
+    + g sin(th) move the limited-linear face values by hdt = dt / 2; friction
+    and drag act on the predicted velocity as in the update (a projection),
+    so a cell that friction holds predicts no motion.  If a predicted face
+    depth would be negative the cell falls back to first order.
+    """
+    sh = LIMITER(h[i] - h[i - 1], h[i + 1] - h[i])
+    hc = h[i]
+    if hc <= h_dry:
+        return hc - 0.5 * sh, 0.0, hc + 0.5 * sh, 0.0
+    vc = v[i]
+    dl = vc - v[i - 1] if h[i - 1] > h_dry else 0.0
+    dr = v[i + 1] - vc if h[i + 1] > h_dry else 0.0
+    sv = LIMITER(dl, dr)
+    hs = hc - hdx * (vc * sh + hc * sv)
+    vs = vc - hdx * (vc * sv + beta[i] * sh) + hdt * g * sin_t[i]
+    # @if bed_friction
+    gn = g * cos_t[i]
+    # @if curvature
+    gn = max(gn + kappa[i] * vc * vc, 0.0)
+    # @end
+    # @if pore_pressure
+    tau = gn * (1.0 - lam[i]) * tan_phi
+    # @else
+    tau = gn * tan_phi
+    # @end
+    # @else
+    tau = 0.0
+    # @end
+    # @if viscous
+    nu = nu_c
+    # @else
+    nu = 0.0
+    # @end
+    # @if bed_friction or viscous
+    vs = resist(vs, 1.0, hdt, tau, nu / (hc * hc))
+    # @end
+    hw = hs - 0.5 * sh
+    he = hs + 0.5 * sh
+    if hw < 0.0 or he < 0.0:
+        return hc, vc, hc, vc
+    return hw, vs - 0.5 * sv, he, vs + 0.5 * sv
+# @end
+
+
+@njit(**JIT)
+def coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
+                 lam_head, lam_body, head_frac, ramp_frac, h_dry):
+    """Velocity, pore-pressure ratio and pressure coefficient of cells a-2..b+2.
+
+    Returns the largest cell speed |v| + sqrt(beta h) (m/s).
+    """
     v = w[W_V]
     lam = w[W_LAM]
     beta = w[W_BETA]
-    fhs = w[W_FH]
-    fad = w[W_FADV]
-    pws = w[W_PW]
-    spd = w[W_S]
     kk = w[W_K]
-    fms = w[W_FM]
     lo = a - 2
     hi = b + 2
     for i in range(lo, hi + 1):
@@ -170,6 +219,7 @@ def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
         else:
             lam[i] = 0.0
     # @end
+    cmax = 0.0
     for i in range(lo + 1, hi):
         # @if earth_pressure
         hc = h[i]
@@ -186,11 +236,38 @@ def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
         # @else
         beta[i] = g * cos_t[i]
         # @end
-    # @if order2
+        # @if hancock
+        cmax = max(cmax, abs(v[i]) + math.sqrt(beta[i] * h[i]))
+        # @end
+    return cmax
+
+
+@njit(**JIT)
+def fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c):
+    """Face fluxes of cells a..b from the coefficients in w; returns the max speed."""
+    v = w[W_V]
+    lam = w[W_LAM]
+    beta = w[W_BETA]
+    fhs = w[W_FH]
+    fad = w[W_FADV]
+    pws = w[W_PW]
+    spd = w[W_S]
+    fms = w[W_FM]
+    # @if hancock
+    hdt = 0.5 * dt
+    hdx = 0.5 * dt / dx
+    hw_, vw_, hl_next, vl_next = predict(h, v, beta, lam, sin_t, cos_t, kappa, a - 1, h_dry,
+                                         hdt, hdx, g, tan_phi, nu_c)
+    # @elif order2
     hw_, vw_, hl_next, vl_next = reconstruct(h, v, a - 1, h_dry)
     # @end
     for f in range(a, b + 2):
-        # @if order2
+        # @if hancock
+        hl = hl_next
+        vl = vl_next
+        hr, vr, hl_next, vl_next = predict(h, v, beta, lam, sin_t, cos_t, kappa, f, h_dry,
+                                           hdt, hdx, g, tan_phi, nu_c)
+        # @elif order2
         hl = hl_next
         vl = vl_next
         hr, vr, hl_next, vl_next = reconstruct(h, v, f, h_dry)
@@ -222,6 +299,15 @@ def faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
     for f in range(a, b + 2):
         smax = max(smax, spd[f])
     return smax
+
+
+@njit(**JIT)
+def faces(h, q, m, w, a, b, n, x, sin_t, cos_t, kappa, g, k_a, k_p,
+          lam_head, lam_body, head_frac, ramp_frac, h_dry, dt, dx, tan_phi, nu_c):
+    """Cell coefficients and face fluxes for cells a..b; returns the max face speed."""
+    coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
+                 lam_head, lam_body, head_frac, ramp_frac, h_dry)
+    return fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c)
 
 
 @njit(**JIT)
@@ -307,7 +393,7 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
 def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
             lam_head, lam_body, head_frac, ramp_frac, h_dry, cfl, t_stop,
             max_steps, early_stop, gauge_i, gauge_w, threshold, arrival, peak,
-            gprev, gnew, hyd_dt, hyd, st_i, st_f):
+            gprev, gnew, hyd_dt, hyd, snap_t, snap_h, snap_q, snap_m, st_i, st_f):
     """Advance the state in place from st_f[F_T] to t_stop.
 
     Parameters
@@ -339,6 +425,10 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         Hydrograph sampling interval (s).
     hyd : ndarray (n_gauges, n_samples)
         Hydrographs, filled up to the current time.
+    snap_t, snap_h, snap_q, snap_m : ndarray
+        Snapshot times (s, sorted) and the state at them, (n_snap, n + 4),
+        zero where dry: interpolated within the step that crosses each time,
+        so the time steps never depend on what is written out.
     st_i, st_f : ndarray
         Integer and float status (slots I_* and F_*), read and written.
     """
@@ -359,11 +449,12 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
     status = ST_TIME
     at_rest = True
     h_scale = 0.0
+    s_prev = 0.0
     for i in range(max(2, lo - 2), min(n + 1, hi + 2) + 1):
         if q[i] != 0.0:
             at_rest = False
         h_scale = max(h_scale, h[i])
-    # @if order2
+    # @if rk2
     s1h, s1q, s1m = h2, q2, m2  # stage 1 feeds stage 2
     # @else
     s1h, s1q, s1m = hn, qn, mn
@@ -375,8 +466,26 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         a = max(2, lo - 2)
         b = min(n + 1, hi + 2)
         fill_ghosts(h, q, m, n)
-        smax = faces(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
-                     lam_head, lam_body, head_frac, ramp_frac, h_dry)
+        # @if hancock
+        # The predictor needs dt before the fluxes: estimate it from the cell
+        # speeds and the last step's face speeds, and redo the fluxes if the
+        # estimate was far off.
+        cmax = coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
+                            lam_head, lam_body, head_frac, ramp_frac, h_dry)
+        sest = max(cmax, s_prev)
+        dt = t_stop - t if sest <= 0.0 else min(cfl * dx / sest, t_stop - t)
+        smax = fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c)
+        if smax * dt > 1.5 * cfl * dx:
+            dt = cfl * dx / smax
+            smax = fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c)
+        s_prev = smax
+        if not (smax < 1.0e300):
+            st_i[I_FAIL] = a
+            status = ST_FAILED
+            break
+        # @else
+        smax = faces(h, q, m, w, a, b, n, x, sin_t, cos_t, kappa, g, k_a, k_p,
+                     lam_head, lam_body, head_frac, ramp_frac, h_dry, 0.0, dx, tan_phi, nu_c)
         if not (smax < 1.0e300):
             st_i[I_FAIL] = a
             status = ST_FAILED
@@ -385,14 +494,19 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
             dt = t_stop - t
         else:
             dt = min(cfl * dx / smax, t_stop - t)
+        # @end
         out = 0.0
         tries = 0
         while True:
+            # @if hancock
+            if tries > 0:
+                fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c)
+            # @end
             bad = update(h, q, m, s1h, s1q, s1m, w, a, b, dt, dx, sin_t, cos_t, kappa,
                          g, tan_phi, nu_c, h_dry, h_scale)
             clip = w[W_S, 0]
             out = w[W_FH, n + 2] if b == n + 1 else 0.0
-            # @if order2
+            # @if rk2
             if bad == 0:
                 # The two cells beside the range on each side are dry (or
                 # ghosts); give stage 2 their values.
@@ -401,8 +515,8 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
                     q2[i] = q[i]
                     m2[i] = m[i]
                 fill_ghosts(h2, q2, m2, n)
-                faces(h2, q2, m2, w, a, b, n, x, cos_t, g, k_a, k_p,
-                      lam_head, lam_body, head_frac, ramp_frac, h_dry)
+                faces(h2, q2, m2, w, a, b, n, x, sin_t, cos_t, kappa, g, k_a, k_p,
+                      lam_head, lam_body, head_frac, ramp_frac, h_dry, 0.0, dx, tan_phi, nu_c)
                 bad = update(h2, q2, m2, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t,
                              kappa, g, tan_phi, nu_c, h_dry, h_scale)
                 clip = 0.5 * (clip + w[W_S, 0])
@@ -427,8 +541,16 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         nlo = b + 1
         nhi = a - 1
         h_scale = 0.0
+        t_new = t + dt
+        ks0 = st_i[I_SNAP]
+        ks1 = ks0
+        while ks1 < snap_t.shape[0] and snap_t[ks1] <= t_new:
+            ks1 += 1
         for i in range(a, b + 1):
-            # @if order2
+            h_old = h[i]
+            q_old = q[i]
+            m_old = m[i]
+            # @if rk2
             hh = 0.5 * (h[i] + hn[i])
             # Friction stopped the cell in both stages, the first of them a
             # whole step from q^n: it stops within this step.  (Averaging
@@ -446,6 +568,11 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
             # @end
             h[i] = hh
             q[i] = qq
+            for ks in range(ks0, ks1):
+                fr = (snap_t[ks] - t) / dt
+                snap_h[ks, i] = h_old + fr * (hh - h_old)
+                snap_q[ks, i] = q_old + fr * (qq - q_old)
+                snap_m[ks, i] = m_old + fr * (m[i] - m_old)
             if qq != 0.0:
                 moving = True
             if hh > 0.0:
@@ -457,8 +584,8 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         st_f[F_DT] = dt
         steps += 1
         cells += b - a + 1
+        st_i[I_SNAP] = ks1
         # Gauges: arrival interpolated within the step; peak over every step.
-        t_new = t + dt
         for k in range(ng):
             j = gauge_i[k]
             d = h[j] * (1.0 - gauge_w[k]) + h[j + 1] * gauge_w[k]
