@@ -135,7 +135,7 @@ def test_null_drops_parameter_and_merge_replaces_parameters():
 
 def _snakemake_dry(tmp_path, cfg):
     cf = tmp_path / "cfg.yaml"
-    cf.write_text(yaml.safe_dump(cfg))
+    cf.write_text(yaml.safe_dump(cfg, sort_keys=False))
     return subprocess.run(
         [str(Path(sys.executable).parent / "snakemake"), "-n", "-j2", "--snakefile",
          str(ROOT / "Snakefile"), "--directory", str(tmp_path), "--configfile", str(cf)],

@@ -1,0 +1,175 @@
+"""`snakemake -j2` end to end in a temporary folder: report in a real browser, one
+sample's run dataset, and an interrupted study that resumes to the same numbers."""
+
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from solver.study import store as S
+from solver.study.evaluate import run_chunk
+from solver.study.testing import prepared, tiny_config
+
+pytestmark = pytest.mark.timeout(400)
+ROOT = Path(__file__).resolve().parents[1]
+SNAKEMAKE = str(Path(sys.executable).parent / "snakemake")
+
+
+def snakemake(folder, cfgfile, *targets, **kw):
+    cmd = [SNAKEMAKE, *targets, "-j2", "--snakefile", str(ROOT / "Snakefile"), "--directory",
+           str(folder), "--configfile", str(cfgfile)]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300, **kw)
+
+
+def write_cfg(folder, cfg):
+    p = Path(folder) / "cfg.yaml"
+    p.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return p
+
+
+@pytest.fixture(scope="module")
+def e2e(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("e2e")
+    # t_end 6 s: the slowest surges have not reached the 67 m gauge yet (censored)
+    cfg = tiny_config(N=8, chunk=16, scene_overrides={"numerics.cells": 200,
+                                                      "numerics.t_end": 6.0,
+                                                      "output.times": [1.0]})
+    cf = write_cfg(folder, cfg)
+    t0 = time.perf_counter()
+    r = snakemake(folder, cf)
+    assert r.returncode == 0, r.stderr[-4000:]
+    return {"folder": folder, "cfg": cf, "out": folder / "results" / "tiny",
+            "stderr": r.stderr, "wall": time.perf_counter() - t0}
+
+
+def test_study_outputs(e2e):
+    out = e2e["out"]
+    for f in ("report.html", "study.zarr", "sobol.zarr", "samples.csv", "study.json",
+              "figures/indices.png", "logs/simulate.log"):
+        assert (out / f).exists(), f
+    ds = S.open_store(out / "study.zarr").load()
+    assert ds.sizes["sample"] == 96 and ds.sizes["gauge"] == 3
+    assert set(S.status_array(ds)) == {"ok"}
+    t_end = 6.0
+    reached = ds["reached"].values
+    assert np.all(reached[:, 0]) and not np.all(reached[:, 2])  # some never reach 67 m
+    assert np.all(ds["arrival_time"].values[~reached] == t_end)   # censored at t_end
+    sob = S.open_zarr(out / "sobol.zarr").load()
+    for v in ("S1", "S1_conf", "ST", "ST_conf"):
+        assert sob[v].dims == ("output", "gauge", "parameter")
+        assert np.all(np.isfinite(sob[v].values))
+    for v in ("S2", "S2_conf"):
+        assert sob[v].dims == ("output", "gauge", "parameter", "parameter_2")
+    assert list(sob["output"].values) == ["arrival_time", "peak_depth"]
+    assert int(sob["censored"].values[2]) == int((~reached[:, 2]).sum()) > 0
+    analyze_log = (out / "logs" / "analyze.log").read_text()
+    assert "never reached it (arrival censored at t_end = 6 s)" in analyze_log
+    sim_log = (out / "logs" / "simulate.log").read_text()
+    assert re.search(r"simulate: 96/96 runs \(100%\), [\d.]+ runs/s", sim_log)
+
+
+def test_report_is_self_contained(e2e):
+    page = (e2e["out"] / "report.html").read_text()
+    refs = re.findall(r"""(?:src|href)\s*=\s*['"]([^'"]*)['"]""", page)
+    assert refs
+    for ref in refs:
+        assert ref.startswith("data:image/png;base64,") or ref.startswith("#"), ref[:80]
+    assert "url(" not in page and "@import" not in page
+    assert page.count("<img ") == 7
+    assert "never reached" in page and "runs/s" in page
+
+
+def _chromium():
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        p = shutil.which(name)
+        if p:
+            return p
+    return None
+
+
+@pytest.mark.skipif(_chromium() is None,
+                    reason="chromium is not installed (apt-get install -y chromium)")
+def test_report_in_a_headless_browser(e2e, tmp_path):
+    page = e2e["out"] / "report.html"
+    cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}",
+           "--host-resolver-rules=MAP * ~NOTFOUND",  # nothing outside this machine loads
+           "--virtual-time-budget=15000", "--dump-dom", page.as_uri()]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    m = re.search(r'data-figures-loaded="(\d+)/(\d+)"', r.stdout)
+    assert m, "the page's check script did not run: " + r.stdout[:500]
+    assert m.group(1) == m.group(2) == "7"
+    shot = tmp_path / "report.png"
+    r = subprocess.run(cmd[:-2] + ["--window-size=1200,2400", f"--screenshot={shot}",
+                                   page.as_uri()], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and shot.stat().st_size > 10_000
+
+
+def test_one_samples_run_dataset_target(e2e):
+    r = snakemake(e2e["folder"], e2e["cfg"], "results/tiny/samples/sample_3.zarr")
+    assert r.returncode == 0, r.stderr[-3000:]
+    run = S.open_zarr(e2e["out"] / "samples" / "sample_3.zarr")
+    assert {"depth", "velocity", "pore_pressure_ratio", "gauge_depth"} <= set(run.data_vars)
+    summary = json.loads((e2e["out"] / "samples" / "sample_3.json").read_text())
+    ds = S.open_store(e2e["out"] / "study.zarr")
+    assert [g["peak_depth"] for g in summary["gauges"]] == list(ds["peak_depth"].values[3])
+    np.testing.assert_array_equal(run["peak_depth"].values, ds["peak_depth"].values[3])
+
+
+def test_killed_study_resumes_to_the_same_numbers(tmp_path):
+    cfg = tiny_config(name="resume", N=32, chunk=8)   # 384 runs in 48 chunks
+    cf = write_cfg(tmp_path, cfg)
+    cmd = [SNAKEMAKE, "-j2", "--snakefile", str(ROOT / "Snakefile"), "--directory",
+           str(tmp_path), "--configfile", str(cf)]
+    work = tmp_path / "results" / "resume" / ".study.zarr.partial"
+    first_log = open(tmp_path / "first.log", "w")
+    p = subprocess.Popen(cmd, stdout=first_log, stderr=subprocess.STDOUT,
+                         start_new_session=True)
+    done = 0
+    t0 = time.time()
+    try:
+        while time.time() - t0 < 200 and p.poll() is None:
+            if (work / "status" / "zarr.json").exists():
+                try:
+                    done = 48 - len(S.pending_chunks(work))
+                except Exception:  # noqa: BLE001  (a chunk being written)
+                    pass
+                if done >= 3:
+                    break
+            time.sleep(0.05)
+        assert p.poll() is None, ("the study ended before it could be interrupted:\n"
+                                  + (tmp_path / "first.log").read_text()[-3000:])
+        os.killpg(p.pid, signal.SIGINT)  # Ctrl-C: snakemake, the simulate job, its workers
+        p.wait(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+        first_log.close()
+    assert p.returncode != 0
+    assert not (tmp_path / "results" / "resume" / "study.zarr").exists()
+    left = S.pending_chunks(work)
+    assert 0 < len(left) < 48, "finished chunks survive the interruption"
+    r = subprocess.run(cmd + ["results/resume/study.zarr"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    log = (tmp_path / "results" / "resume" / "logs" / "simulate.log").read_text()
+    assert re.search(rf"resuming: {8 * (48 - len(left))}/384 runs already done, "
+                     rf"{len(left)} of 48 chunks to go", log), log
+    spec, X = prepared(cfg)
+    ref = run_chunk("debrisflow", spec["scene_yaml"], spec["problem"]["names"], X)
+    ds = S.open_store(tmp_path / "results" / "resume" / "study.zarr").load()
+    for k in ("arrival_time", "peak_depth", "reached", "gauge_depth", "steps"):
+        assert np.array_equal(ds[k].values, ref[k]), k
+    assert not work.exists()
