@@ -3,8 +3,11 @@
 Runs the flume scene (``usgs-flume-1995``) with every scheme, and with the
 default scheme under growing sets of effects, and prints the median speed of
 REPEAT runs and its ratio to the cheapest.  ``cell-updates`` are grid cells
-times time steps (the run summary's ``cell_updates_per_second``); ``active``
-counts only the cells the solver actually updated (it skips the dry bed).
+times time steps; ``active`` counts only the cells the solver actually updated
+(it skips the dry bed).  Speeds are per second of the solver's CPU time
+(``--clock cpu``, the default: robust when other jobs share the cores) or of
+its wall time (``--clock wall``, the run summary's figure); on an idle machine
+the two agree.
 
     python benchmarks/solver.py [--repeat 7] [--cells 600] [--plot benchmarks/solver.png]
 """
@@ -36,14 +39,16 @@ EFFECT_SETS = [
 ]
 
 
-def measure(overrides, repeat):
+def measure(overrides, repeat, clock):
     scene = load_scene("usgs-flume-1995", overrides)
     run(scene, progress=lambda m: None)  # compile / load the kernel
     res = [run(scene, progress=lambda m: None).summary for _ in range(repeat)]
-    speed = statistics.median(r["cell_updates_per_second"] for r in res)
-    active = statistics.median(r["active_cell_updates_per_second"] for r in res)
-    wall = statistics.median(r["wall_time"] for r in res)
-    return speed, active, wall, res[0]["steps"]
+    key = "cpu_time" if clock == "cpu" else "wall_time"
+    secs = statistics.median(r[key] for r in res)
+    r0 = res[0]
+    speed = r0["cells"] * r0["steps"] / secs
+    active = r0["active_cell_updates_per_second"] * r0["wall_time"] / secs
+    return speed, active, secs, r0["steps"]
 
 
 def main(argv=None):
@@ -51,21 +56,25 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--cells", type=int, default=None, help="default: the scene's")
     ap.add_argument("--plot", default=None, help="write a bar chart here (PNG)")
+    ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
     a = ap.parse_args(argv)
     base = [f"numerics.cells={a.cells}"] if a.cells else []
     rows = []
-    print(f"{'case':48s} {'cell-upd/s':>11s} {'active/s':>11s} {'wall ms':>8s} {'steps':>6s} "
-          f"{'cost':>5s}")
+    print(f"{'case':48s} {'cell-upd/s':>11s} {'active/s':>11s} {a.clock + ' ms':>8s} "
+          f"{'steps':>6s} {'cost':>5s}")
     for scheme in SCHEMES:
         rows.append((f"scheme {scheme} (flume effects)",
-                     *measure(base + [f"numerics.scheme={scheme}"], a.repeat)))
+                     *measure(base + [f"numerics.scheme={scheme}"], a.repeat, a.clock)))
     for name, eff in EFFECT_SETS:
-        rows.append((f"effects {name}", *measure(base + [f"effects={eff}"], a.repeat)))
-    fastest = max(r[1] for r in rows)
+        rows.append((f"effects {name}", *measure(base + [f"effects={eff}"], a.repeat, a.clock)))
+    # Cost per *active* cell-update: effects change how far and fast the flow
+    # goes, hence how much of the grid is wet; this compares the work per cell.
+    fastest = max(r[2] for r in rows)
     for name, speed, active, wall, steps in rows:
         print(f"{name:48s} {speed:11.3g} {active:11.3g} {wall * 1e3:8.1f} {steps:6d} "
-              f"{fastest / speed:5.2f}")
-    print("cost = time per cell-update relative to the cheapest case")
+              f"{fastest / active:5.2f}")
+    print(f"cost = {a.clock} time per active cell-update relative to the cheapest case; "
+          f"median of {a.repeat} runs")
     if a.plot:
         import matplotlib
         matplotlib.use("Agg")
@@ -74,7 +83,7 @@ def main(argv=None):
         names = [r[0] for r in rows][::-1]
         ax.barh(names, [r[1] / 1e6 for r in rows][::-1], color="tab:blue")
         ax.axvline(50, color="k", ls="--", lw=1, label="target 50 M/s")
-        ax.set_xlabel("cell-updates per second (millions, one core)")
+        ax.set_xlabel(f"cell-updates per {a.clock} second (millions, one core)")
         ax.set_title("usgs-flume-1995: speed per scheme and effect set")
         ax.legend()
         fig.tight_layout()

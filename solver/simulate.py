@@ -31,7 +31,7 @@ from solver.scene import Scene
 
 UNITS = {
     "x": "m", "arrival_time": "s", "peak_depth": "m", "runout": "m", "t_end": "s",
-    "t_stop": "s", "wall_time": "s", "cell_updates_per_second": "1/s",
+    "t_stop": "s", "wall_time": "s", "cpu_time": "s", "cell_updates_per_second": "1/s",
     "active_cell_updates_per_second": "1/s", "mass": "m2 (per unit width)",
     "term_scales": "-", "steps": "-", "cells": "-",
 }
@@ -204,6 +204,7 @@ def run(scene: Scene, progress=None) -> Result:
     cells = 0
     status = T.ST_TIME
     t0 = time.perf_counter()
+    c0 = time.process_time()
     last_report = t0
     while st_f[T.F_T] < p.t_end:
         kern(*args(CHUNK_STEPS))
@@ -226,6 +227,7 @@ def run(scene: Scene, progress=None) -> Result:
                      f"({100 * st_f[T.F_T] / p.t_end:.0f}%), {steps} steps, "
                      f"{now - t0:.1f} s wall")
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     # A stopped or emptied state is final: later snapshots and samples equal it.
     ks = int(st_i[T.I_SNAP])
     snap_h[ks:], snap_q[ks:], snap_m[ks:] = h, q, m
@@ -263,6 +265,7 @@ def run(scene: Scene, progress=None) -> Result:
         "steps": steps,
         "t_end": p.t_end,
         "wall_time": wall,
+        "cpu_time": cpu,
         "cell_updates_per_second": n * steps / wall if wall > 0 else None,
         "active_cell_updates_per_second": cells / wall if wall > 0 else None,
         "k_a": p.k_a, "k_p": p.k_p,

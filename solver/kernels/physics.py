@@ -142,14 +142,10 @@ def rest_face(hl, hr, beta, h_dry):
     (the idea of D-Claw's Riemann solver, George & Iverson 2014,
     doi:10.1098/rspa.2013.0819).
     """
-    wet_l = hl > h_dry
-    wet_r = hr > h_dry
-    if not wet_l and not wet_r:
+    hmax = max(hl, hr)
+    if hmax <= h_dry:
         return 0.0, 0.0, 0.0, 0.0
-    cl = math.sqrt(beta * hl) if wet_l else 0.0
-    cr = math.sqrt(beta * hr) if wet_r else 0.0
-    c = max(cl, cr)
-    return 0.0, 0.0, 0.25 * (hl * hl + hr * hr), 2.0 * c
+    return 0.0, 0.0, 0.25 * (hl * hl + hr * hr), 2.0 * math.sqrt(beta * hmax)
 
 
 @njit(**JIT)

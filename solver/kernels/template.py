@@ -108,7 +108,7 @@ def fill_ghosts(h, q, m, n):
     m[n + 3] = m[n + 1]
 
 
-# @if order2
+# @if rk2
 @njit(**JIT)
 def reconstruct(h, v, i, h_dry):
     """Limited-linear depth and velocity at the west and east faces of cell i.

@@ -141,6 +141,7 @@ def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr
         f = client.submit(run_chunk, model, scene_yaml, list(names), X[a:b], pure=False,
                           key=f"chunk-{i:05d}-{a}-{b}-{time.time_ns()}")
         futures[f] = i
+    writer = S.Writer(path)
     solver_time = 0.0
     errors = []
     write_time = 0.0
@@ -155,7 +156,7 @@ def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr
                 f"{type(e).__name__}: {e}")
             continue
         tw = time.perf_counter()
-        S.write_chunk(path, a, b, res, chunk, n)
+        writer.write(a, b, res)
         write_time += time.perf_counter() - tw
         solver_time += float(np.nansum(res["wall_time"]))
         fut.release()

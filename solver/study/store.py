@@ -176,22 +176,53 @@ def pending_chunks(path):
     return out
 
 
-def write_chunk(path, start: int, stop: int, result: dict, chunk: int, n: int):
-    """Write one finished chunk into its region: data first, ``status`` last."""
+class Writer:
+    """Writes finished chunks into their regions of an open store (one process only).
+
+    Region writes go straight to the zarr arrays (an xarray region write re-reads
+    the metadata each time: 3x slower); each region is asserted chunk-aligned.
+    """
+
+    def __init__(self, path):
+        import zarr
+
+        self.group = zarr.open_group(str(path), mode="r+")
+        self.arrays = {k: self.group[k] for k in SAMPLE_VARS + ("status",)}
+        self.n = int(self.arrays["status"].shape[0])
+        self.chunk = int(self.arrays["status"].chunks[0])
+        for k, a in self.arrays.items():
+            if a.chunks[0] != self.chunk:
+                raise AssertionError(f"{k}: chunks of {a.chunks[0]} samples, status has "
+                                     f"{self.chunk}")
+
+    def write(self, start: int, stop: int, result: dict):
+        """Write one finished chunk: data first, ``status`` last."""
+        check_aligned(start, stop, self.chunk, self.n)
+        for k in SAMPLE_VARS:
+            v = np.asarray(result[k])
+            if v.shape != (stop - start,) + self.arrays[k].shape[1:]:
+                raise AssertionError(f"{k}: shape {v.shape} for region [{start}, {stop})")
+            self.arrays[k][start:stop] = v
+        st = np.array([str(x) for x in result["status"]], dtype=object)
+        if st.size != stop - start or np.any(st == PENDING):
+            raise AssertionError("a finished chunk must give every sample a status")
+        self.arrays["status"][start:stop] = st
+
+
+def check_aligned(start, stop, chunk, n):
     if start % chunk or stop != min(start + chunk, n):
         raise AssertionError(f"region [{start}, {stop}) is not aligned to chunks of {chunk} "
                              f"samples (of {n}): zarr would race on a shared chunk")
-    dims = {"arrival_time": ("sample", "gauge"), "peak_depth": ("sample", "gauge"),
-            "reached": ("sample", "gauge"), "gauge_depth": ("sample", "gauge", "gauge_time"),
-            "wall_time": ("sample",), "steps": ("sample",), "runout": ("sample",)}
-    data = {k: (dims[k], np.asarray(result[k])) for k in SAMPLE_VARS}
-    region = {"sample": slice(start, stop)}
-    xr.Dataset(data).to_zarr(str(path), region=region, consolidated=False)
-    st = np.array([str(s) for s in result["status"]], dtype=object)
-    if st.size != stop - start or np.any(st == PENDING):
-        raise AssertionError("a finished chunk must give every sample a status")
-    xr.Dataset({"status": (("sample",), st)}).to_zarr(str(path), region=region,
-                                                     consolidated=False)
+
+
+def write_chunk(path, start: int, stop: int, result: dict, chunk: int, n: int):
+    """Write one finished chunk into its region (see :class:`Writer`)."""
+    check_aligned(start, stop, chunk, n)
+    w = Writer(path)
+    if (w.chunk, w.n) != (chunk, n):
+        raise AssertionError(f"the store has chunks of {w.chunk} of {w.n} samples, not "
+                             f"{chunk} of {n}")
+    w.write(start, stop, result)
 
 
 def set_attrs(path, **attrs):
