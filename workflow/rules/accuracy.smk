@@ -1,0 +1,43 @@
+# What accuracy costs in time (issue #4; docs/accuracy.md): error against wall time per
+# scheme and resolution, for the scenes in ACCURACY_SCENES.
+#
+#   snakemake -j1 accuracy_all                                   both scenes
+#   snakemake -j1 results/accuracy/dambreak/accuracy.csv         one scene
+#
+# Standalone: it needs nothing from the other rule files, so the Snakefile can `include:` it
+# anywhere.  Each job runs one `debrisflow accuracy` on one core (threads: 1): the wall times
+# it measures are only meaningful without another job of ours on the same core, hence the
+# one-job-at-a-time advice above (`-j2` still works; the timings just get noisier).
+import sys
+from pathlib import Path
+
+# The console script beside the running Python (the project's venv), else `python -m solver`,
+# which is the same program (INTERFACE.md).
+_DF = Path(sys.executable).with_name("debrisflow")
+ACCURACY_CMD = str(_DF) if _DF.exists() else f"{sys.executable} -m solver"
+# The flume of the paper (a reference run) and the dam break (an exact solution).
+ACCURACY_SCENES = ["usgs-flume-1995", "dambreak"]
+
+
+rule accuracy:
+    input:
+        # re-run when the scene changes
+        scene="config/scenes/{scene}.yaml",
+    output:
+        csv="results/accuracy/{scene}/accuracy.csv",
+        png="results/accuracy/{scene}/accuracy.png",
+        json="results/accuracy/{scene}/accuracy.json",
+    wildcard_constraints:
+        scene="[A-Za-z0-9_.-]+",
+    log:
+        "results/accuracy/{scene}/accuracy.log",
+    threads: 1
+    shell:
+        "{ACCURACY_CMD} accuracy {wildcards.scene} --out results/accuracy/{wildcards.scene} "
+        "> {log:q} 2>&1 && cat {log:q}"
+
+
+rule accuracy_all:
+    input:
+        expand("results/accuracy/{scene}/accuracy.{ext}", scene=ACCURACY_SCENES,
+               ext=["csv", "png"]),
