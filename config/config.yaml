@@ -16,7 +16,7 @@ study:
     pore_pressure.body: [0.5, 0.95]        # lambda in the liquefied body
     release.aspect_ratio: [0.1, 0.4]       # epsilon = H / L of the release
   outputs: [arrival_time, peak_depth]
-  chunk: 64                      # runs per dask task and per zarr chunk
+  chunk: 16                      # runs per zarr chunk; dask tasks take 1-4 chunks (large first)
   bootstrap: 200                 # resamples for the confidence intervals
   conf_level: 0.95
 dask:

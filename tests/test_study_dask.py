@@ -103,20 +103,20 @@ def test_interrupted_study_resumes_only_unfinished_chunks(tmp_path, tiny, refere
     work = tmp_path / ".study.zarr.partial"
     written = []
 
-    def stop_after_three(i):
-        written.append(i)
-        if len(written) == 3:
+    def stop_after_three(chunks):
+        written.extend(chunks)
+        if len(written) >= 3:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        simulate(spec, X, out, client=client2, on_chunk=stop_after_three)
+        simulate(spec, X, out, client=client2, on_task=stop_after_three)
     assert not out.exists() and work.exists()
     pending = S.pending_chunks(work)
-    assert len(pending) == 12 - 3 and not set(pending) & set(written)
+    assert 0 < len(pending) == 12 - len(written) and not set(pending) & set(written)
     logs = []
     stats = simulate(spec, X, out, client=client2, log=logs.append)
     assert stats["runs"] == 8 * len(pending)
-    assert any("resuming: 24/96 runs already done" in m for m in logs)
+    assert any(f"resuming: {8 * len(written)}/96 runs already done" in m for m in logs)
     ds = assert_same(out, reference)
     assert len(__import__("json").loads(ds.attrs["sessions"])) == 1
     assert not work.exists()
@@ -125,11 +125,11 @@ def test_interrupted_study_resumes_only_unfinished_chunks(tmp_path, tiny, refere
 def test_changed_study_does_not_resume_a_foreign_partial_store(tmp_path, tiny, client2):
     spec, X = tiny
 
-    def stop(i):
+    def stop(chunks):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        simulate(spec, X, tmp_path / "s.zarr", client=client2, on_chunk=stop)
+        simulate(spec, X, tmp_path / "s.zarr", client=client2, on_task=stop)
     other = dict(spec, seed=8)
     logs = []
     simulate(other, X, tmp_path / "s.zarr", client=client2, log=logs.append)
@@ -143,13 +143,13 @@ def test_a_worker_that_dies_mid_study_loses_no_finished_sample(tmp_path, tiny, r
         pids = client.run(os.getpid)
         killed = []
 
-        def kill_one(i):
+        def kill_one(chunks):
             if not killed:
                 pid = sorted(pids.values())[0]
                 os.kill(pid, signal.SIGKILL)
                 killed.append(pid)
 
-        simulate(spec, X, tmp_path / "study.zarr", client=client, on_chunk=kill_one)
+        simulate(spec, X, tmp_path / "study.zarr", client=client, on_task=kill_one)
         assert killed
         assert killed[0] not in client.run(os.getpid).values()  # it really died
     finally:

@@ -93,12 +93,44 @@ def make_client(workers=2, threads_per_worker=1, scheduler_address=None, log=_st
     return client, cluster
 
 
+#: the largest task, in runs: big enough that dask's per-task cost is ~0.1% of it
+MAX_TASK_RUNS = 64
+
+
+def task_groups(pending, workers: int, chunk: int, max_runs: int = MAX_TASK_RUNS):
+    """Group pending chunk indices into tasks of consecutive chunks, large first.
+
+    Guided self-scheduling: each task takes about 1/(2 workers) of what is left
+    (at most ``max_runs`` runs, at least one chunk), so the study ends on small
+    tasks and no worker idles long while another finishes a big one.
+    """
+    cap = max(1, max_runs // chunk)
+    runs = []  # maximal runs of consecutive chunks
+    for i in pending:
+        if runs and runs[-1][-1] == i - 1:
+            runs[-1].append(i)
+        else:
+            runs.append([i])
+    flat = [c for r in runs for c in r]
+    groups = []
+    k = 0
+    while k < len(flat):
+        left = len(flat) - k
+        size = max(1, min(cap, left // (2 * max(workers, 1))))
+        g = [flat[k]]
+        while len(g) < size and k + len(g) < len(flat) and flat[k + len(g)] == g[-1] + 1:
+            g.append(flat[k + len(g)])
+        groups.append(g)
+        k += len(g)
+    return groups
+
+
 def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr,
-                on_chunk=None) -> dict:
+                on_task=None) -> dict:
     """Run the pending chunks of the store at ``path``; write each as it finishes.
 
-    ``on_chunk(i)`` is called after chunk ``i`` is written (tests use it to
-    interrupt).  Returns run statistics of this session.
+    ``on_task(chunks)`` is called after each task's chunks are written (tests
+    use it to interrupt).  Returns run statistics of this session.
     """
     from distributed import as_completed
 
@@ -136,24 +168,23 @@ def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr
     prog = Progress(n, done_runs, log=log)
     t0 = time.perf_counter()
     futures = {}
-    for i in pending:
-        a, b = bounds[i]
+    for g in task_groups(pending, nworkers, chunk):
+        a, b = bounds[g[0]][0], bounds[g[-1]][1]
         f = client.submit(run_chunk, model, scene_yaml, list(names), X[a:b], pure=False,
-                          key=f"chunk-{i:05d}-{a}-{b}-{time.time_ns()}")
-        futures[f] = i
+                          key=f"runs-{a:06d}-{b:06d}-{time.time_ns()}")
+        futures[f] = g
     writer = S.Writer(path)
     solver_time = 0.0
     errors = []
     write_time = 0.0
     for fut in as_completed(list(futures)):
-        i = futures[fut]
-        a, b = bounds[i]
+        g = futures[fut]
+        a, b = bounds[g[0]][0], bounds[g[-1]][1]
         try:
             res = fut.result()
         except Exception as e:  # KilledWorker after repeated deaths, lost cluster, ...
-            errors.append((i, f"{type(e).__name__}: {e}"))
-            log(f"simulate: chunk {i} (samples {a}-{b - 1}) did not finish: "
-                f"{type(e).__name__}: {e}")
+            errors.append((g, b - a, f"{type(e).__name__}: {e}"))
+            log(f"simulate: samples {a}-{b - 1} did not finish: {type(e).__name__}: {e}")
             continue
         tw = time.perf_counter()
         writer.write(a, b, res)
@@ -161,23 +192,22 @@ def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr
         solver_time += float(np.nansum(res["wall_time"]))
         fut.release()
         prog.update(b - a)
-        if on_chunk is not None:
-            on_chunk(i)
+        if on_task is not None:
+            on_task(list(g))
     wall = time.perf_counter() - t0
-    ran = sum(bounds[i][1] - bounds[i][0] for i in pending) - sum(
-        bounds[i][1] - bounds[i][0] for i, _ in errors)
+    ran = sum(bounds[i][1] - bounds[i][0] for i in pending) - sum(e[1] for e in errors)
     if errors:
         raise RuntimeError(
-            f"simulate: {len(errors)} chunk(s) did not finish (first: chunk {errors[0][0]}: "
-            f"{errors[0][1]}); the finished ones are kept in {path}: run the study again "
-            "(snakemake -j2) to redo only the unfinished chunks")
+            f"simulate: {sum(e[1] for e in errors)} runs did not finish (first: chunks "
+            f"{errors[0][0]}: {errors[0][2]}); the finished ones are kept in {path}: run the "
+            "study again (snakemake -j2) to redo only the unfinished chunks")
     return {"runs": ran, "wall": wall, "solver_time": solver_time, "workers": nworkers,
             "warm_up": t_warm, "write_time": write_time,
             "runs_per_s": ran / wall if wall > 0 else None}
 
 
 def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
-             scheduler_address=None, log=_stderr, client=None, work=None, on_chunk=None):
+             scheduler_address=None, log=_stderr, client=None, work=None, on_task=None):
     """Run the whole study into ``out`` (``study.zarr``), resuming a partial one.
 
     The work happens in ``work`` (default ``<out's folder>/.<out's name>.partial``),
@@ -224,7 +254,7 @@ def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
         client, cluster = make_client(workers, threads_per_worker, scheduler_address, log=log)
     try:
         stats = run_pending(work, client, model=model, scene_yaml=scene_yaml, names=names, X=X,
-                            chunk=chunk, log=log, on_chunk=on_chunk)
+                            chunk=chunk, log=log, on_task=on_task)
     finally:
         if own:
             client.close()

@@ -210,14 +210,14 @@ class Writer:
 
 
 def check_aligned(start, stop, chunk, n):
-    if start % chunk or stop != min(start + chunk, n):
+    """A region must start on a chunk boundary and end on one (or at the end)."""
+    if start % chunk or not start < stop <= n or (stop % chunk and stop != n):
         raise AssertionError(f"region [{start}, {stop}) is not aligned to chunks of {chunk} "
                              f"samples (of {n}): zarr would race on a shared chunk")
 
 
 def write_chunk(path, start: int, stop: int, result: dict, chunk: int, n: int):
     """Write one finished chunk into its region (see :class:`Writer`)."""
-    check_aligned(start, stop, chunk, n)
     w = Writer(path)
     if (w.chunk, w.n) != (chunk, n):
         raise AssertionError(f"the store has chunks of {w.chunk} of {w.n} samples, not "

@@ -63,8 +63,10 @@ properties:
       chunk:
         type: integer
         minimum: 1
-        default: 64
-        description: runs per dask task and per zarr chunk along `sample`
+        default: 16
+        description: >
+          runs per zarr chunk along `sample`, the unit of resume; a dask task runs 1 to
+          64 / chunk consecutive chunks, large tasks first and small ones at the end
       bootstrap:
         type: integer
         minimum: 10
