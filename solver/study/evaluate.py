@@ -15,6 +15,7 @@ hydrograph; per sample the solver's wall time, its steps and the runout.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -30,11 +31,18 @@ SINGLE_THREAD_ENV = {k: "1" for k in (
 MODELS = ("debrisflow", "ishigami")
 
 
+@functools.lru_cache(maxsize=4)
+def _parsed(scene_yaml: str) -> dict:
+    # parsing the scene's YAML costs ~4 ms, a tenth of a run: once per text, not per
+    # sample (load_scene copies the dict before applying the overrides)
+    return yaml.safe_load(scene_yaml)
+
+
 def scene_for(scene_yaml: str, names, row):
     """The Scene of one sample: the base scene with ``names`` set to ``row``."""
     from solver.scene import load_scene
 
-    return load_scene(yaml.safe_load(scene_yaml), [(k, float(v)) for k, v in zip(names, row)])
+    return load_scene(_parsed(scene_yaml), [(k, float(v)) for k, v in zip(names, row)])
 
 
 def gauge_layout(scene_yaml: str):
