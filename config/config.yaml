@@ -6,7 +6,7 @@ study:
   name: flume-sobol              # results go to results/<name>/
   scene: usgs-flume-1995         # a scene name (config/scenes/) or a YAML file
   scene_overrides: {}            # dotted scene keys fixed for every sample
-  samples: 256                   # N, a power of two; runs = N (2D + 2) = 3072 here (docs/study.md)
+  samples: 512                   # N, a power of two; runs = N (2D + 2) = 6144 here, ~2 min on 2 cores (docs/study.md)
   second_order: true
   seed: 42                       # >= 1; seeds the Sobol scrambling and the bootstrap
   parameters:                    # dotted scene keys: [low, high]

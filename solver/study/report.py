@@ -82,7 +82,8 @@ def fig_s2(sob):
     outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
                                                                        "parameter"))
     O, G, D = len(outs), len(gauges), len(params)
-    fig, axes = plt.subplots(O, G, figsize=(3.2 * G, 3.0 * O), squeeze=False)
+    fig, axes = plt.subplots(O, G, figsize=(3.2 * G + 1.0, 3.0 * O), squeeze=False,
+                             layout="constrained")
     for o in range(O):
         for g in range(G):
             ax = axes[o, g]
