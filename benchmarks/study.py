@@ -118,6 +118,12 @@ def main(argv=None):
     print(f"throughput, 2 workers: {best[2]['runs_per_s']:.1f} runs/s "
           f"({1e3 * best[2]['solver_time'] / best[2]['runs']:.1f} ms solver time per run)")
     print(f"1 and 2 workers stored identical numbers: {same}")
+    per1 = best[1]["solver_time"] / best[1]["runs"]
+    per2 = best[2]["solver_time"] / best[2]["runs"]
+    if per2 > 1.25 * per1:
+        print(f"WARNING: a run took {per2 / per1:.2f}x as long with 2 workers as with 1 "
+              f"({1e3 * per1:.1f} -> {1e3 * per2:.1f} ms): something else is using the cores, "
+              "so the efficiency above is not the study's; rerun on an idle machine")
     if a.json:
         print(json.dumps({"efficiency": eff, "best": best, "identical": same,
                           "N": a.N, "runs": int(X.shape[0]), "chunk": spec["chunk"]},
