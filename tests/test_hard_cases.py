@@ -1,0 +1,518 @@
+"""Hard cases: scenes that break weaker solvers, each run to completion (issue #4).
+
+Every case is a scene from ``config/scenes`` with ``--set``-style overrides
+(CASES below, with what each tests), run with ``numerics.early_stop=false``,
+100 snapshots and every scheme of :data:`solver.kernels.build.SCHEMES` (the
+16,000-cell flume: the default scheme only); the 32 corners of the default
+study's parameter box (read from ``config/config.yaml``) are cases too.  The
+solver's own state is logged after every time step (:func:`per_step`), so the
+checks hold at every step, not only at the snapshots (which are interpolated
+inside a step):
+
+* ``test_hard_case``: every value finite, the depth >= 0 everywhere at every
+  step and snapshot, mass conserved to round-off (``relative_error < 1e-12``
+  with the outflow counted, nothing created by clipping), and no creep in the
+  output: after the first whole step at rest every snapshot is that deposit,
+  bitwise, at zero velocity;
+* ``test_rest_is_final``: a step that starts and ends with every q = 0 is a
+  fixed point for good (what the kernel's early stop relies on);
+* ``test_no_momentum_in_dry_cells``: a cell at or below ``h_dry`` has q = 0
+  after every step (the output hides such momentum: velocity is 0 there);
+* ``test_energy_first_step`` and ``test_energy_never_rises``: together, the
+  mechanical energy never rises in any step where there is no energy source;
+* ``test_deposit_ten_times_longer``: deposits stepped on for 10 x the time they
+  took to stop do not change a bit, and equal the early-stopped deposit.
+
+Energy.  With a uniform pressure coefficient beta = g cos(th) K (K = k (1 -
+lam) + lam one number: k_a = k_p or earth pressure off, and lam uniform) the
+model is a shallow-water system whose energy per unit width
+
+    E = sum_i dx [ q_i^2 / (2 h_i) + beta h_i^2 / 2 - g sin(th) x_i h_i ]
+
+(kinetic, hydrostatic pressure, and the potential of gravity along a straight
+bed of slope th) can only be dissipated: by friction, viscous drag, shocks and
+the scheme's numerical diffusion.  So the check is made only on straight beds
+(a bend makes cos th, hence beta, vary in x; the term in beta_x is then a
+source) with uniform K (where k jumps between k_a and k_p the longitudinal
+stress is not the gradient of a potential, and E can rise in the model itself
+where a region compresses while thinning), and only while nothing leaves the
+domain (asserted: outflow carries energy).  On a slope, ``- g sin(th) x h`` is
+minus the work gravity has done, so "E_kinetic + E_pressure - work of gravity
+is non-increasing" is the check there; on the flat there is no source at all.
+E is taken after every step from the solver's state: E is convex in (h, q), so
+an interpolated snapshot's energy can dip below both ends of its step and
+snapshots would show false rises.
+
+Weaknesses found are ``xfail(strict=True)`` with the reason (the KNOWN_*
+dicts; docs/accuracy.md has the reproductions): the cases are not weakened,
+and a fix turns the mark into a failure that asks for its removal.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import itertools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from solver import simulate
+from solver.kernels import template as T
+from solver.kernels.build import DEFAULT_SCHEME, SCHEMES, build_kernel
+from solver.scene import load_scene
+
+ROOT = Path(__file__).resolve().parent.parent
+SNAPSHOTS = 100          # output.times per run, evenly spaced in (0, t_end]
+MASS_TOL = 1e-12         # relative mass error (round-off)
+ENERGY_TOL = 1e-13       # per-step energy rise allowed, relative to the energy scale
+FLAT = ["bed.slope_deg=0"]
+LIQUEFIED = ["effects=auto", "pore_pressure.head=1", "pore_pressure.body=1"]
+FLUME = "usgs-flume-1995"
+FLUME_45 = ["bed.slope_deg=45", "bed.segments=[{length: 78, slope_deg: 45}, "
+            "{bend_radius: 10, slope_deg: 2.5}, {length: 26, slope_deg: 2.5}]"]
+
+
+@dataclass(frozen=True)
+class Case:
+    """A hard case: a scene, overrides, what it tests and which checks apply."""
+
+    id: str
+    scene: str
+    overrides: tuple
+    tests: str
+    energy: bool = False            # straight bed, uniform beta, no outflow: E never rises
+    schemes: tuple = tuple(SCHEMES)
+    snapshots: int = SNAPSHOTS
+
+
+CASES = [
+    # -- no friction at all ----------------------------------------------------------------
+    Case("liquefied-inviscid-flat", "dambreak",
+         tuple(FLAT + LIQUEFIED + ["numerics.t_end=3.0"]),
+         "complete liquefaction (lam = 1), mu = 0: no friction and no drag (Ritter dam break)",
+         energy=True),
+    Case("liquefied-inviscid-35deg", "dambreak", tuple(LIQUEFIED + ["numerics.t_end=2.0"]),
+         "complete liquefaction, mu = 0, on 35 deg: a frictionless slide, gravity the only force",
+         energy=True),
+    Case("liquefied-inviscid-flume", FLUME,
+         ("pore_pressure.head=1", "pore_pressure.body=1", "material.fluid_viscosity=0"),
+         "complete liquefaction, mu = 0, down the flume and through the bend"),
+    # -- lam near 1 where h -> 0 ---------------------------------------------------------
+    Case("lam-near-1-at-front-flume", FLUME,
+         ("pore_pressure.head=0.99999", "pore_pressure.body=0.95"),
+         "lam = 0.99999 in the front where h -> 0 (friction ~ 1e-5 of normal), 0.95 behind"),
+    Case("lam-near-1-uniform-flat", "dambreak",
+         tuple(FLAT + ["pore_pressure.head=0.999", "pore_pressure.body=0.999",
+                       "material.phi_int_deg=30", "numerics.t_end=3.0"]),
+         "lam = 0.999 everywhere, the front included, k_a = k_p: nearly frictionless",
+         energy=True),
+    # -- phi_bed = phi_int -----------------------------------------------------------------
+    Case("phi-bed-eq-int-flat", "dambreak",
+         tuple(FLAT + ["material.phi_int_deg=30", "numerics.t_end=3.0"]),
+         "phi_bed = phi_int = 30 deg: k_a = k_p (eq. 1c at its discriminant's zero); "
+         "the flow stops on the flat", energy=True),
+    Case("phi-bed-eq-int-35deg", "dambreak", ("material.phi_int_deg=30", "numerics.t_end=1.5"),
+         "phi_bed = phi_int on the 35 deg dam break", energy=True),
+    Case("phi-bed-eq-int-flume", FLUME, ("material.phi_int_deg=28",),
+         "phi_bed = phi_int = 28 deg on the flume (k_a = k_p = 1.57)"),
+    # -- 45 degrees ---------------------------------------------------------------------------
+    Case("slope-45deg-dambreak", "dambreak",
+         ("bed.slope_deg=45", "material.phi_int_deg=30", "bed.length=80", "numerics.t_end=2.0"),
+         "a dam break on 45 deg (k_a = k_p)", energy=True),
+    Case("slope-45deg-flume", FLUME, tuple(FLUME_45),
+         "a 45 deg chute into the flume's bend and runout: a fast surge decelerates hard"),
+    Case("slope-45deg-to-horizontal", "granular-avalanche",
+         ("bed.slope_deg=45", "bed.segments=[{length: 6, slope_deg: 45}, "
+          "{bend_radius: 2, slope_deg: 0}, {length: 6, slope_deg: 0}]"),
+         "a dry avalanche from 45 deg through a tight bend onto the flat, where it stops"),
+    # -- aspect ratio -------------------------------------------------------------------------
+    Case("eps-0.001-flume", FLUME, ("release.aspect_ratio=0.001",),
+         "eps = 0.001: a 97 m long, 10 cm thin release"),
+    Case("eps-0.5-flume", FLUME, ("release.aspect_ratio=0.5",),
+         "eps = 0.5: a 4.3 m long, 2.2 m high release, longitudinal stress O(1)"),
+    # -- micrometre layers --------------------------------------------------------------------
+    Case("micrometre-layer-flat", "dambreak",
+         tuple(FLAT + LIQUEFIED + ["release.volume=1.0e-6", "release.aspect_ratio=1.0e-6",
+                                   "bed.length=1.0", "numerics.cells=400", "gauges=[0.1]",
+                                   "output.depth_threshold=1.0e-7", "numerics.t_end=30.0"]),
+         "a 1 um deep, 1 m long liquefied layer collapsing on the flat (1000 h_dry deep)",
+         energy=True),
+    Case("micrometre-layer-flume", FLUME,
+         ("release.volume=2.0e-5", "release.aspect_ratio=1.0e-7", "output.depth_threshold=1.0e-7",
+          "material.fluid_viscosity=0"),
+         "a 1.4 um deep release sliding down the flume without drag"),
+    Case("micrometre-layer-flume-viscous", FLUME,
+         ("release.volume=2.0e-5", "release.aspect_ratio=1.0e-7", "output.depth_threshold=1.0e-7"),
+         "the same with the flume's pore fluid: drag nu v / h^2 ~ 1e5 1/s holds it (implicit)"),
+    # -- viscous where h -> 0 -----------------------------------------------------------------
+    Case("viscous-thin-front-10deg", "liquefied-viscous", (),
+         "Hunt's limit: lam = 1 mud, drag ~ v / h^2 at a front where h -> 0", energy=True),
+    Case("viscous-thin-front-flat", "liquefied-viscous",
+         ("bed.slope_deg=0", "release.shape=parabola", "release.aspect_ratio=0.02"),
+         "a viscous parabolic cap spreading on the flat, h -> 0 at both edges", energy=True),
+    Case("viscous-thin-front-flume", FLUME, ("material.fluid_viscosity=50",),
+         "the flume with mu = 50 Pa s: viscous drag on, a front that thins to nothing"),
+    # -- shocks at the bend -------------------------------------------------------------------
+    Case("surge-into-runout-bend", FLUME, (),
+         "the flume itself: the surge decelerates in the bend onto the 2.5 deg pad (a shock)"),
+    Case("avalanche-into-runout-bend", "granular-avalanche", (),
+         "Savage-Hutter cap from 40 deg into a 2 m bend onto the flat: a standing shock"),
+    # -- resolution ---------------------------------------------------------------------------
+    Case("cells-16000-flume", FLUME, ("numerics.cells=16000",),
+         "the flume on 16,000 cells (dx = 7 mm, ~54,000 steps)", schemes=(DEFAULT_SCHEME,),
+         snapshots=40),
+] + [
+    # -- volumes from a bucket to a million cubic metres --------------------------------------
+    Case(f"volume-{v:g}m3-flume", FLUME, (("release.volume", v),),
+         f"{v:g} m3 released on the flume (release {'%.3g' % ((v / 2 / 0.15) ** 0.5)} m long)")
+    for v in (0.01, 1.0, 100.0, 1.0e4, 1.0e6)
+]
+def study_box():
+    """The default study's scene, fixed overrides and parameter box, from config/config.yaml.
+
+    Falls back to the box of issue #4 if the file (owned by the study) is absent.
+    """
+    box = {"material.phi_bed_deg": [24.0, 32.0], "material.phi_int_deg": [36.0, 44.0],
+           "pore_pressure.head": [0.0, 0.3], "pore_pressure.body": [0.5, 0.95],
+           "release.aspect_ratio": [0.1, 0.4]}
+    scene, fixed = FLUME, {}
+    path = ROOT / "config" / "config.yaml"
+    if path.exists():
+        study = (yaml.safe_load(path.read_text()) or {}).get("study") or {}
+        params = {k: v for k, v in (study.get("parameters") or {}).items() if v is not None}
+        box = params or box
+        scene = study.get("scene") or scene
+        fixed = study.get("scene_overrides") or {}
+    return scene, list(fixed.items()), box
+
+
+CORNER_SCENE, CORNER_FIXED, BOX = study_box()
+
+
+def corner_case(corner):
+    """Corner (0/1 per parameter: low/high bound) of the study box as a Case.
+
+    Run to 1.5 t_end so that the deposits of the slower corners are seen at rest.
+    """
+    ov = CORNER_FIXED + [(k, float(BOX[k][c])) for k, c in zip(BOX, corner)]
+    t_end = load_scene(CORNER_SCENE, ov).data["numerics"]["t_end"]
+    label = ", ".join(f"{k.split('.')[-1]} {BOX[k][c]:g}" for k, c in zip(BOX, corner))
+    return Case("corner-" + "".join(map(str, corner)), CORNER_SCENE,
+                tuple(ov + [("numerics.t_end", 1.5 * t_end)]),
+                f"study-box corner ({label})")
+
+
+CASES += [corner_case(c) for c in itertools.product(*[(0, 1)] * len(BOX))]
+CASE = {c.id: c for c in CASES}
+
+# ------------------------------------------------------------------ weaknesses found
+# (case id, scheme) -> reason, one dict per check; each becomes xfail(strict=True).
+# docs/accuracy.md lists them with their reproductions.
+FIRST_STEP_REASON = (
+    "one-stage step from rest: every face is a rest face (q = 0 both sides), so the step moves "
+    "no mass while the pressure gradient accelerates the cells -- kinetic energy up by "
+    "O(dt^2), potential unchanged (template.fluxes: rest_face when q[f-1] == q[f] == 0; the "
+    "Hancock predictor's half-step velocity is not consulted)")
+KNOWN_FIRST_STEP = {(c.id, s): FIRST_STEP_REASON for c in CASES if c.energy
+                    for s in ("hll1", "hll2", "hll2-vanleer") if s in c.schemes}
+VANLEER_FRONT = (
+    "van Leer slopes at the thin tip of a (nearly) frictionless front make kinetic energy: E "
+    "rises at most steps; minmod does not; a first-order h or v reconstruction where "
+    "h < 0.1 h_max removes it (h and v are limited and reconstructed independently)")
+EULER_GRAVITY = (
+    "forward Euler on gravity: the mass flux uses q^n while q gains dt g sin(th) h, so a "
+    "(nearly) frictionless slide gains dt^2 (g sin th)^2 M / 2 of energy each step")
+KNOWN_LATER_STEPS = {
+    ("liquefied-inviscid-flat", "hll2-vanleer"): VANLEER_FRONT,
+    ("lam-near-1-uniform-flat", "hll2-vanleer"): VANLEER_FRONT,
+    ("micrometre-layer-flat", "hll2-vanleer"): VANLEER_FRONT,
+    ("liquefied-inviscid-35deg", "hll1"): EULER_GRAVITY,
+    ("viscous-thin-front-10deg", "hll1"): EULER_GRAVITY + " (before the drag has grown)",
+}
+RK2_DRY_MOMENTUM = (
+    "SSP-RK2 average q = (q^n + q^(2)) / 2 is kept where h = (h^n + h^(2)) / 2 <= h_dry: a dry "
+    "cell carries momentum (|v| ~ 1-10 m/s in a 1e-9 m film) that the output hides "
+    "(velocity 0 where h <= h_dry) and that moves mass (template.advance, rk2 commit)")
+RK2_REST = (
+    "SSP-RK2: a step that starts and ends with every q = 0 can still move mass (stage 1 moves, "
+    "stage 2 stops, the average is 0), so 'started and ended at rest' is not a fixed point "
+    "and the early stop can stop a state that then changes (template.advance, early stop)")
+KNOWN_SNAPSHOT = {(c, "hll2-rk2"): RK2_REST + "; the output shows the deposit change"
+                  for c in ("corner-01000", "corner-01001", "corner-01101")}
+# every case that leaves films (the two viscous flume cases hold their films by drag)
+KNOWN_DRY = {(c.id, "hll2-rk2"): RK2_DRY_MOMENTUM for c in CASES if "hll2-rk2" in c.schemes
+             and c.id not in ("micrometre-layer-flume-viscous", "viscous-thin-front-flume")}
+KNOWN_REST = {(c, "hll2-rk2"): RK2_REST for c in ("corner-01000", "corner-01001", "corner-01101")}
+
+
+# --------------------------------------------------------------------------- running
+
+@contextlib.contextmanager
+def per_step(scene, record):
+    """Call ``record(h, q, t)`` with the solver's state after every time step.
+
+    Wraps the compiled kernel's ``advance`` and makes :func:`solver.simulate.run`
+    call it one step at a time (``simulate.CHUNK_STEPS = 1``); ``run`` looks
+    both up when it runs.  The caller checks that it saw ``steps + 1`` states
+    (the zero-step warm-up call gives the initial state), so a change of that
+    plumbing fails loudly instead of checking nothing.
+    """
+    d = scene.data
+    mod = build_kernel(scene.effects, d["numerics"]["scheme"], d["pore_pressure"]["frame"])
+    real = mod.advance
+
+    def wrapped(*args):
+        real(*args)  # (h, q, m, ..., st_i, st_f): template.advance
+        record(args[0], args[1], float(args[-1][T.F_T]))
+
+    old = simulate.CHUNK_STEPS
+    mod.advance = wrapped
+    simulate.CHUNK_STEPS = 1
+    try:
+        yield
+    finally:
+        mod.advance = real
+        simulate.CHUNK_STEPS = old
+
+
+def energy_model(scene):
+    """(beta, g sin th, x, dx) of a straight bed with uniform K; asserts the case allows it."""
+    d = scene.data
+    assert not d["bed"]["segments"], "energy check on a straight bed only"
+    assert "curvature" not in scene.effects
+    p = simulate.Problem(scene)
+    assert p.k_a == p.k_p or "earth_pressure" not in scene.effects, "K must be uniform"
+    pp = d["pore_pressure"]
+    if "pore_pressure" in scene.effects:
+        assert pp["head"] == pp["body"], "lambda must be uniform"
+        lam = pp["head"]
+    else:
+        lam = 0.0
+    g = d["material"]["gravity"]
+    th = math.radians(d["bed"]["slope_deg"])
+    beta = g * math.cos(th) * (p.k_a * (1.0 - lam) + lam)
+    return beta, g * math.sin(th), p.grid.x, p.grid.dx
+
+
+class StepLog:
+    """What the solver's state did, step by step (see :func:`per_step`)."""
+
+    def __init__(self, h_dry, energy=None):
+        self.h_dry = h_dry
+        self.energy = energy
+        self.n = 0                  # states seen (the initial one included)
+        self.nonfinite = None       # first state with a non-finite value
+        self.h_min = math.inf
+        self.dry_momentum = 0       # states with q != 0 in a cell with h <= h_dry
+        self.dry_q_max = 0.0
+        self.prev_rest_h = None     # depth of the previous state if every q was 0
+        self.prev_t = 0.0
+        self.fixed = None           # (state index, depth, start time) of the first whole
+        #                             step at rest: from that time on nothing may change
+        self.rest_violation = None  # what happened after it, if anything
+        self.energies, self.scales = [], []
+
+    def __call__(self, h, q, t):
+        hh, qq = h[2:-2], q[2:-2]
+        k = self.n
+        self.n += 1
+        if self.nonfinite is None and not (np.all(np.isfinite(hh)) and np.all(np.isfinite(qq))):
+            self.nonfinite = k
+        self.h_min = min(self.h_min, float(hh.min()))
+        qd = qq[hh <= self.h_dry]
+        if qd.any():
+            self.dry_momentum += 1
+            self.dry_q_max = max(self.dry_q_max, float(np.abs(qd).max()))
+        rest = not qq.any()
+        if self.fixed is not None:
+            if self.rest_violation is None and (not rest or not np.array_equal(hh, self.fixed[1])):
+                what = "moved again" if not rest else "changed depth at rest"
+                self.rest_violation = (
+                    f"state {k} {what} after the whole step {self.fixed[0]} at rest; max depth "
+                    f"change {np.abs(hh - self.fixed[1]).max():.3e} m")
+        elif rest and self.prev_rest_h is not None:
+            # A whole step that started and ended at rest: the state must be final.
+            self.fixed = (k, hh.copy(), self.prev_t)
+            if not np.array_equal(hh, self.prev_rest_h):
+                self.rest_violation = (
+                    f"step {k} started and ended with every q = 0 but changed the depth by "
+                    f"up to {np.abs(hh - self.prev_rest_h).max():.3e} m")
+        self.prev_rest_h = hh.copy() if rest else None
+        self.prev_t = t
+        if self.energy is not None:
+            beta, gs, x, dx = self.energy
+            ke = np.where(hh > 0.0, qq * qq / (2.0 * np.where(hh > 0.0, hh, 1.0)), 0.0)
+            pe = 0.5 * beta * hh * hh
+            ge = -gs * x * hh
+            self.energies.append(dx * float(np.sum(ke + pe + ge)))
+            self.scales.append(dx * float(np.sum(ke + pe + np.abs(ge))))
+
+
+def times_for(t_end, n):
+    return [t_end * (k + 1) / n for k in range(n)]
+
+
+@functools.lru_cache(maxsize=None)
+def simulate_case(case_id, scheme):
+    """Run a case to completion without the early stop, logging every step.
+
+    Cached: the checks of one (case, scheme) share one run.
+    """
+    c = CASE[case_id]
+    base = load_scene(c.scene, list(c.overrides))
+    t_end = base.data["numerics"]["t_end"]
+    scene = load_scene(c.scene, list(c.overrides) + [
+        ("numerics.scheme", scheme), ("numerics.early_stop", False),
+        ("output.times", times_for(t_end, c.snapshots))])
+    log = StepLog(scene.data["numerics"]["h_dry"], energy_model(scene) if c.energy else None)
+    with per_step(scene, log):
+        r = simulate.run(scene, progress=lambda m: None)
+    assert log.n == r.summary["steps"] + 1, "per-step plumbing changed"
+    if c.energy:
+        assert r.summary["mass"]["outflow"] == 0.0, "energy check needs a closed domain"
+    return r, log
+
+
+def params(cases, known, only_energy=False):
+    out = []
+    for c in cases:
+        if only_energy and not c.energy:
+            continue
+        for s in c.schemes:
+            marks = []
+            if (c.id, s) in known:
+                marks = [pytest.mark.xfail(strict=True, reason=known[(c.id, s)])]
+            out.append(pytest.param(c.id, s, marks=marks, id=f"{c.id}-{s}"))
+    return out
+
+
+# --------------------------------------------------------------------------- checks
+
+def check_invariants(r, log):
+    """Finite, depth >= 0 at every snapshot, mass to round-off, no creep in the output."""
+    s = r.summary
+    for name, a in (("depth", r.depth), ("velocity", r.velocity),
+                    ("pore_pressure_ratio", r.pore_ratio), ("peak", r.peak)):
+        assert np.all(np.isfinite(a)), f"non-finite {name}"
+    assert np.all(np.isfinite(r.arrival[~np.isnan(r.arrival)]))
+    assert np.all(r.depth >= 0.0), f"negative depth, min {r.depth.min():.3e} m"
+    assert np.all(r.velocity[r.depth == 0.0] == 0.0)
+    assert np.all((r.pore_ratio >= 0.0) & (r.pore_ratio <= 1.0))
+    m = s["mass"]
+    assert m["relative_error"] < MASS_TOL, m
+    assert m["clipped"] <= MASS_TOL * m["initial"], m
+    # No creep in the output: after the start of the first whole step at rest, every
+    # snapshot is that deposit, bitwise, at zero velocity.  (A snapshot is interpolated
+    # inside its step, so one at rest is not enough: a moving film interpolated below
+    # h_dry shows zero velocity.  The step log says when the state really came to rest.)
+    if log.fixed is not None:
+        after = r.times > log.fixed[2]
+        assert np.all(r.velocity[after] == 0.0), "moving after it came to rest"
+        for k in np.nonzero(after)[0]:
+            assert np.array_equal(r.depth[k], log.fixed[1]), (
+                f"the deposit (at rest from t = {log.fixed[2]:.4g} s) changed by t = "
+                f"{r.times[k]:.4g} s, by up to {np.abs(r.depth[k] - log.fixed[1]).max():.3e} m")
+
+
+@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_SNAPSHOT))
+def test_hard_case(case_id, scheme):
+    """Finite, never negative (every step), mass to round-off, no creep in the output."""
+    r, log = simulate_case(case_id, scheme)
+    assert log.nonfinite is None, f"non-finite state after step {log.nonfinite}"
+    assert log.h_min >= 0.0, f"negative depth {log.h_min:.3e} m in some step"
+    check_invariants(r, log)
+
+
+@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_DRY))
+def test_no_momentum_in_dry_cells(case_id, scheme):
+    """After every step a dry cell (h <= h_dry) has q = 0 exactly (the kernel's rule)."""
+    _, log = simulate_case(case_id, scheme)
+    assert log.dry_momentum == 0, (
+        f"{log.dry_momentum} of {log.n} states had q != 0 in a dry cell, |q| up to "
+        f"{log.dry_q_max:.3e} m2/s")
+
+
+@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_REST))
+def test_rest_is_final(case_id, scheme):
+    """A step that starts and ends with every cell at rest is a fixed point, for good.
+
+    This is what the early stop relies on (template.advance); checked on the
+    solver's own state, step by step, with the early stop off.
+    """
+    _, log = simulate_case(case_id, scheme)
+    assert log.rest_violation is None, log.rest_violation
+
+
+@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_FIRST_STEP, only_energy=True))
+def test_energy_first_step(case_id, scheme):
+    """The first step from rest makes no energy (straight bed, uniform K, no source)."""
+    _, log = simulate_case(case_id, scheme)
+    E, scale = log.energies, max(log.scales)
+    assert E[1] - E[0] <= ENERGY_TOL * scale, (
+        f"energy rose by {(E[1] - E[0]) / scale:.2e} of its scale in the first step")
+
+
+@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_LATER_STEPS, only_energy=True))
+def test_energy_never_rises(case_id, scheme):
+    """Every later step dissipates or keeps the energy (with test_energy_first_step: every step)."""
+    _, log = simulate_case(case_id, scheme)
+    E, scale = np.array(log.energies), max(log.scales)
+    dE = np.diff(E)[1:]
+    up = np.nonzero(dE > ENERGY_TOL * scale)[0]
+    assert up.size == 0, (
+        f"energy rose in {up.size} of {dE.size} steps, first at step {up[0] + 2}, by up to "
+        f"{dE.max() / scale:.2e} of its scale")
+    assert E[-1] < E[0]  # and something was dissipated
+
+
+# --------------------------------------------------------------------------- deposits
+
+DEPOSITS = {  # id -> (scene, overrides)
+    "surge-runout": ("surge-runout", ()),
+    "granular-avalanche": ("granular-avalanche", ()),
+    "avalanche-45deg": ("granular-avalanche", CASE["slope-45deg-to-horizontal"].overrides),
+    # less liquefied than the paper's run: a deposit on the runout pad
+    "flume-body-0.5": (FLUME, ("pore_pressure.body=0.5",)),
+}
+KNOWN_DEPOSIT: dict = {}
+
+
+@pytest.mark.parametrize("deposit,scheme", [
+    pytest.param(d, s, id=f"{d}-{s}",
+                 marks=[pytest.mark.xfail(strict=True, reason=KNOWN_DEPOSIT[(d, s)])]
+                 if (d, s) in KNOWN_DEPOSIT else [])
+    for d in DEPOSITS for s in SCHEMES])
+def test_deposit_ten_times_longer(deposit, scheme):
+    """A deposit stepped on for ten times as long as it took to stop: not one bit changes.
+
+    The early-stopped run's deposit must also equal the one stepped on to the end
+    (the early stop claims a fixed point).
+    """
+    scene_name, overrides = DEPOSITS[deposit]
+    ov = list(overrides) + [("numerics.scheme", scheme), ("numerics.early_stop", True)]
+    first = simulate.run(load_scene(scene_name, ov), progress=lambda m: None)
+    s = first.summary
+    assert s["stopped"], f"did not stop within t_end = {s['t_end']} s"
+    t_stop = s["t_stop"]
+    t_end = 10.0 * t_stop
+    # snapshots strictly after the stop (one at t_stop itself may be interpolated
+    # inside the step that ends there)
+    times = [t_stop * (1.0 + 9.0 * (k + 1) / 20) for k in range(20)]
+    times[-1] = t_end
+    long = simulate.run(load_scene(scene_name, list(overrides) + [
+        ("numerics.scheme", scheme), ("numerics.early_stop", False),
+        ("numerics.t_end", t_end), ("output.times", times)]), progress=lambda m: None)
+    # stepped on to the end (a deposit of films at or below h_dry has no wave speed, and
+    # then one step may cover it all)
+    assert long.summary["status"] == "ok" and long.summary["t_stop"] == t_end
+    assert np.all(long.velocity == 0.0)
+    for k in range(len(times)):
+        assert np.array_equal(long.depth[k], first.depth[-1]), (
+            f"deposit differs from the early-stopped one at t = {times[k]:.4g} s by up to "
+            f"{np.abs(long.depth[k] - first.depth[-1]).max():.3e} m")
+    assert long.summary["mass"]["relative_error"] < MASS_TOL
