@@ -53,11 +53,14 @@ DEFAULT_CELLS = (100, 200, 400, 800, 1600)
 #: reference scheme at half the reference resolution and reports the
 #: difference, which estimates the reference's error (see ``reference_check``).
 REFERENCE_FACTOR = 8
-#: timed repeats of each run: at least MIN_REPEATS, more (up to MAX_REPEATS)
-#: while they fit in TIME_BUDGET seconds; the median is reported
-MIN_REPEATS = 3
+#: timed repeats of each run, as rounds over all (scheme, cells) so that a burst
+#: of load from another job on the shared machine spreads over all of them
+#: instead of spoiling one: at least MIN_REPEATS rounds, more (up to
+#: MAX_REPEATS) while the extra rounds fit in TIME_BUDGET seconds; the median
+#: of each run's solver wall times is reported
+MIN_REPEATS = 5
 MAX_REPEATS = 9
-TIME_BUDGET = 1.5
+TIME_BUDGET = 30.0
 #: the largest cell count the schema allows (solver.schema numerics.cells)
 MAX_CELLS = 2_000_000
 MIN_CELLS = 10
@@ -317,27 +320,11 @@ class AccuracyStudy:
     meta: dict
 
 
-def timed_runs(scene: Scene, progress, min_repeats=MIN_REPEATS, max_repeats=MAX_REPEATS,
-               budget=TIME_BUDGET):
-    """Run ``scene`` several times; return (first result, list of solver wall times in s).
-
-    At least ``min_repeats`` runs, more while the total stays within ``budget``
-    seconds (up to ``max_repeats``).  The solver is deterministic: a repeat whose
-    depth, arrivals or peaks differ from the first run's is reported.
-    """
-    first = run(scene, progress=progress)
-    walls = [first.summary["wall_time"]]
-    n = max(min_repeats, min(max_repeats, int(budget / max(walls[0], 1e-6))))
-    for _ in range(n - 1):
-        r = run(scene, progress=progress)
-        walls.append(r.summary["wall_time"])
-        same = (np.array_equal(r.depth, first.depth)
-                and np.array_equal(r.arrival, first.arrival, equal_nan=True)
-                and np.array_equal(r.peak, first.peak))
-        if not same:
-            progress(f"[{scene.name}] warning: a repeat of {scene.data['numerics']['scheme']} "
-                     f"at {scene.data['numerics']['cells']} cells differs from the first run")
-    return first, walls
+def same_result(a, b) -> bool:
+    """True if two runs of one scene gave bitwise the same depth, arrivals and peaks."""
+    return (np.array_equal(a.depth, b.depth)
+            and np.array_equal(a.arrival, b.arrival, equal_nan=True)
+            and np.array_equal(a.peak, b.peak))
 
 
 def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
@@ -362,7 +349,8 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
     reference_factor : int
         Reference resolution as a multiple of the finest (no exact solution).
     min_repeats, max_repeats, budget
-        Timing repeats (see :func:`timed_runs`).
+        Timing: at least ``min_repeats`` rounds over every (scheme, cells), more
+        (up to ``max_repeats``) while the extra rounds fit in ``budget`` seconds.
 
     Returns
     -------
@@ -400,8 +388,6 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
     gauges = [float(g) for g in base.data["gauges"]]
     labels = [gauge_label(g) for g in gauges]
     meta = {"scene": name, "overrides": overrides, "cells": cells, "schemes": schemes,
-            "timing": f"median of {min_repeats}..{max_repeats} repeats of the solver's "
-                      "summary wall_time (kernel loaded and warmed first)",
             "units": {"cells": "-", "dx": "m", "steps": "-", "wall_time": "s",
                       "repeats": "-"}}
     t_start = time.perf_counter()
@@ -451,16 +437,20 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
     meta["reference_text"] = reference
     meta["reference_short"] = short
     rows = []
+    first = {}
     for s in schemes:
         # Warm-up: the first run of a kernel in a process pays for loading it
         # and for cold caches; it is not timed.
         run(scenes[(s, cells[0])], progress=quiet)
+    t_round = time.perf_counter()
+    for s in schemes:
         for c in cells:
-            sc = scenes[(s, c)]
-            res, walls = timed_runs(sc, progress, min_repeats, max_repeats, budget)
+            res = run(scenes[(s, c)], progress=progress)
+            first[(s, c)] = res
             row = Row(scheme=s, cells=c, dx=float(res.x[1] - res.x[0]),
-                      steps=res.summary["steps"], wall_time=statistics.median(walls),
-                      wall_times=walls, arrival=[float(a) for a in res.arrival],
+                      steps=res.summary["steps"], wall_time=res.summary["wall_time"],
+                      wall_times=[res.summary["wall_time"]],
+                      arrival=[float(a) for a in res.arrival],
                       peak=[float(p) for p in res.peak])
             if exact is not None:
                 row.errors["l1_error"] = l1_error(res, exact)
@@ -476,12 +466,32 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
                        f"peak error max {100 * row.errors['peak_error_max']:.3g} %")
             rows.append(row)
             progress(f"[{name}] {s:13s} {c:7d} cells: wall {1e3 * row.wall_time:9.2f} ms "
-                     f"(median of {len(walls)}), {msg}")
+                     f"(first run), {msg}")
+    # More rounds for the timing; the solver is deterministic, so every repeat
+    # must reproduce the first run bit for bit.
+    round_time = time.perf_counter() - t_round
+    rounds = max(min_repeats, min(max_repeats, 1 + int(budget / max(round_time, 1e-6))))
+    progress(f"[{name}] timing: {rounds - 1} more rounds of {len(rows)} runs "
+             f"({round_time:.1f} s a round)")
+    for k in range(1, rounds):
+        for row in rows:
+            res = run(scenes[(row.scheme, row.cells)], progress=quiet)
+            row.wall_times.append(res.summary["wall_time"])
+            if not same_result(res, first[(row.scheme, row.cells)]):
+                progress(f"[{name}] warning: a repeat of {row.scheme} at {row.cells} cells "
+                         "differs from its first run")
+        progress(f"[{name}] timing round {k + 1}/{rounds} done")
+    for row in rows:
+        row.wall_time = statistics.median(row.wall_times)
+    for s in schemes:
         mine = [r for r in rows if r.scheme == s]
         for col, ocol, _ in kinds:
             for r, p in zip(mine, observed_orders([r.cells for r in mine],
                                                   [r.errors[col] for r in mine])):
                 r.orders[ocol] = p
+    meta["timing"] = (f"median of {rounds} runs each (rounds over all schemes and "
+                      "resolutions), the solver's summary wall_time, kernels loaded and "
+                      "warmed first")
     meta["total_time"] = time.perf_counter() - t_start
     return AccuracyStudy(scene=name, mode=meta["mode"], reference=reference, gauges=gauges,
                          schemes=schemes, cells=cells, rows=rows, error_kinds=kinds, meta=meta)
