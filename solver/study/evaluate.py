@@ -15,9 +15,12 @@ hydrograph; per sample the solver's wall time, its steps and the runout.
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
 import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -36,6 +39,51 @@ def _parsed(scene_yaml: str) -> dict:
     # parsing the scene's YAML costs ~4 ms, a tenth of a run: once per text, not per
     # sample (load_scene copies the dict before applying the overrides)
     return yaml.safe_load(scene_yaml)
+
+
+_PRIMED: set = set()
+
+
+def _short_run_yaml(scene_data: dict) -> str:
+    d = copy.deepcopy(scene_data)
+    d["numerics"]["t_end"] = min(float(d["numerics"]["t_end"]), 0.05)
+    d["output"]["times"] = []
+    return yaml.safe_dump(d, sort_keys=False)
+
+
+def _run_short(text: str) -> None:
+    from solver.scene import load_scene
+    from solver.simulate import run
+
+    run(load_scene(yaml.safe_load(text)), progress=lambda m: None)
+
+
+def ensure_cached(scene) -> None:
+    """Make this process load the scene's kernel from numba's cache, never compile it.
+
+    A kernel compiled afresh in a process gives last-bit different numbers from the
+    same kernel loaded from the cache (measured with the solver's fastmath flags
+    ``contract`` + ``reassoc``): a study whose workers compiled it and a rerun that
+    loads it would then disagree.  So before a process first runs a kernel, a
+    short run in a separate process compiles and caches it (about 1 s once per
+    kernel and process; nothing to do when the cache is warm), and every process
+    that computes study numbers runs the cached code.
+    """
+    d = scene.data
+    key = (tuple(scene.effects), d["numerics"]["scheme"], d["pore_pressure"]["frame"])
+    if key in _PRIMED:
+        return
+    try:
+        subprocess.run([sys.executable, "-c", "import sys; from solver.study.evaluate import "
+                        "_run_short; _run_short(sys.stdin.read())"],
+                       input=_short_run_yaml(d), text=True, check=True, timeout=900,
+                       capture_output=True, env=dict(os.environ, **SINGLE_THREAD_ENV))
+    except (OSError, subprocess.SubprocessError) as e:
+        err = getattr(e, "stderr", "") or ""
+        print(f"debrisflow: could not compile the kernel in a separate process ({e}; "
+              f"{err[-500:]}); this process compiles it, and its last bits may differ from "
+              "a run that loads it from the cache", file=sys.stderr)
+    _PRIMED.add(key)
 
 
 def scene_for(scene_yaml: str, names, row):
@@ -88,7 +136,9 @@ def run_chunk(model: str, scene_yaml: str, names, rows) -> dict:
     for i, row in enumerate(rows):
         t0 = time.perf_counter()
         try:
-            r = run(scene_for(scene_yaml, names, row), progress=quiet)
+            scene = scene_for(scene_yaml, names, row)
+            ensure_cached(scene)
+            r = run(scene, progress=quiet)
         except DebrisflowError as e:
             out["status"][i] = f"failed: {type(e).__name__}: {e}"
             out["wall_time"][i] = time.perf_counter() - t0
@@ -150,12 +200,10 @@ def warm_up(model: str, scene_yaml: str) -> dict:
     t0 = time.perf_counter()
     if model == "debrisflow":
         from solver.scene import load_scene
-        from solver.simulate import run
 
-        d = yaml.safe_load(scene_yaml)
-        d["numerics"]["t_end"] = min(float(d["numerics"]["t_end"]), 0.05)
-        d["output"]["times"] = []
-        run(load_scene(d), progress=lambda m: None)
+        scene = load_scene(_parsed(scene_yaml))
+        ensure_cached(scene)
+        _run_short(_short_run_yaml(scene.data))
     from solver.study.store import code_hash, versions
 
     return {"pid": os.getpid(), "warm_up_s": time.perf_counter() - t0, "code_hash": code_hash(),
