@@ -161,8 +161,8 @@ def test_killed_study_resumes_to_the_same_numbers(tmp_path):
     assert not (tmp_path / "results" / "resume" / "study.zarr").exists()
     left = S.pending_chunks(work)
     assert 0 < len(left) < 48, "finished chunks survive the interruption"
-    r = subprocess.run(cmd + ["results/resume/study.zarr"], capture_output=True, text=True,
-                       timeout=300)
+    r = subprocess.run(cmd[:1] + ["results/resume/study.zarr"] + cmd[1:], capture_output=True,
+                       text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     log = (tmp_path / "results" / "resume" / "logs" / "simulate.log").read_text()
     assert re.search(rf"resuming: {8 * (48 - len(left))}/384 runs already done, "
