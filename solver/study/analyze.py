@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -109,7 +110,7 @@ def check_complete(ds, store_path="results/<study>/study.zarr"):
 
 
 def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
-                    convergence_resamples=100) -> xr.Dataset:
+                    convergence_resamples=100, log=None) -> xr.Dataset:
     """The ``sobol.zarr`` dataset of a finished study dataset ``ds``."""
     check_complete(ds, store_path or "results/<study>/study.zarr")
     prob = S.load_problem(ds)
@@ -129,9 +130,17 @@ def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
     conv = {k: np.full((len(sizes), O, G, D), np.nan) for k in ("S1", "S1_conf", "ST", "ST_conf")}
     reached = ds["reached"].values
     censored = (~reached).sum(axis=0).astype(np.int64)
+    t0 = time.perf_counter()
     for o, out in enumerate(outputs):
         Yall = ds[out].values
         for g in range(G):
+            if log:
+                k = o * G + g
+                el = time.perf_counter() - t0
+                eta = f", ETA {el / k * (O * G - k):.0f} s" if k else ""
+                log(f"analyze: {out} at gauge {gauges[g]:g} m ({k + 1}/{O * G}), "
+                    f"{num_resamples} bootstrap resamples, convergence over N = "
+                    f"{sizes[0]}..{sizes[-1]}{eta}")
             Y = Yall[:, g]
             r = sobol_indices(prob, Y, N=N, second_order=so, seed=seed,
                               num_resamples=num_resamples, conf_level=conf_level)
@@ -198,7 +207,7 @@ def analyze_store(study_path, out_path, *, num_resamples=200, conf_level=0.95, l
     """Rule ``analyze``: read ``study.zarr``, write ``sobol.zarr``; return the dataset."""
     ds = S.open_store(study_path).load()
     res = analyze_dataset(ds, num_resamples=num_resamples, conf_level=conf_level,
-                          store_path=str(study_path))
+                          store_path=str(study_path), log=log)
     res.to_zarr(str(out_path), mode="w", consolidated=False)
     if log:
         for g, gx in enumerate(res["gauge"].values):
