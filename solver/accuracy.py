@@ -3,9 +3,11 @@
 ``debrisflow accuracy SCENE`` (INTERFACE.md, issue #4) runs one scene with every
 scheme at every resolution and measures two things per run:
 
-* the **wall time**: the median of a few repeats of the solver's own
+* the **wall time**: the median of 5-9 repeats of the solver's own
   ``summary["wall_time"]`` (the stepping loop only, the compiled kernel loaded
   and warmed beforehand), so set-up, output and compilation are not counted;
+  the repeats run in rounds over all (scheme, cells), so that load from other
+  jobs on a shared machine spreads over every run rather than spoiling one;
 * the **error**, measured against
 
   - the exact solution where the scene has one (:func:`exact_solution_for`):
@@ -41,6 +43,7 @@ import numpy as np
 
 from solver.earth import earth_pressure_coefficients
 from solver.errors import InputError
+from solver.exact import dambreak_depth
 from solver.kernels.build import SCHEMES
 from solver.scene import Scene, load_scene
 from solver.simulate import run
@@ -92,7 +95,6 @@ class ExactSolution:
     def depth(self, x, t):
         """Exact depth (m) at positions x (m) and time t (s)."""
         p = self.params
-        from solver.exact import dambreak_depth
         return dambreak_depth(x, t, p["h0"], p["theta"], p["K"], p["tan_phi_eff"], g=p["g"])
 
     def valid(self, x, t):

@@ -174,24 +174,28 @@ def stage(h, q, m, dt, x, P, a, b):
 
 
 def step(h, q, m, x, P, a, b):
-    """One whole time step (the first of a run); returns (h, q, m, dt)."""
+    """One whole time step (the first of a run); returns (h, q, m, dt).
+
+    RK2 always takes two stages (Heun); the one-stage schemes take two only
+    from complete rest (q = 0 everywhere).
+    """
     if P["hancock"]:
         dt = P["cfl"] * P["dx"] / stage(h, q, m, None, x, P, a, b)
         _, _, _, smax, _ = stage(h, q, m, dt, x, P, a, b)
         if smax * dt > 1.5 * P["cfl"] * P["dx"]:
             dt = P["cfl"] * P["dx"] / smax
-        h1, q1, m1, _, _ = stage(h, q, m, dt, x, P, a, b)
-        return h1, q1, m1, dt
-    h1, q1, m1, smax, _ = stage(h, q, m, 0.0, x, P, a, b)
-    dt = P["cfl"] * P["dx"] / smax
+    else:
+        _, _, _, smax, _ = stage(h, q, m, 0.0, x, P, a, b)
+        dt = P["cfl"] * P["dx"] / smax
     h1, q1, m1, _, _ = stage(h, q, m, dt, x, P, a, b)
-    if not P["order2"]:
+    two = (P["order2"] and not P["hancock"]) or not np.any(q[a:b + 1])
+    if not two:
         return h1, q1, m1, dt
     h2, q2, m2, _, _ = stage(h1, q1, m1, dt, x, P, a, b)
     i = slice(a, b + 1)
     hn, qn, mn = h.copy(), q.copy(), m.copy()
     hn[i] = 0.5 * (h[i] + h2[i])
-    held = (q1[i] == 0) & (q2[i] == 0)
+    held = ((q1[i] == 0) & (q2[i] == 0)) | (hn[i] <= P["h_dry"])
     qn[i] = np.where(held, 0.0, 0.5 * (q[i] + q2[i]))
     if P["pore"] and P["frame"] == "material":
         mn[i] = 0.5 * (m[i] + m2[i])

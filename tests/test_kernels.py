@@ -45,7 +45,7 @@ def params(p, scheme, effects, frame):
                 curvature="curvature" in effects)
 
 
-def one_step(p, h, q, m):
+def one_step(p, h, q, m):  # noqa: D103  (one kernel step from a given state)
     w = p.new_work()
     ng = 1
     st_i = np.zeros(T.NI, dtype=np.int64)
@@ -106,8 +106,8 @@ def test_effects_not_compiled_in():
     for word in ("resist(", "kappa[i] * v", "earth_k(", "nu = nu_c", "fms["):
         assert word in full, word
     assert "minmod(h[i]" in render([], "hll2")
-    assert "LIMITER(" not in render([], "hll2-vanleer") and "vanleer(h[i]" in render([], "hll2-vanleer")
-    assert "faces(h2" not in render([], "hll1") and "faces(h2" in render([], "hll2-rk2")
+    assert "LIMITER(" not in render([], "hll2") and "vanleer(" not in render([], "hll2")
+    assert "always_two = False" in render([], "hll1") and "always_two = True" in render([], "hll2-rk2")
     assert "predict(" in render([], "hll2") and "predict(" not in render([], "hll2-rk2")
 
 
@@ -185,3 +185,22 @@ def test_limiters_against_reference(name):
     fn = getattr(ph, name)
     got = np.array([fn(x, y) for x, y in zip(a, b)])
     np.testing.assert_allclose(got, ref.limiter(name, a, b), rtol=1e-14, atol=0)
+
+
+@pytest.mark.parametrize("scheme", ["hll1", "hll2"])
+def test_step_from_rest_matches_reference(scheme):
+    """From complete rest a one-stage scheme takes a two-stage step: mass moves at once."""
+    scene = load_scene("dambreak", [f"numerics.scheme={scheme}", "numerics.cells=120"])
+    p = Problem(scene)
+    h, q, m = p.initial_state()
+    assert not np.any(q)
+    P = params(p, scheme, scene.effects, "flow")
+    wet = np.nonzero(h[2:-2] > 0)[0]
+    a, b = max(2, wet[0]), min(p.n + 1, wet[-1] + 4)
+    he, qe, me, dte = ref.step(h, q, m, p.x, P, a, b)
+    hk, qk, mk = h.copy(), q.copy(), m.copy()
+    dtk, st = one_step(p, hk, qk, mk)
+    assert dtk == pytest.approx(dte, rel=1e-12)
+    np.testing.assert_allclose(hk[2:-2], he[2:-2], rtol=1e-11, atol=1e-14)
+    np.testing.assert_allclose(qk[2:-2], qe[2:-2], rtol=1e-10, atol=1e-13)
+    assert not np.array_equal(hk, h)  # the first step moved mass

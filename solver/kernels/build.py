@@ -25,7 +25,6 @@ EFFECTS = ("bed_friction", "pore_pressure", "earth_pressure", "viscous", "curvat
 SCHEMES = {
     "hll1": (False, "minmod", "euler"),          # first order, forward Euler
     "hll2": (True, "minmod", "hancock"),         # MUSCL-Hancock, one stage (the default)
-    "hll2-vanleer": (True, "vanleer", "hancock"),
     "hll2-rk2": (True, "minmod", "rk2"),         # MUSCL with SSP-RK2, two stages
 }
 DEFAULT_SCHEME = "hll2"

@@ -455,9 +455,9 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
             at_rest = False
         h_scale = max(h_scale, h[i])
     # @if rk2
-    s1h, s1q, s1m = h2, q2, m2  # stage 1 feeds stage 2
+    always_two = True
     # @else
-    s1h, s1q, s1m = hn, qn, mn
+    always_two = False
     # @end
     while t < t_stop:
         if steps >= max_steps:
@@ -495,6 +495,11 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         else:
             dt = min(cfl * dx / smax, t_stop - t)
         # @end
+        # One-stage schemes take a step from complete rest with two stages
+        # (Heun): from rest every face is a rest face, so a single stage would
+        # accelerate cells without moving mass (energy up by O(dt^2)); the
+        # second stage moves it.  Rest that friction holds stays exact.
+        two = always_two or at_rest
         out = 0.0
         tries = 0
         while True:
@@ -502,12 +507,11 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
             if tries > 0:
                 fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c)
             # @end
-            bad = update(h, q, m, s1h, s1q, s1m, w, a, b, dt, dx, sin_t, cos_t, kappa,
+            bad = update(h, q, m, h2, q2, m2, w, a, b, dt, dx, sin_t, cos_t, kappa,
                          g, tan_phi, nu_c, h_dry, h_scale)
             clip = w[W_S, 0]
             out = w[W_FH, n + 2] if b == n + 1 else 0.0
-            # @if rk2
-            if bad == 0:
+            if bad == 0 and two:
                 # The two cells beside the range on each side are dry (or
                 # ghosts); give stage 2 their values.
                 for i in (a - 2, a - 1, b + 1, b + 2):
@@ -516,13 +520,12 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
                     m2[i] = m[i]
                 fill_ghosts(h2, q2, m2, n)
                 faces(h2, q2, m2, w, a, b, n, x, sin_t, cos_t, kappa, g, k_a, k_p,
-                      lam_head, lam_body, head_frac, ramp_frac, h_dry, 0.0, dx, tan_phi, nu_c)
+                      lam_head, lam_body, head_frac, ramp_frac, h_dry, dt, dx, tan_phi, nu_c)
                 bad = update(h2, q2, m2, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t,
                              kappa, g, tan_phi, nu_c, h_dry, h_scale)
                 clip = 0.5 * (clip + w[W_S, 0])
                 if b == n + 1:
                     out = 0.5 * (out + w[W_FH, n + 2])
-            # @end
             if bad > -1 - (n + 4) and bad < 0 and tries < 20:
                 # A negative depth: the wave-speed estimate was too small.
                 dt *= 0.5
@@ -538,6 +541,7 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         # grow by at most one cell a step, CFL <= 1), whether anything moves,
         # and the depth scale.
         moving = False
+        changed = False
         nlo = b + 1
         nhi = a - 1
         h_scale = 0.0
@@ -550,22 +554,27 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
             h_old = h[i]
             q_old = q[i]
             m_old = m[i]
-            # @if rk2
-            hh = 0.5 * (h[i] + hn[i])
-            # Friction stopped the cell in both stages, the first of them a
-            # whole step from q^n: it stops within this step.  (Averaging
-            # would only halve q each step and never reach 0.)
-            qq = 0.0 if (q2[i] == 0.0 and qn[i] == 0.0) else 0.5 * (q[i] + qn[i])
-            # @if frame_material
-            m[i] = 0.5 * (m[i] + mn[i])
-            # @end
-            # @else
-            hh = hn[i]
-            qq = qn[i]
-            # @if frame_material
-            m[i] = mn[i]
-            # @end
-            # @end
+            if two:
+                hh = 0.5 * (h[i] + hn[i])
+                # Friction stopped the cell in both stages, the first of them
+                # a whole step from q^n: it stops within this step.  (Averaging
+                # would only halve q each step and never reach 0.)  An averaged
+                # depth at or below h_dry is dry and carries no momentum.
+                if (q2[i] == 0.0 and qn[i] == 0.0) or hh <= h_dry:
+                    qq = 0.0
+                else:
+                    qq = 0.5 * (q[i] + qn[i])
+                # @if frame_material
+                m[i] = 0.5 * (m[i] + mn[i])
+                # @end
+            else:
+                hh = h2[i]
+                qq = q2[i]
+                # @if frame_material
+                m[i] = m2[i]
+                # @end
+            if hh != h_old:
+                changed = True
             h[i] = hh
             q[i] = qq
             for ks in range(ks0, ks1):
@@ -612,10 +621,10 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
             break
         lo = nlo
         hi = nhi
-        if early_stop and at_rest and not moving:
-            # This step started and ended with every cell at rest, so no face
-            # carried mass and friction held every cell: the next step would
-            # repeat it exactly.  The state is final.
+        if early_stop and at_rest and not moving and not changed:
+            # This step started and ended with every cell at rest and moved no
+            # mass: friction held every cell, and the next step would repeat
+            # it exactly.  The state is final.
             status = ST_STOPPED
             break
         at_rest = not moving
