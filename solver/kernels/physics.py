@@ -23,8 +23,12 @@ import math
 
 from numba import njit
 
-# Fast-math flags without nnan/ninf: a blow-up must stay visible as NaN/inf.
-FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+# Fast-math flags without nnan/ninf (a blow-up must stay visible as NaN/inf)
+# and without contract/reassoc: with those, whether LLVM fuses or reorders an
+# expression depends on inlining, and a kernel compiled afresh gave last-bit
+# different results from the same kernel loaded from numba's cache (measured),
+# which would break `debrisflow rerun`'s exact reproduction.
+FASTMATH = {"nsz", "arcp", "afn"}
 JIT = dict(cache=True, error_model="numpy", fastmath=FASTMATH, nogil=True)
 
 
