@@ -456,7 +456,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
                       peak=[float(p) for p in res.peak])
             if exact is not None:
                 row.errors["l1_error"] = l1_error(res, exact)
-                msg = f"L1 error / mass {row.errors['l1_error']:.3e}"
+                msg = f"L1 error / mass {row.errors['l1_error']:.3e} (-)"
             else:
                 ea, ep = gauge_errors(res.arrival, res.peak, ref.arrival, ref.peak)
                 for lab, a, p in zip(labels, ea, ep):
@@ -681,7 +681,12 @@ def accuracy_cli(scene, cells=None, schemes=None, out=None, overrides=None) -> i
     cell_list = parse_cells(cells)
     scheme_list = parse_schemes(schemes)
     overrides = list(overrides or ())
-    name = load_scene(scene, overrides).name  # bad scene or --set: InputError now
+    base = load_scene(scene, overrides)  # bad scene or --set: InputError now
+    name = base.name
+    if exact_solution_for(base) is None and REFERENCE_FACTOR * cell_list[-1] > MAX_CELLS:
+        raise InputError("--cells", cells, f"a largest value of at most "
+                         f"{MAX_CELLS // REFERENCE_FACTOR:,} (the reference runs "
+                         f"{REFERENCE_FACTOR}x it)")
     out_dir = Path(out) if out else Path("results") / "accuracy" / name
     try:
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -107,12 +107,15 @@ def test_bad_input_exit_2_before_computing(args, words, tmp_path, capsys):
     assert not (out / "accuracy.csv").exists()
 
 
-def test_reference_too_fine_is_bad_input():
+def test_reference_too_fine_is_bad_input(tmp_path, capsys):
     """The reference runs 8x the finest: beyond the schema's cell limit is refused up front."""
     with pytest.raises(InputError) as e:
         acc.accuracy_study("usgs-flume-1995", cells=[1_000_000], schemes=["hll1"],
                            progress=lambda m: None)
     assert e.value.key == "--cells"
+    out = tmp_path / "never"
+    assert main(["accuracy", "usgs-flume-1995", "--cells", "300000", "--out", str(out)]) == 2
+    assert "250,000" in capsys.readouterr().err and not out.exists()
 
 
 def test_dambreak_errors_decrease_with_resolution():
