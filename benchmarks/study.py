@@ -118,6 +118,9 @@ def main(argv=None):
     print(f"throughput, 2 workers: {best[2]['runs_per_s']:.1f} runs/s "
           f"({1e3 * best[2]['solver_time'] / best[2]['runs']:.1f} ms solver time per run)")
     print(f"1 and 2 workers stored identical numbers: {same}")
+    if d1.attrs.get("code_hash") != d2.attrs.get("code_hash"):
+        print("WARNING: the solver's source changed between the two measurements (code hash "
+              f"{d1.attrs.get('code_hash')} -> {d2.attrs.get('code_hash')}): not comparable")
     per1 = best[1]["solver_time"] / best[1]["runs"]
     per2 = best[2]["solver_time"] / best[2]["runs"]
     if per2 > 1.25 * per1:
