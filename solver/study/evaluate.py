@@ -61,13 +61,14 @@ def _run_short(text: str) -> None:
 def ensure_cached(scene) -> None:
     """Make this process load the scene's kernel from numba's cache, never compile it.
 
-    A kernel compiled afresh in a process gives last-bit different numbers from the
-    same kernel loaded from the cache (measured with the solver's fastmath flags
-    ``contract`` + ``reassoc``): a study whose workers compiled it and a rerun that
-    loads it would then disagree.  So before a process first runs a kernel, a
-    short run in a separate process compiles and caches it (about 1 s once per
-    kernel and process; nothing to do when the cache is warm), and every process
-    that computes study numbers runs the cached code.
+    With the fast-math flags ``contract`` + ``reassoc`` (the solver's until commit
+    4f182aa), a kernel compiled afresh in a process gave last-bit different numbers
+    from the same kernel loaded from the cache: a study whose workers compiled it
+    and a rerun that loaded it disagreed.  The solver now compiles without them;
+    this guard keeps exact reruns independent of such flags: before a process
+    first runs a kernel, a short run in a separate process compiles and caches it
+    (about 1 s once per kernel and process), so every process that computes study
+    numbers runs the cached code.
     """
     d = scene.data
     key = (tuple(scene.effects), d["numerics"]["scheme"], d["pore_pressure"]["frame"])
