@@ -15,6 +15,8 @@ K_NEIGHBOUR = 1.0e-2
 
 
 def limiter(name, a, b):
+    if name == "zero":
+        return np.zeros_like(a)
     same = a * b > 0
     if name == "minmod":
         out = np.where(np.abs(a) < np.abs(b), a, b)
@@ -81,8 +83,8 @@ def stage(h, q, m, dt, x, P, a, b):
     cmax = np.max((np.abs(v) + np.sqrt(beta * h))[a - 1:b + 2])
     if dt is None:  # MUSCL-Hancock's dt estimate from the cell speeds
         return cmax
-    # reconstruction
-    if P["order2"]:
+    # reconstruction (first order is the zero slope)
+    if P["order2"] or P["hancock"]:
         dh_m = h - np.roll(h, 1)
         dh_p = np.roll(h, -1) - h
         sh = limiter(P["limiter"], dh_m, dh_p)

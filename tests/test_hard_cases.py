@@ -214,14 +214,12 @@ CASE = {c.id: c for c in CASES}
 # ------------------------------------------------------------------ weaknesses found
 # (case id, scheme) -> reason, one dict per check; each becomes xfail(strict=True).
 # docs/accuracy.md lists them with their reproductions.
-EULER_GRAVITY = (
-    "forward Euler on gravity: the mass flux uses q^n while q gains dt g sin(th) h, so a "
-    "(nearly) frictionless slide gains dt^2 (g sin th)^2 M / 2 of energy each step")
 KNOWN_FIRST_STEP: dict = {}
-KNOWN_LATER_STEPS = {
-    ("liquefied-inviscid-35deg", "hll1"): EULER_GRAVITY,
-    ("viscous-thin-front-10deg", "hll1"): EULER_GRAVITY + " (before the drag has grown)",
-}
+# Fixed: hll1 was forward Euler, whose mass flux used q^n while q gained
+# dt g sin(th) h, so a frictionless slide gained dt^2 (g sin th)^2 M / 2 each
+# step (liquefied-inviscid-35deg, viscous-thin-front-10deg); hll1 is now a
+# Hancock step with zero slopes, and the marks turned into XPASS and went.
+KNOWN_LATER_STEPS: dict = {}
 KNOWN_SNAPSHOT: dict = {}
 KNOWN_DRY: dict = {}
 KNOWN_REST: dict = {}

@@ -108,6 +108,7 @@ def test_effects_not_compiled_in():
     assert "minmod(h[i]" in render([], "hll2")
     assert "LIMITER(" not in render([], "hll2") and "vanleer(" not in render([], "hll2")
     assert "always_two = False" in render([], "hll1") and "always_two = True" in render([], "hll2-rk2")
+    assert "zero(h[i]" in render([], "hll1")
     assert "predict(" in render([], "hll2") and "predict(" not in render([], "hll2-rk2")
 
 
@@ -177,7 +178,7 @@ def test_flow_frame_lambda_profile():
     assert f(0.4) == pytest.approx(0.9) and f(1.0) == 0.9
 
 
-@pytest.mark.parametrize("name", ["minmod", "vanleer", "mc"])
+@pytest.mark.parametrize("name", ["zero", "minmod", "vanleer", "mc"])
 def test_limiters_against_reference(name):
     rng = np.random.default_rng(5)
     a, b = rng.normal(size=1000), rng.normal(size=1000)

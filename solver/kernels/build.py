@@ -23,7 +23,10 @@ EFFECTS = ("bed_friction", "pore_pressure", "earth_pressure", "viscous", "curvat
 
 #: scheme name -> (second order in space?, limiter plug-in, time integrator)
 SCHEMES = {
-    "hll1": (False, "minmod", "euler"),          # first order, forward Euler
+    # piecewise constant; face velocities moved half a step by gravity and
+    # friction (a Hancock step with zero slopes), so the mass flux sees the
+    # mid-step momentum: forward Euler's lagging flux gained energy on slopes
+    "hll1": (False, "zero", "hancock"),
     "hll2": (True, "minmod", "hancock"),         # MUSCL-Hancock, one stage (the default)
     "hll2-rk2": (True, "minmod", "rk2"),         # MUSCL with SSP-RK2, two stages
 }

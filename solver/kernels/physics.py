@@ -5,8 +5,8 @@ kernel (see :mod:`solver.kernels.template`) calls only the plug-ins for the
 effects a scene calls for.  Plug-ins of one family share one signature so the
 kernel generator can pick them by name:
 
-* limiters ``limiter(d_minus, d_plus) -> slope``: :func:`minmod`, :func:`vanleer`,
-  :func:`mc`;
+* limiters ``limiter(d_minus, d_plus) -> slope``: :func:`zero` (first order),
+  :func:`minmod`, :func:`vanleer`, :func:`mc`;
 * the face flux :func:`hll_face` (HLL, Harten, Lax & van Leer 1983,
   doi:10.1137/1025002) split into an advective part and a pressure weight so
   that each cell can multiply the pressure gradient by its own coefficient
@@ -30,6 +30,12 @@ from numba import njit
 # which would break `debrisflow rerun`'s exact reproduction.
 FASTMATH = {"nsz", "arcp", "afn"}
 JIT = dict(cache=True, error_model="numpy", fastmath=FASTMATH, nogil=True)
+
+
+@njit(**JIT)
+def zero(a, b):
+    """No slope: piecewise-constant (first-order) reconstruction."""
+    return 0.0
 
 
 @njit(**JIT)

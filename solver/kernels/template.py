@@ -44,6 +44,7 @@ from solver.kernels.physics import (  # noqa: F401  (the limiters are picked by 
     resist,
     rest_face,
     vanleer,
+    zero,
 )
 
 # Rows of the work array w[NWORK, n + 4] that the caller allocates.
