@@ -496,6 +496,11 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         else:
             dt = min(cfl * dx / smax, t_stop - t)
         # @end
+        if smax <= 0.0 and early_stop:
+            # Every face has both sides at or below h_dry: no wave can move
+            # anything, ever; the state is final (only dry films are left).
+            status = ST_STOPPED
+            break
         # One-stage schemes take a step from complete rest with two stages
         # (Heun): from rest every face is a rest face, so a single stage would
         # accelerate cells without moving mass (energy up by O(dt^2)); the
