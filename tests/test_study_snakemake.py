@@ -157,13 +157,15 @@ def test_killed_study_resumes_to_the_same_numbers(tmp_path):
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
         first_log.close()
-    assert p.returncode != 0
-    assert not (tmp_path / "results" / "resume" / "study.zarr").exists()
+    first = (tmp_path / "first.log").read_text()[-3000:]
+    assert p.returncode != 0, first
+    assert not (tmp_path / "results" / "resume" / "study.zarr").exists(), first
     left = S.pending_chunks(work)
-    assert 0 < len(left) < 48, "finished chunks survive the interruption"
+    assert 0 < len(left) < 48, f"finished chunks survive the interruption ({len(left)} " \
+        f"pending)\n{first}"
     r = subprocess.run(cmd[:1] + ["results/resume/study.zarr"] + cmd[1:], capture_output=True,
                        text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.returncode == 0, first + "\n----- resumed:\n" + r.stderr[-3000:]
     log = (tmp_path / "results" / "resume" / "logs" / "simulate.log").read_text()
     assert re.search(rf"resuming: {8 * (48 - len(left))}/384 runs already done, "
                      rf"{len(left)} of 48 chunks to go", log), log
