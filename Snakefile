@@ -3,6 +3,7 @@
 #   snakemake -j2                         the default study of config/config.yaml
 #   snakemake -j2 --configfile MY.yaml    another study (keys merged; parameters replaced)
 #   snakemake -j2 results/<study>/samples/sample_17.zarr   one sample's full run dataset
+#   snakemake -j1 accuracy_all            the accuracy-cost study (issue #4, docs/accuracy.md)
 #
 # sample -> simulate (dask) -> analyze (SALib) -> report; the rules are thin: each calls
 # importable, unit-tested code in solver/study/ with explicit arguments.
@@ -12,6 +13,7 @@ configfile: "config/config.yaml"
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/study.smk"
+include: "workflow/rules/accuracy.smk"  # `snakemake -j1 accuracy_all` (docs/accuracy.md)
 
 
 rule all:
