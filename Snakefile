@@ -12,8 +12,8 @@ configfile: "config/config.yaml"
 
 
 include: "workflow/rules/common.smk"
-include: "workflow/rules/study.smk"
 include: "workflow/rules/accuracy.smk"  # `snakemake -j1 accuracy_all` (docs/accuracy.md)
+include: "workflow/rules/study.smk"
 
 
 rule all:

@@ -19,6 +19,7 @@ study:
   chunk: 16                      # runs per zarr chunk; dask tasks take 1-4 chunks (large first)
   bootstrap: 200                 # resamples for the confidence intervals
   conf_level: 0.95
+  accuracy_in_report: true       # the report shows what accuracy costs in time (docs/accuracy.md)
 dask:
   workers: 2                     # local worker processes (Snakemake threads match)
   threads_per_worker: 1

@@ -84,6 +84,12 @@ def test_cli_reference_scene_per_gauge_columns(tmp_path, capsys):
     assert meta["units"]["arrival_error_max"] == "s"
     assert (out / "accuracy.png").read_bytes()[:8] == PNG_MAGIC
     assert "reference run" in cap.err and "arr max (s)" in cap.out and "peak max (%)" in cap.out
+    # the study report shows it: the plot embedded, a row per scheme and resolution
+    from solver.study.report import accuracy_section
+    sec = accuracy_section(out)
+    assert sec.count("data:image/png;base64,") == 1 and "src='http" not in sec
+    assert sec.count("<tr>") == 1 + len(rows) and "arrival error, max (s)" in sec
+    assert "debrisflow accuracy flume" in sec
 
 
 @pytest.mark.parametrize("args,words", [

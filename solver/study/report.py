@@ -290,8 +290,34 @@ def _table(head, rows, left=1):
     return f"<table><tr>{h}</tr>{body}</table>"
 
 
-def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, log=None):
-    """Rule ``report``: write the page (and its figures into ``figures_dir``)."""
+def accuracy_section(acc_dir) -> str:
+    """HTML for one ``debrisflow accuracy`` result folder: its plot (embedded) and table."""
+    import csv
+
+    acc_dir = Path(acc_dir)
+    rows = list(csv.DictReader(open(acc_dir / "accuracy.csv")))
+    png = (acc_dir / "accuracy.png").read_bytes()
+    uri = "data:image/png;base64," + base64.b64encode(png).decode("ascii")
+    err_cols = [c for c in ("l1_error", "arrival_error_max", "peak_error_max") if c in rows[0]]
+    units = {"l1_error": "L1 depth error / mass", "arrival_error_max": "arrival error, max (s)",
+             "peak_error_max": "peak depth error, max (relative)"}
+    head = ["scheme", "cells", "solver wall time (ms)"] + [units[c] for c in err_cols]
+    tab = _table(head, [[r["scheme"], r["cells"], f"{1e3 * float(r['wall_time']):.2f}"]
+                        + [f"{float(r[c]):.3g}" for c in err_cols] for r in rows], left=1)
+    ref = html.escape(rows[0].get("reference", ""))
+    return (f"<img src='{uri}' alt='accuracy {html.escape(acc_dir.name)}'>"
+            f"<p class='note'>Scene <code>{html.escape(acc_dir.name)}</code>; error against: "
+            f"{ref}. Reproduce: <code>debrisflow accuracy {html.escape(acc_dir.name)}</code>."
+            f"</p>{tab}")
+
+
+def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, log=None,
+                 accuracy_dirs=()):
+    """Rule ``report``: write the page (and its figures into ``figures_dir``).
+
+    ``accuracy_dirs``: folders written by ``debrisflow accuracy`` (what accuracy
+    costs in time), shown at the end of the page.
+    """
     ds = S.open_store(study_path).load()
     sob = S.open_zarr(sobol_path).load()
     out_html = Path(out_html)
@@ -372,7 +398,9 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
             f" at gauges {', '.join(f'{g:g} m' for g in sob['gauge'].values)}.</p>",
             ptab, cens_note, const_note, "<h2>Contents</h2><ul>"
             + "".join(f"<li><a href='#{k}'>{html.escape(t)}</a></li>" for k, t, _, _ in parts)
-            + "<li><a href='#table'>Index table</a></li></ul>"]
+            + "<li><a href='#table'>Index table</a></li>"
+            + ("<li><a href='#accuracy'>What accuracy costs in time</a></li>"
+               if accuracy_dirs else "") + "</ul>"]
     for key, title, uri, caption in parts:
         body.append(f"<h2 id='{key}'>{html.escape(title)}</h2>")
         if key == "runstats":
@@ -381,6 +409,12 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
         if caption:
             body.append(f"<p class='note'>{html.escape(caption)}</p>")
     body.append("<h2 id='table'>Index table</h2>" + itab)
+    if accuracy_dirs:
+        body.append("<h2 id='accuracy'>What accuracy costs in time</h2><p class='note'>Error "
+                    "against the solver's wall time per scheme and resolution: the cost of a "
+                    "study's runs at each setting (docs/accuracy.md).</p>")
+        for d in accuracy_dirs:
+            body.append(accuracy_section(d))
     body.append(f"<p class='note'>Method: {html.escape(str(sob.attrs.get('method', '')))}; "
                 f"{sob.attrs.get('num_resamples')} bootstrap resamples, "
                 f"{100 * float(sob.attrs['conf_level']):g}% intervals. Software: "
@@ -410,9 +444,11 @@ def main(argv=None):
     p.add_argument("--sobol", required=True)
     p.add_argument("--out", required=True, help="report.html")
     p.add_argument("--figures", default=None, help="folder for the PNG files")
+    p.add_argument("--accuracy", nargs="*", default=[],
+                   help="folders written by `debrisflow accuracy` to include")
     a = p.parse_args(argv)
     build_report(a.study, a.sobol, a.out, a.figures,
-                 log=lambda m: print(m, file=sys.stderr, flush=True))
+                 log=lambda m: print(m, file=sys.stderr, flush=True), accuracy_dirs=a.accuracy)
     return 0
 
 

@@ -23,7 +23,8 @@ DEFAULT_PARAMETERS = {
 
 
 def tiny_config(name="tiny", N=8, chunk=16, seed=7, workers=2, scene_overrides=None,
-                parameters=None, second_order=True, bootstrap=50, address=None) -> dict:
+                parameters=None, second_order=True, bootstrap=50, address=None,
+                accuracy_in_report=False) -> dict:
     """A complete study config (as config/config.yaml would hold it)."""
     return {
         "study": {
@@ -32,7 +33,7 @@ def tiny_config(name="tiny", N=8, chunk=16, seed=7, workers=2, scene_overrides=N
             "samples": N, "second_order": second_order, "seed": seed,
             "parameters": dict(parameters or DEFAULT_PARAMETERS),
             "outputs": ["arrival_time", "peak_depth"], "chunk": chunk, "bootstrap": bootstrap,
-            "conf_level": 0.95,
+            "conf_level": 0.95, "accuracy_in_report": accuracy_in_report,
         },
         "dask": {"workers": workers, "threads_per_worker": 1, "scheduler_address": address},
     }

@@ -17,6 +17,9 @@ _DF = Path(sys.executable).with_name("debrisflow")
 ACCURACY_CMD = str(_DF) if _DF.exists() else f"{sys.executable} -m solver"
 # The flume of the paper (a reference run) and the dam break (an exact solution).
 ACCURACY_SCENES = ["usgs-flume-1995", "dambreak"]
+# What the study report shows of them (rule report, workflow/rules/study.smk).
+ACCURACY_REPORT = expand("results/accuracy/{scene}/accuracy.{ext}", scene=ACCURACY_SCENES,
+                         ext=["csv", "png"])
 
 
 rule accuracy:

@@ -60,14 +60,20 @@ rule report:
     input:
         study=f"{R}/study.zarr",
         sobol=f"{R}/sobol.zarr",
+        # what accuracy costs in time (workflow/rules/accuracy.smk), shown in the report
+        accuracy=ACCURACY_REPORT if CFG["study"].get("accuracy_in_report", True) else [],
     output:
         html=report(REPORT, caption="../report/report.rst", category="Study"),
         figures=directory(f"{R}/figures"),
+    params:
+        accuracy_dirs=lambda wc, input: " ".join(sorted({str(Path(f).parent)
+                                                        for f in input.accuracy})),
     log:
         f"{R}/logs/report.log",
     shell:
         "{PY} -m solver.study.report --study {input.study:q} --sobol {input.sobol:q} "
-        "--out {output.html:q} --figures {output.figures:q} 2>&1 | tee {log:q}"
+        "--out {output.html:q} --figures {output.figures:q} "
+        "--accuracy {params.accuracy_dirs} 2>&1 | tee {log:q}"
 
 
 rule sample_run:

@@ -77,6 +77,12 @@ properties:
         exclusiveMinimum: 0
         exclusiveMaximum: 1
         default: 0.95
+      accuracy_in_report:
+        type: boolean
+        default: true
+        description: >
+          run `debrisflow accuracy` for the flume and dam-break scenes (about a minute) and
+          show what accuracy costs in time in the report
   dask:
     type: object
     additionalProperties: false
