@@ -9,7 +9,7 @@ times time steps; ``active`` counts only the cells the solver actually updated
 its wall time (``--clock wall``, the run summary's figure); on an idle machine
 the two agree.
 
-    python benchmarks/solver.py [--repeat 7] [--cells 600] [--plot benchmarks/solver.png]
+    python benchmarks/solver.py [--repeat 15] [--clock cpu|wall] [--plot docs/figures/solver_speed.png]
 """
 
 from __future__ import annotations
@@ -39,42 +39,58 @@ EFFECT_SETS = [
 ]
 
 
-def measure(overrides, repeat, clock):
+def summaries(overrides, rounds):
+    """Run one case ``rounds`` times (after a warm-up); return the summaries."""
     scene = load_scene("usgs-flume-1995", overrides)
-    run(scene, progress=lambda m: None)  # compile / load the kernel
-    res = [run(scene, progress=lambda m: None).summary for _ in range(repeat)]
+    return scene, [run(scene, progress=lambda m: None).summary for _ in range(rounds)]
+
+
+def measure(cases, repeat, clock):
+    """Interleaved rounds over all cases, so a burst of load from outside (this is a
+    shared VM) slows one round of every case rather than every run of one case."""
     key = "cpu_time" if clock == "cpu" else "wall_time"
-    secs = statistics.median(r[key] for r in res)
-    r0 = res[0]
-    speed = r0["cells"] * r0["steps"] / secs
-    active = r0["active_cell_updates_per_second"] * r0["wall_time"] / secs
-    return speed, active, secs, r0["steps"]
+    scenes = {name: load_scene("usgs-flume-1995", ov) for name, ov in cases}
+    for sc in scenes.values():
+        run(sc, progress=lambda m: None)  # compile / load the kernel
+    times = {name: [] for name, _ in cases}
+    first = {}
+    for _ in range(repeat):
+        for name, _ov in cases:
+            r = run(scenes[name], progress=lambda m: None).summary
+            times[name].append(r[key])
+            first.setdefault(name, r)
+    rows = []
+    for name, _ in cases:
+        r0 = first[name]
+        best, med = min(times[name]), statistics.median(times[name])
+        per_cell = r0["active_cell_updates_per_second"] * r0["wall_time"]  # active updates
+        rows.append((name, r0["cells"] * r0["steps"] / best, per_cell / best, best, med,
+                     r0["steps"]))
+    return rows
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--cells", type=int, default=None, help="default: the scene's")
     ap.add_argument("--plot", default=None, help="write a bar chart here (PNG)")
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
     a = ap.parse_args(argv)
     base = [f"numerics.cells={a.cells}"] if a.cells else []
-    rows = []
-    print(f"{'case':48s} {'cell-upd/s':>11s} {'active/s':>11s} {a.clock + ' ms':>8s} "
-          f"{'steps':>6s} {'cost':>5s}")
-    for scheme in SCHEMES:
-        rows.append((f"scheme {scheme} (flume effects)",
-                     *measure(base + [f"numerics.scheme={scheme}"], a.repeat, a.clock)))
-    for name, eff in EFFECT_SETS:
-        rows.append((f"effects {name}", *measure(base + [f"effects={eff}"], a.repeat, a.clock)))
+    cases = [(f"scheme {scheme} (flume effects)", base + [f"numerics.scheme={scheme}"])
+             for scheme in SCHEMES]
+    cases += [(f"effects {name}", base + [f"effects={eff}"]) for name, eff in EFFECT_SETS]
+    rows = measure(cases, a.repeat, a.clock)
+    print(f"{'case':46s} {'cell-upd/s':>11s} {'active/s':>10s} {'best ms':>8s} "
+          f"{'median':>7s} {'steps':>6s} {'cost':>5s}")
     # Cost per *active* cell-update: effects change how far and fast the flow
     # goes, hence how much of the grid is wet; this compares the work per cell.
     fastest = max(r[2] for r in rows)
-    for name, speed, active, wall, steps in rows:
-        print(f"{name:48s} {speed:11.3g} {active:11.3g} {wall * 1e3:8.1f} {steps:6d} "
-              f"{fastest / active:5.2f}")
-    print(f"cost = {a.clock} time per active cell-update relative to the cheapest case; "
-          f"median of {a.repeat} runs")
+    for name, speed, active, best, med, steps in rows:
+        print(f"{name:46s} {speed:11.3g} {active:10.3g} {best * 1e3:8.1f} {med * 1e3:7.1f} "
+              f"{steps:6d} {fastest / active:5.2f}")
+    print(f"speeds from the best of {a.repeat} interleaved rounds ({a.clock} time of the solver); "
+          "cost = time per active cell-update relative to the cheapest case")
     if a.plot:
         import matplotlib
         matplotlib.use("Agg")
