@@ -27,6 +27,7 @@ from solver.earth import earth_pressure_coefficients
 from solver.errors import SimulationError
 from solver.kernels import template as T
 from solver.kernels.build import build_kernel
+from solver.kernels.physics import flow_frame_profile
 from solver.scene import Scene
 
 UNITS = {
@@ -130,10 +131,9 @@ class Problem:
         b = min(self.n + 1, wet[-1] + 2 + 2)
         self.kernel.fill_ghosts(h2, q2, m2, self.n)
         if self.scene.data["pore_pressure"]["frame"] == "material" and not np.any(m2):
-            # Initial material-frame lambda: the flow-frame profile on the release.
-            flow = build_kernel(self.effects, self.scene.data["numerics"]["scheme"], "flow")
-            flow.coefficients(h2, q2, m2, w, a, b, self.n, self.x, self.cos_t, self.g,
-                              self.k_a, self.k_p, *self.lam, self.h_dry)
+            # The initial material-frame lambda: the flow-frame profile on the release.
+            flow_frame_profile(h2, self.x, a, b, a, b, *self.lam, self.h_dry,
+                               T.EXTENT_FRACTION, w[T.W_LAM])
         else:
             self.kernel.coefficients(h2, q2, m2, w, a, b, self.n, self.x, self.cos_t, self.g,
                                      self.k_a, self.k_p, *self.lam, self.h_dry)

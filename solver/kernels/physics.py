@@ -200,3 +200,31 @@ def flow_frame_lambda(s, head, body, head_fraction, ramp_fraction):
     if s < head_fraction + ramp_fraction:
         return head + (body - head) * (s - head_fraction) / ramp_fraction
     return body
+
+
+@njit(**JIT)
+def flow_frame_profile(h, x, a, b, lo, hi, head, body, head_fraction, ramp_fraction, h_dry,
+                       extent_fraction, lam):
+    """Lay the flow-frame pore-pressure profile over the flow's current extent.
+
+    The extent is where h exceeds ``extent_fraction`` of the largest depth in
+    cells a..b; lam is written for cells lo..hi (Iverson 1997, the flume
+    calculation: head, ramp and body re-applied as the flow elongates).
+    """
+    hmax = 0.0
+    for i in range(a, b + 1):
+        hmax = max(hmax, h[i])
+    h_ext = max(extent_fraction * hmax, h_dry)
+    i_tail = b
+    i_front = a
+    for i in range(a, b + 1):
+        if h[i] > h_ext:
+            i_tail = min(i_tail, i)
+            i_front = max(i_front, i)
+    dxc = x[3] - x[2]
+    x_front = x[i_front] + 0.5 * dxc
+    inv_length = 1.0 / max(x_front - (x[i_tail] - 0.5 * dxc), dxc)
+    for i in range(lo, hi + 1):
+        s = (x_front - x[i]) * inv_length
+        lam[i] = flow_frame_lambda(min(max(s, 0.0), 1.0), head, body, head_fraction,
+                                   ramp_fraction)

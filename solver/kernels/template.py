@@ -37,7 +37,7 @@ from solver.kernels.physics import (  # noqa: F401  (the limiters are picked by 
     JIT,
     desingularise,
     earth_k,
-    flow_frame_lambda,
+    flow_frame_profile,
     hll_face,
     mc,
     minmod,
@@ -194,23 +194,8 @@ def coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
         v[i] = desingularise(h[i], q[i], h_dry)
     # @if frame_flow
     # Pore pressure laid over the flow's current extent (Iverson 1997, flume run).
-    hmax = 0.0
-    for i in range(a, b + 1):
-        hmax = max(hmax, h[i])
-    h_ext = max(EXTENT_FRACTION * hmax, h_dry)
-    i_tail = b
-    i_front = a
-    for i in range(a, b + 1):
-        if h[i] > h_ext:
-            i_tail = min(i_tail, i)
-            i_front = max(i_front, i)
-    dxc = x[3] - x[2]
-    x_front = x[i_front] + 0.5 * dxc
-    inv_length = 1.0 / max(x_front - (x[i_tail] - 0.5 * dxc), dxc)
-    for i in range(lo, hi + 1):
-        s = (x_front - x[i]) * inv_length
-        lam[i] = flow_frame_lambda(min(max(s, 0.0), 1.0), lam_head, lam_body,
-                                   head_frac, ramp_frac)
+    flow_frame_profile(h, x, a, b, lo, hi, lam_head, lam_body, head_frac, ramp_frac, h_dry,
+                       EXTENT_FRACTION, lam)
     # @end
     # @if frame_material
     # Pore pressure carried by the mass: lam = (lam h) / h.
