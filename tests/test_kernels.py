@@ -205,3 +205,24 @@ def test_step_from_rest_matches_reference(scheme):
     np.testing.assert_allclose(hk[2:-2], he[2:-2], rtol=1e-11, atol=1e-14)
     np.testing.assert_allclose(qk[2:-2], qe[2:-2], rtol=1e-10, atol=1e-13)
     assert not np.array_equal(hk, h)  # the first step moved mass
+
+
+def test_fresh_compile_equals_cached_kernel(tmp_path):
+    """A kernel compiled afresh and the same kernel loaded from the cache agree to the bit.
+
+    (With the fast-math flags contract/reassoc they did not, which broke exact reruns
+    of study samples between workers that compiled and processes that loaded.)
+    """
+    import os
+    import subprocess
+    import sys
+
+    code = ("import json; from solver.scene import load_scene; from solver.simulate import run; "
+            "r = run(load_scene('usgs-flume-1995', ['material.phi_bed_deg=26.3', "
+            "'pore_pressure.body=0.77', 'numerics.cells=300']), progress=lambda m: None); "
+            "print(json.dumps([r.arrival.tolist(), r.peak.tolist(), r.depth.sum()]))")
+    env = dict(os.environ, DEBRISFLOW_CACHE_DIR=str(tmp_path), NUMBA_CACHE_DIR=str(tmp_path / "nb"))
+    runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                           check=True).stdout for _ in range(2)]
+    assert any(tmp_path.glob("kernels/*.py"))  # the first run compiled into the fresh cache
+    assert runs[0] == runs[1]

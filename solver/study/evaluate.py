@@ -19,7 +19,6 @@ import copy
 import functools
 import math
 import os
-import subprocess
 import sys
 import time
 
@@ -41,9 +40,6 @@ def _parsed(scene_yaml: str) -> dict:
     return yaml.safe_load(scene_yaml)
 
 
-_PRIMED: set = set()
-
-
 def _short_run_yaml(scene_data: dict) -> str:
     d = copy.deepcopy(scene_data)
     d["numerics"]["t_end"] = min(float(d["numerics"]["t_end"]), 0.05)
@@ -56,35 +52,6 @@ def _run_short(text: str) -> None:
     from solver.simulate import run
 
     run(load_scene(yaml.safe_load(text)), progress=lambda m: None)
-
-
-def ensure_cached(scene) -> None:
-    """Make this process load the scene's kernel from numba's cache, never compile it.
-
-    With the fast-math flags ``contract`` + ``reassoc`` (the solver's until commit
-    4f182aa), a kernel compiled afresh in a process gave last-bit different numbers
-    from the same kernel loaded from the cache: a study whose workers compiled it
-    and a rerun that loaded it disagreed.  The solver now compiles without them;
-    this guard keeps exact reruns independent of such flags: before a process
-    first runs a kernel, a short run in a separate process compiles and caches it
-    (about 1 s once per kernel and process), so every process that computes study
-    numbers runs the cached code.
-    """
-    d = scene.data
-    key = (tuple(scene.effects), d["numerics"]["scheme"], d["pore_pressure"]["frame"])
-    if key in _PRIMED:
-        return
-    try:
-        subprocess.run([sys.executable, "-c", "import sys; from solver.study.evaluate import "
-                        "_run_short; _run_short(sys.stdin.read())"],
-                       input=_short_run_yaml(d), text=True, check=True, timeout=900,
-                       capture_output=True, env=dict(os.environ, **SINGLE_THREAD_ENV))
-    except (OSError, subprocess.SubprocessError) as e:
-        err = getattr(e, "stderr", "") or ""
-        print(f"debrisflow: could not compile the kernel in a separate process ({e}; "
-              f"{err[-500:]}); this process compiles it, and its last bits may differ from "
-              "a run that loads it from the cache", file=sys.stderr)
-    _PRIMED.add(key)
 
 
 def scene_for(scene_yaml: str, names, row):
@@ -138,7 +105,6 @@ def run_chunk(model: str, scene_yaml: str, names, rows) -> dict:
         t0 = time.perf_counter()
         try:
             scene = scene_for(scene_yaml, names, row)
-            ensure_cached(scene)
             r = run(scene, progress=quiet)
         except DebrisflowError as e:
             out["status"][i] = f"failed: {type(e).__name__}: {e}"
@@ -203,7 +169,6 @@ def warm_up(model: str, scene_yaml: str) -> dict:
         from solver.scene import load_scene
 
         scene = load_scene(_parsed(scene_yaml))
-        ensure_cached(scene)
         _run_short(_short_run_yaml(scene.data))
     from solver.study.store import code_hash, versions
 

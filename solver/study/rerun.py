@@ -55,7 +55,7 @@ def rerun(store, sample, out=None, log=None) -> dict:
     """
     from solver.simulate import run
     from solver.study import store as S
-    from solver.study.evaluate import ensure_cached, scene_for
+    from solver.study.evaluate import scene_for
 
     if log is None:
         log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
@@ -87,7 +87,6 @@ def rerun(store, sample, out=None, log=None) -> dict:
     log(f"rerun: sample {i} of {n} (status {status!r}): "
         + ", ".join(f"{k} = {v!r}" for k, v in zip(names, row)))
     scene = scene_for(ds.attrs["scene"], names, row)
-    ensure_cached(scene)  # run the cached kernel, as the study's workers did
     if out:
         import solver.dataset  # noqa: F401  (import errors before computing)
     result = run(scene)
