@@ -198,8 +198,7 @@ def run(scene: Scene, progress=None) -> Result:
                           steps, p.early_stop, p.gauge_i, p.gauge_w, p.threshold,
                           arrival, peak, gprev, gnew, p.hyd_dt, hyd, p.times, snap_h, snap_q,
                           snap_m, st_i, st_f)
-    kern(*args(0))  # zero steps: loads the compiled kernels outside the timing
-    p.lambda_field(h, q, m)
+    kern(*args(0))  # zero steps: loads the compiled kernel outside the timing
     steps = 0
     cells = 0
     status = T.ST_TIME
