@@ -119,7 +119,15 @@ def test_interrupted_study_resumes_only_unfinished_chunks(tmp_path, tiny, refere
     assert any(f"resuming: {8 * len(written)}/96 runs already done" in m for m in logs)
     ds = assert_same(out, reference)
     assert len(__import__("json").loads(ds.attrs["sessions"])) == 1
-    assert not work.exists()
+    # the work store is kept beside the published one (a build system that deletes
+    # study.zarr to rerun the job deletes no finished run), chunk files shared as hard links
+    assert S.verify(work) == [] and S.verify(out) == []
+    f = "peak_depth/c/0/0"
+    assert (out / f).stat().st_ino == (work / f).stat().st_ino
+    shutil.rmtree(out)
+    logs = []
+    assert simulate(spec, X, out, client=client2, log=logs.append)["runs"] == 0
+    assert_same(out, reference)
 
 
 def test_changed_study_does_not_resume_a_foreign_partial_store(tmp_path, tiny, client2):

@@ -205,7 +205,7 @@ def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
 
 def analyze_store(study_path, out_path, *, num_resamples=200, conf_level=0.95, log=None):
     """Rule ``analyze``: read ``study.zarr``, write ``sobol.zarr``; return the dataset."""
-    ds = S.open_store(study_path).load()
+    ds = S.open_verified(study_path).load()  # every chunk against its checksum
     res = analyze_dataset(ds, num_resamples=num_resamples, conf_level=conf_level,
                           store_path=str(study_path), log=log)
     res.to_zarr(str(out_path), mode="w", consolidated=False)
@@ -234,8 +234,8 @@ def main(argv=None):
     try:
         analyze_store(a.study, a.out, num_resamples=a.bootstrap, conf_level=a.conf_level,
                       log=log)
-    except StudyIncomplete as e:
-        log(str(e))
+    except DebrisflowError as e:  # failed or pending samples (3), a damaged store (2)
+        log(f"analyze: {e}" if isinstance(e, S.StoreDamaged) else str(e))
         return e.exit_code
     return 0
 

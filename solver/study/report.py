@@ -318,7 +318,7 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
     ``accuracy_dirs``: folders written by ``debrisflow accuracy`` (what accuracy
     costs in time), shown at the end of the page.
     """
-    ds = S.open_store(study_path).load()
+    ds = S.open_verified(study_path).load()  # every chunk against its checksum
     sob = S.open_zarr(sobol_path).load()
     out_html = Path(out_html)
     out_html.parent.mkdir(parents=True, exist_ok=True)
@@ -447,8 +447,13 @@ def main(argv=None):
     p.add_argument("--accuracy", nargs="*", default=[],
                    help="folders written by `debrisflow accuracy` to include")
     a = p.parse_args(argv)
-    build_report(a.study, a.sobol, a.out, a.figures,
-                 log=lambda m: print(m, file=sys.stderr, flush=True), accuracy_dirs=a.accuracy)
+    try:
+        build_report(a.study, a.sobol, a.out, a.figures,
+                     log=lambda m: print(m, file=sys.stderr, flush=True),
+                     accuracy_dirs=a.accuracy)
+    except S.StoreDamaged as e:
+        print(f"report: {e}", file=sys.stderr)
+        return e.exit_code
     return 0
 
 

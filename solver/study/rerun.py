@@ -23,7 +23,9 @@ import numpy as np
 from solver.errors import InputError, RerunMismatch
 
 
-def _open(store):
+def _open(store, sample=None):
+    """The study store, its defining attributes and (with ``sample``) the chunks
+    holding that sample verified against their checksums."""
     from solver.study import store as S
 
     p = Path(store)
@@ -38,6 +40,10 @@ def _open(store):
     except Exception as e:  # noqa: BLE001
         raise InputError("STUDY.zarr", str(store), "a study.zarr written by the study "
                          "(results/<study>/study.zarr)", f"cannot read it: {e}") from None
+    if sample is not None:
+        damage = S.verify(p, samples=[sample])
+        if damage:
+            raise S.StoreDamaged(p, damage, S.study_recompute_command(p))
     return ds
 
 
@@ -68,6 +74,7 @@ def rerun(store, sample, out=None, log=None) -> dict:
     if not 0 <= i < n:
         raise InputError("SAMPLE", sample, f"a sample number in [0, {n - 1}]",
                          f"the study has {n} samples")
+    ds = _open(store, sample=i)  # what the rerun reads, against its checksums
     if ds.attrs.get("model", "debrisflow") != "debrisflow":
         raise InputError("STUDY.zarr", str(store), "a study of the debrisflow solver",
                          f"this store's model is {ds.attrs.get('model')!r}")

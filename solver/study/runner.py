@@ -15,6 +15,26 @@ only after its data is in the store.  Hence:
 * the numbers do not depend on the number of workers or their order (each
   sample is its own deterministic run).
 
+Faults (README "What is guaranteed"):
+
+* The work happens in ``.study.zarr.partial`` beside ``study.zarr``, created
+  atomically (:func:`solver.study.store.create`), and is *kept* when the study
+  is done: ``study.zarr`` is published from it as hard links
+  (:func:`solver.study.store.publish`).  A build system that deletes
+  ``study.zarr`` to rerun the job (``--rerun-incomplete``, ``--forcerun``)
+  therefore deletes no finished run: the rerun republishes in seconds.
+* Every resume verifies the work store's checksums first
+  (:func:`solver.study.store.verify`); a damaged chunk is made pending again
+  and recomputed, and only it.
+* One runner at a time: an exclusive lock (:class:`solver.study.store.StoreLock`)
+  is held for the runner's whole life; a second one names the holder and
+  waits for it (``--lock-timeout``).
+* ``--watch-pid PID`` (the Snakemake rule passes its own process): when that
+  process dies, even by ``kill -9``, the runner stops its cluster and exits
+  within a second instead of writing on as an orphan.
+* A store that cannot be written (read-only folder, full disk) is one line
+  naming the place and the fix; what was finished is kept.
+
 The cluster: a :class:`distributed.LocalCluster` of ``workers`` processes
 with ``threads_per_worker`` threads each and single-threaded numeric
 libraries, or, with ``scheduler_address``, an existing cluster (``dask
@@ -24,10 +44,13 @@ scheduler`` + ``dask worker``, dask-jobqueue, ...).
 from __future__ import annotations
 
 import argparse
-import logging
 import json
+import logging
+import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -206,13 +229,109 @@ def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr
             "runs_per_s": ran / wall if wall > 0 else None}
 
 
+class Stopped(BaseException):
+    """The runner was told to stop (SIGTERM, or the watched parent died).
+
+    A BaseException, like KeyboardInterrupt, so no ``except Exception`` swallows it.
+    """
+
+
+def _on_sigterm(signum, frame):
+    raise Stopped(f"signal {signum}")
+
+
+def _proc_start(pid: int):
+    """The start time of ``pid`` (clock ticks since boot), or None if it is gone."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return int(stat[stat.rindex(")") + 2:].split()[19])
+    except (OSError, ValueError, IndexError):
+        try:
+            os.kill(pid, 0)  # no /proc: at least tell whether the pid exists
+            return -1
+        except ProcessLookupError:
+            return None
+        except PermissionError:
+            return -1
+
+
+def watch_parent(pid: int, log=_stderr, every: float = 0.5):
+    """Start a daemon thread that stops this process (SIGTERM) when ``pid`` dies.
+
+    A pid is compared with its start time, so a reused pid is not mistaken for
+    the parent.  Returns the thread.
+    """
+    start = _proc_start(pid)
+    if start is None:
+        raise SystemExit(f"simulate: --watch-pid {pid}: no such process")
+
+    def watch():
+        while True:
+            time.sleep(every)
+            now = _proc_start(pid)
+            if now is None or (start != -1 and now != start):
+                log(f"simulate: the process that started this runner (pid {pid}) has ended: "
+                    "stopping; the finished chunks are kept, and running the study again "
+                    "resumes from them")
+                os.kill(os.getpid(), signal.SIGTERM)
+                return
+
+    t = threading.Thread(target=watch, name="watch-parent", daemon=True)
+    t.start()
+    return t
+
+
+def _open_work(work, fp, X, names, log):
+    """Whether the work store at ``work`` can be resumed; repair what is damaged.
+
+    Returns False (start afresh) for a store of another study setup or one whose
+    layout or attributes are damaged; otherwise makes every damaged chunk
+    pending again (its parameters rewritten from ``X``) and returns True.
+    """
+    if not (work / "zarr.json").exists():
+        return False
+    try:
+        ds = S.open_store(work)
+        same = ds.attrs.get("fingerprint") == fp
+        ds.close()
+    except Exception:  # noqa: BLE001  (unreadable metadata)
+        same = False
+    if not same:
+        log(f"simulate: {work} is from another study setup (or unreadable): starting afresh")
+        return False
+    damage = S.verify(work)
+    if not damage:
+        return True
+    inputs = set(names) | {"sample"}
+    if any(d.start is None and d.array not in inputs for d in damage):
+        log(f"simulate: {work}: {'; '.join(map(str, damage[:3]))}: starting afresh")
+        return False
+    log(f"simulate: {work}: damaged: {'; '.join(map(str, damage[:3]))}"
+        + (f" (and {len(damage) - 3} more)" if len(damage) > 3 else ""))
+    if any(d.array in inputs for d in damage):
+        S.rewrite_inputs(work, names, X)  # a function of X: rewritten, nothing rerun
+        log("simulate: the parameter values were rewritten from the sample matrix")
+    outs = [d for d in damage if d.array not in inputs]
+    if outs:
+        w = S.Writer(work)
+        blocks = sorted({i // w.chunk for d in outs for i in range(d.start, d.stop)})
+        for b in blocks:
+            w.reset(b * w.chunk, min((b + 1) * w.chunk, w.n))
+        bad = sorted({i for b in blocks for i in range(b * w.chunk, min((b + 1) * w.chunk,
+                                                                         w.n))})
+        log(f"simulate: samples {S.format_ranges(bad)} will be recomputed")
+    return True
+
+
 def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
-             scheduler_address=None, log=_stderr, client=None, work=None, on_task=None):
+             scheduler_address=None, log=_stderr, client=None, work=None, on_task=None,
+             lock_timeout=120.0):
     """Run the whole study into ``out`` (``study.zarr``), resuming a partial one.
 
     The work happens in ``work`` (default ``<out's folder>/.<out's name>.partial``),
-    renamed to ``out`` once every chunk is done, so a build system that
-    deletes an unfinished output never deletes finished samples.
+    under an exclusive lock; once every chunk is done, ``out`` is published from it
+    (hard links) and ``work`` is kept, so a build system that deletes ``out`` never
+    deletes finished samples.
     """
     out = Path(out)
     work = Path(work) if work else out.parent / f".{out.name}.partial"
@@ -223,59 +342,68 @@ def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
     N, seed, so = int(spec["N"]), int(spec["seed"]), bool(spec["second_order"])
     scene_yaml = spec["scene_yaml"]
     fp = S.fingerprint(model, scene_yaml, prob, N, seed, so, chunk, X)
-    resume = False
-    if (work / "zarr.json").exists():
-        try:
-            ds = S.open_store(work)
-            resume = ds.attrs.get("fingerprint") == fp
-            ds.close()
-        except Exception:  # an unreadable leftover: start afresh
-            resume = False
-        if not resume:
-            log(f"simulate: {work} is from another study setup (or unreadable): starting afresh")
-    if not resume:
-        if work.exists():
-            shutil.rmtree(work)
-        if model == "ishigami":
-            gauges, gtime, t_end = np.array([0.0]), np.array([0.0]), float("nan")
-        else:
-            gauges, gtime, t_end = gauge_layout(scene_yaml)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        S.create(work, X=X, problem=prob, N=N, seed=seed, second_order=so,
-                 scene_yaml=scene_yaml, gauges=gauges, gauge_time=gtime, t_end=t_end,
-                 chunk=chunk, outputs=spec.get("outputs", ["arrival_time", "peak_depth"]),
-                 model=model, study_name=spec.get("name", "study"),
-                 extra_attrs={"sessions": "[]"})
-        log(f"simulate: {X.shape[0]} runs ({N} x {X.shape[0] // N}) in chunks of {chunk}, "
-            f"store {work}")
-    own = client is None
-    cluster = None
-    if own:
-        client, cluster = make_client(workers, threads_per_worker, scheduler_address, log=log)
     try:
-        stats = run_pending(work, client, model=model, scene_yaml=scene_yaml, names=names, X=X,
-                            chunk=chunk, log=log, on_task=on_task)
-    finally:
-        if own:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-    ds = S.open_store(work)
-    sessions = json.loads(ds.attrs.get("sessions", "[]"))
-    status = S.status_array(ds)
-    ds.close()
-    if stats["runs"]:
-        sessions.append({k: stats[k] for k in ("runs", "wall", "solver_time", "workers",
-                                               "warm_up", "runs_per_s")})
-    nfail = int(np.sum(np.char.startswith(status, "failed")))
-    S.set_attrs(work, sessions=json.dumps(sessions), complete=1, failed=nfail)
-    if out.exists():
-        shutil.rmtree(out)
-    work.rename(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise S.StoreWriteError(out, e) from None
+    with S.StoreLock(work, timeout=lock_timeout, log=log):
+        S.remove_leftovers(work, out)
+        if not (work / "zarr.json").exists() and (out / "zarr.json").exists():
+            # a published study whose work store was deleted: adopt it (verified below)
+            try:
+                os.rename(out, work)
+                log(f"simulate: no work store beside {out}: resuming from it")
+            except OSError as e:
+                raise S.StoreWriteError(work, e) from None
+        resume = _open_work(work, fp, X, names, log)
+        if not resume:
+            if model == "ishigami":
+                gauges, gtime, t_end = np.array([0.0]), np.array([0.0]), float("nan")
+            else:
+                gauges, gtime, t_end = gauge_layout(scene_yaml)
+            try:
+                S.create(work, X=X, problem=prob, N=N, seed=seed, second_order=so,
+                         scene_yaml=scene_yaml, gauges=gauges, gauge_time=gtime, t_end=t_end,
+                         chunk=chunk,
+                         outputs=spec.get("outputs", ["arrival_time", "peak_depth"]),
+                         model=model, study_name=spec.get("name", "study"),
+                         extra_attrs={"sessions": "[]"})
+            except OSError as e:
+                raise S.StoreWriteError(work, e) from None
+            log(f"simulate: {X.shape[0]} runs ({N} x {X.shape[0] // N}) in chunks of {chunk}, "
+                f"store {work}")
+        if out.exists():  # a stale output (the job is rerun): it is about to be replaced
+            shutil.rmtree(out)
+        own = client is None
+        cluster = None
+        stats = None
+        try:
+            if own and S.pending_chunks(work):
+                client, cluster = make_client(workers, threads_per_worker, scheduler_address,
+                                              log=log)
+            stats = run_pending(work, client, model=model, scene_yaml=scene_yaml, names=names,
+                                X=X, chunk=chunk, log=log, on_task=on_task)
+        finally:
+            if own and client is not None:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+        ds = S.open_store(work)
+        sessions = json.loads(ds.attrs.get("sessions", "[]"))
+        status = S.status_array(ds)
+        ds.close()
+        if stats["runs"]:
+            sessions.append({k: stats[k] for k in ("runs", "wall", "solver_time", "workers",
+                                                   "warm_up", "runs_per_s")})
+        nfail = int(np.sum(np.char.startswith(status, "failed")))
+        S.set_attrs(work, sessions=json.dumps(sessions), complete=1, failed=nfail)
+        S.publish(work, out)
     if stats["runs"]:
         log(f"simulate: {stats['runs']} runs in {stats['wall']:.1f} s wall "
             f"({stats['runs_per_s']:.1f} runs/s on {stats['workers']} workers; solver time "
             f"{stats['solver_time']:.1f} s); {nfail} failed; wrote {out}")
+    else:
+        log(f"simulate: wrote {out} from the finished runs in {work} (nothing to rerun)")
     if nfail:
         log(f"simulate: {nfail} sample(s) failed (recorded in status); the analysis will stop "
             "and name them")
@@ -291,15 +419,35 @@ def main(argv=None):
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--threads-per-worker", type=int, default=1)
     p.add_argument("--scheduler-address", default=None)
+    p.add_argument("--watch-pid", type=int, default=None,
+                   help="stop (keeping finished chunks) when this process ends")
+    p.add_argument("--lock-timeout", type=float, default=120.0,
+                   help="seconds to wait for another runner of the same study to finish")
     a = p.parse_args(argv)
     from solver.study.sample import read_csv
 
-    spec = json.loads(Path(a.spec).read_text())
-    names, X = read_csv(a.samples)
-    if names != spec["problem"]["names"]:
-        raise SystemExit(f"{a.samples}: columns {names} do not match {a.spec}")
-    simulate(spec, X, a.out, workers=a.workers, threads_per_worker=a.threads_per_worker,
-             scheduler_address=a.scheduler_address or None)
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    if a.watch_pid:
+        watch_parent(a.watch_pid)
+    try:
+        spec = json.loads(Path(a.spec).read_text())
+        names, X = read_csv(a.samples)
+        if names != spec["problem"]["names"]:
+            _stderr(f"simulate: {a.samples}: columns {names} do not match {a.spec}")
+            return 2
+        simulate(spec, X, a.out, workers=a.workers, threads_per_worker=a.threads_per_worker,
+                 scheduler_address=a.scheduler_address or None, lock_timeout=a.lock_timeout)
+    except (KeyboardInterrupt, Stopped) as e:
+        why = "interrupted" if isinstance(e, KeyboardInterrupt) else f"stopped ({e})"
+        _stderr(f"simulate: {why}; every finished chunk is kept in the work store beside "
+                f"{a.out}: run the study again to resume")
+        return 130 if isinstance(e, KeyboardInterrupt) else 143
+    except (S.StoreBusy, S.StoreWriteError, S.StoreDamaged) as e:
+        _stderr(f"simulate: {e}")
+        return 2 if isinstance(e, S.StoreDamaged) else 1
+    except RuntimeError as e:  # tasks that did not finish, workers of another install
+        _stderr(str(e))
+        return 1
     return 0
 
 

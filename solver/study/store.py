@@ -8,28 +8,65 @@ named by its dotted scene key, ``(sample)``; ``arrival_time``,
 gauge_time)``.  Attributes hold the scene (YAML), the SALib problem (JSON),
 N, the seed, second_order and the software versions.
 
-The store is written once with every sample ``pending`` (NaN outputs); each
-finished chunk is then written into its own chunk-aligned region (asserted:
-zarr does not refuse a misaligned numpy region write, it races), data first
-and ``status`` last, so a chunk whose status is not ``pending`` is complete.
-A study started again skips those chunks.  Metadata is never consolidated
-(``consolidated=False`` throughout), so region writes cannot leave it stale.
+What makes it trustworthy after a kill, a full disk or a damaged file:
+
+* **Atomic creation.**  The full-shape skeleton (every sample ``pending``,
+  NaN outputs) is written into a temporary sibling and renamed into place,
+  so a store either does not exist or is complete; an interrupted creation
+  leaves only a ``*.creating-<pid>`` folder that the next run deletes.
+* **Data first, status last.**  Each finished chunk is written into its own
+  chunk-aligned region (asserted: zarr does not refuse a misaligned numpy
+  region write, it races), ``status`` last, so a chunk whose status is not
+  ``pending`` is complete.  zarr writes every chunk file atomically (a
+  temporary file renamed over the old one), so a chunk is either the old
+  or the new one, never half of each.
+* **Checksums.**  Every chunk of every array carries a CRC32C (zarr 3's
+  ``crc32c`` codec, after zstd) and every chunk is written even where it
+  holds only the fill value, so a missing chunk file is damage, never a
+  silent NaN or ``''``.  The attributes that define the study carry a
+  SHA-256 (``attrs_sha256``).  :func:`verify` reads everything back and
+  names what is damaged; :func:`open_verified` is what ``analyze``,
+  ``report`` and ``rerun`` read through (a damaged store is
+  :class:`StoreDamaged`, exit 2, with the samples and the command that
+  recomputes them).
+* **One writer.**  :class:`StoreLock` is an exclusive ``flock`` held by the
+  runner for its lifetime; a second runner names the holder and waits.
+  The kernel drops a flock when its process dies, so a lock is never stale.
+
+Metadata is never consolidated (``consolidated=False`` throughout), so region
+writes cannot leave it stale.
 """
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import hashlib
 import json
+import os
 import platform
+import shutil
+import socket
+import sys
+import time
 import warnings
+from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from solver.errors import InputError
+
 PENDING = "pending"
 OK = "ok"
+FAILED_PREFIX = "failed: "
+#: attributes that define what the store holds: covered by ``attrs_sha256``
+#: samples per chunk of the parameter and ``sample`` arrays (a multiple of ``chunk``)
+PARAM_CHUNK_SAMPLES = 65536
+DEFINING_ATTRS = ("model", "scene", "problem", "N", "seed", "second_order", "outputs", "t_end",
+                  "chunk", "runs", "fingerprint")
 SAMPLE_VARS = ("arrival_time", "peak_depth", "reached", "gauge_depth", "wall_time", "steps",
                "runout")
 PACKAGES = ("numpy", "numba", "SALib", "dask", "distributed", "xarray", "zarr", "scipy",
@@ -69,7 +106,12 @@ def fingerprint(model, scene_yaml, problem, N, seed, second_order, chunk, X) -> 
 
 def create(path, *, X, problem, N, seed, second_order, scene_yaml, gauges, gauge_time, t_end,
            chunk, outputs, model="debrisflow", study_name="study", extra_attrs=None):
-    """Write the full-shape store at ``path`` (overwriting), every sample pending."""
+    """Write the full-shape store at ``path``, every sample pending, atomically.
+
+    The skeleton is built in ``<path>.creating-<pid>`` beside it and renamed to
+    ``path`` only when complete; an existing ``path`` is replaced.  Returns the
+    study's fingerprint.
+    """
     n, D = X.shape
     ng, nh = len(gauges), len(gauge_time)
     names = problem["names"]
@@ -130,13 +172,44 @@ def create(path, *, X, problem, N, seed, second_order, scene_yaml, gauges, gauge
         "complete": 0,
     }
     attrs.update(extra_attrs or {})
+    attrs["attrs_sha256"] = attrs_hash(attrs)
     ds = xr.Dataset(data, coords=coords, attrs=attrs)
     enc = {}
-    for v in ds.data_vars:
+    # the outputs are chunked by `chunk` samples (the unit of writing and resuming); the
+    # parameters and coordinates, written once, in few large chunks (fewer files)
+    big = chunk * max(1, PARAM_CHUNK_SAMPLES // chunk)
+    for v in list(ds.data_vars) + list(ds.coords):
         shape = ds[v].shape
-        enc[v] = {"chunks": (min(chunk, n),) + tuple(shape[1:])}
-    ds.to_zarr(str(path), mode="w", consolidated=False, encoding=enc)
+        if v in SAMPLE_VARS or v == "status":
+            c = (min(chunk, n),)
+        elif ds[v].dims[0] == "sample":
+            c = (min(big, n),)
+        else:
+            c = (max(shape[0], 1),)
+        enc[v] = {"chunks": c + tuple(shape[1:]), "compressors": _compressors()}
+    path = Path(path)
+    tmp = path.with_name(f"{path.name}.creating-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    # chunks of pending outputs are all fill (NaN) and not written; every other chunk is
+    ds.to_zarr(str(tmp), mode="w-", consolidated=False, encoding=enc, write_empty_chunks=False)
+    if path.exists():
+        shutil.rmtree(path)
+    os.rename(tmp, path)
     return fp
+
+
+def _compressors():
+    from zarr.codecs import Crc32cCodec, ZstdCodec
+
+    # zstd, then a CRC32C of the compressed bytes: a flipped bit is an error on read
+    return (ZstdCodec(), Crc32cCodec())
+
+
+def attrs_hash(attrs: dict) -> str:
+    """SHA-256 of the attributes that define a study (:data:`DEFINING_ATTRS`)."""
+    blob = json.dumps({k: attrs.get(k) for k in DEFINING_ATTRS}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()
 
 
 def _units(name):
@@ -165,13 +238,24 @@ def chunk_bounds(n: int, chunk: int):
     return [(a, min(a + chunk, n)) for a in range(0, n, chunk)]
 
 
+def is_done(status) -> np.ndarray:
+    """True where a status says the sample was run (``ok`` or ``failed: ...``).
+
+    Anything else -- ``pending``, or the ``''`` a missing status chunk would
+    read as -- is not done.
+    """
+    st = np.asarray(status, dtype=str)
+    return (st == OK) | np.char.startswith(st, FAILED_PREFIX)
+
+
 def pending_chunks(path):
-    """Indices of the chunks that still hold a pending sample."""
+    """Indices of the chunks that are not finished (some sample not done)."""
     ds = open_store(path)
     status = status_array(ds)
     chunk = int(ds.attrs["chunk"])
+    done = is_done(status)
     out = [i for i, (a, b) in enumerate(chunk_bounds(status.size, chunk))
-           if np.any(status[a:b] == PENDING)]
+           if not np.all(done[a:b])]
     ds.close()
     return out
 
@@ -186,8 +270,11 @@ class Writer:
     def __init__(self, path):
         import zarr
 
+        self.path = Path(path)
         self.group = zarr.open_group(str(path), mode="r+")
-        self.arrays = {k: self.group[k] for k in SAMPLE_VARS + ("status",)}
+        # every chunk written even where it equals the fill value (zarr would delete it):
+        # a missing chunk file is then always damage (see verify)
+        self.arrays = {k: self._array(k) for k in SAMPLE_VARS + ("status",)}
         self.n = int(self.arrays["status"].shape[0])
         self.chunk = int(self.arrays["status"].chunks[0])
         for k, a in self.arrays.items():
@@ -195,18 +282,62 @@ class Writer:
                 raise AssertionError(f"{k}: chunks of {a.chunks[0]} samples, status has "
                                      f"{self.chunk}")
 
+    def _array(self, name):
+        return self.group[name].with_config({"write_empty_chunks": True})
+
     def write(self, start: int, stop: int, result: dict):
-        """Write one finished chunk: data first, ``status`` last."""
+        """Write one finished chunk: data first, ``status`` last.
+
+        An OSError (read-only folder, full disk) is :class:`StoreWriteError`: the
+        chunk's status is still ``pending``, so nothing half-written counts.
+        """
         check_aligned(start, stop, self.chunk, self.n)
-        for k in SAMPLE_VARS:
-            v = np.asarray(result[k])
-            if v.shape != (stop - start,) + self.arrays[k].shape[1:]:
-                raise AssertionError(f"{k}: shape {v.shape} for region [{start}, {stop})")
-            self.arrays[k][start:stop] = v
         st = np.array([str(x) for x in result["status"]], dtype=object)
-        if st.size != stop - start or np.any(st == PENDING):
+        if st.size != stop - start or not np.all(is_done(st.astype(str))):
             raise AssertionError("a finished chunk must give every sample a status")
-        self.arrays["status"][start:stop] = st
+        try:
+            for k in SAMPLE_VARS:
+                v = np.asarray(result[k])
+                if v.shape != (stop - start,) + self.arrays[k].shape[1:]:
+                    raise AssertionError(f"{k}: shape {v.shape} for region [{start}, {stop})")
+                self.arrays[k][start:stop] = v
+            self.arrays["status"][start:stop] = st
+        except OSError as e:
+            raise StoreWriteError(self.path, e) from None
+
+    def reset(self, start: int, stop: int):
+        """Make a chunk pending again: status first, then its outputs the fill values."""
+        check_aligned(start, stop, self.chunk, self.n)
+        m = stop - start
+        try:
+            self.arrays["status"][start:stop] = np.array([PENDING] * m, dtype=object)
+            for k, a in self.arrays.items():
+                if k == "status":
+                    continue
+                shape = (m,) + a.shape[1:]
+                if a.dtype == bool:
+                    a[start:stop] = np.zeros(shape, dtype=bool)
+                elif a.dtype.kind in "iu":
+                    a[start:stop] = np.full(shape, -1, dtype=a.dtype)
+                else:
+                    a[start:stop] = np.full(shape, np.nan, dtype=a.dtype)
+        except OSError as e:
+            raise StoreWriteError(self.path, e) from None
+
+
+def rewrite_inputs(path, names, X):
+    """Rewrite the parameter arrays and the ``sample`` coordinate (they are a function
+    of the sample matrix ``X``, which the store's fingerprint fixes)."""
+    import zarr
+
+    try:
+        g = zarr.open_group(str(path), mode="r+")
+        for j, k in enumerate(names):
+            g[k].with_config({"write_empty_chunks": True})[:] = np.asarray(X[:, j],
+                                                                            dtype=np.float64)
+        g["sample"].with_config({"write_empty_chunks": True})[:] = np.arange(X.shape[0])
+    except OSError as e:
+        raise StoreWriteError(path, e) from None
 
 
 def check_aligned(start, stop, chunk, n):
@@ -226,10 +357,331 @@ def write_chunk(path, start: int, stop: int, result: dict, chunk: int, n: int):
 
 
 def set_attrs(path, **attrs):
+    """Update attributes (none of :data:`DEFINING_ATTRS`, whose hash would go stale)."""
     import zarr
 
-    g = zarr.open_group(str(path), mode="r+")
-    g.attrs.update(attrs)
+    if set(attrs) & set(DEFINING_ATTRS):
+        raise AssertionError(f"{sorted(set(attrs) & set(DEFINING_ATTRS))} define the store")
+    try:
+        g = zarr.open_group(str(path), mode="r+")
+        g.attrs.update(attrs)
+    except OSError as e:
+        raise StoreWriteError(path, e) from None
+
+
+class StoreWriteError(OSError):
+    """A store could not be written (read-only place, full disk): one clear line."""
+
+    def __init__(self, path, err: OSError):
+        self.path, self.err = Path(path), err
+        what = err.strerror or str(err)
+        where = err.filename or path
+        if err.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+            fix = f"make it writable (chmod -R u+w {self.path.parent}) and run the study again"
+        elif err.errno in (errno.ENOSPC, errno.EDQUOT):
+            fix = "free space there and run the study again"
+        else:
+            fix = "fix that and run the study again"
+        super().__init__(err.errno, f"cannot write the study store {self.path} ({what}: "
+                         f"{where}): {fix}; every chunk finished before this one is kept and "
+                         "will not be rerun")
+
+    def __str__(self):
+        return self.strerror
+
+
+# ---------------------------------------------------------------------------- verification
+
+@dataclass(frozen=True)
+class Damage:
+    """One damaged piece of a store: an array's chunk (samples [start, stop)), or attrs."""
+
+    array: str
+    chunk: int | None
+    start: int | None
+    stop: int | None
+    reason: str
+
+    def __str__(self):
+        where = f"chunk {self.chunk} (samples {self.start}-{self.stop - 1})" \
+            if self.chunk is not None and self.start is not None else \
+            (f"chunk {self.chunk}" if self.chunk is not None else "")
+        return f"{self.array} {where}: {self.reason}".replace("  ", " ")
+
+
+class StoreDamaged(InputError):
+    """A study store failed verification (exit 2): names what and how to recompute."""
+
+    def __init__(self, path, damage, command):
+        self.path, self.damage, self.command = Path(path), list(damage), command
+        samples = damaged_samples(self.damage)
+        first = "; ".join(str(d) for d in self.damage[:4])
+        more = f" (and {len(self.damage) - 4} more)" if len(self.damage) > 4 else ""
+        if samples is None:
+            what = "the store's layout or attributes are damaged: it cannot be trusted"
+        else:
+            what = f"samples {format_ranges(samples)} ({len(samples)} samples) are damaged"
+        super().__init__(str(path), "damaged", "a study store whose every chunk passes its "
+                         "checksum", f"{what}: {first}{more}. Recompute them with: {command}")
+
+    def __str__(self):
+        return (f"{self.path}: damaged store: {self.why}")
+
+
+def damaged_samples(damage):
+    """Sorted sample numbers covered by the damage, or None if the whole store is."""
+    out = set()
+    for d in damage:
+        if d.start is None:
+            return None
+        out.update(range(d.start, d.stop))
+    return sorted(out)
+
+
+def format_ranges(nums) -> str:
+    """[1, 2, 3, 7] -> '1-3, 7' (at most 8 ranges shown)."""
+    rs = []
+    for i in nums:
+        if rs and rs[-1][1] == i - 1:
+            rs[-1][1] = i
+        else:
+            rs.append([i, i])
+    txt = ", ".join(f"{a}-{b}" if b > a else f"{a}" for a, b in rs[:8])
+    return txt + (f", ... ({len(rs) - 8} more ranges)" if len(rs) > 8 else "")
+
+
+def _chunk_file(root: Path, arr, idx) -> Path:
+    return root / arr.path / arr.metadata.encode_chunk_key(idx)
+
+
+def verify(path, samples=None) -> list:
+    """Read every chunk of the store back; return the :class:`Damage` found.
+
+    Checks: the defining attributes against ``attrs_sha256``; every array is
+    there; every chunk passes its CRC32C; ``status`` holds only ``pending``,
+    ``ok`` or ``failed: ...``; and every chunk file exists -- except the output
+    chunks of pending samples, which are all fill value and so never written.
+    With ``samples`` (an iterable of sample numbers), only the chunks along
+    ``sample`` that hold them are read (the arrays without a sample dimension
+    always are).
+    """
+    import zarr
+
+    root = Path(path)
+    try:
+        g = zarr.open_group(str(root), mode="r")
+        attrs = dict(g.attrs)
+    except Exception as e:  # noqa: BLE001  (unreadable metadata, not a group, ...)
+        return [Damage("zarr.json", None, None, None, f"unreadable: {type(e).__name__}: {e}")]
+    out = []
+    if "attrs_sha256" not in attrs:
+        out.append(Damage("attributes", None, None, None, "no attrs_sha256: written by "
+                          "another version, or not a study store"))
+    elif attrs_hash(attrs) != attrs["attrs_sha256"]:
+        out.append(Damage("attributes", None, None, None, "the study's defining attributes "
+                          "do not match their SHA-256"))
+    if out:
+        return out
+    names = json.loads(attrs["problem"])["names"]
+    expected = set(names) | set(SAMPLE_VARS) | {"status", "sample", "gauge", "gauge_time"}
+    try:
+        present = {k for k, _ in g.arrays()}
+    except Exception as e:  # noqa: BLE001  (an array's zarr.json unreadable)
+        return [Damage("zarr.json", None, None, None, f"unreadable: {type(e).__name__}: {e}")]
+    out = [Damage(k, None, None, None, "array missing") for k in sorted(expected - present)]
+    if out:
+        return out
+    sel = None if samples is None else sorted({int(i) for i in samples})
+    # status first: which output chunks must exist
+    done_blocks = None
+    order = ["status"] + sorted(expected - {"status"})
+    for k in order:
+        arr = g[k]
+        by_sample = bool(arr.metadata.dimension_names) and \
+            arr.metadata.dimension_names[0] == "sample"
+        c0 = arr.chunks[0]
+        nblocks = arr.cdata_shape[0]
+        if sel is None or not by_sample:
+            blocks = list(range(nblocks))
+        else:
+            blocks = sorted({i // c0 for i in sel if 0 <= i < arr.shape[0]})
+
+        def span(b):
+            return (b * c0, min((b + 1) * c0, arr.shape[0])) if by_sample else (None, None)
+
+        rest = (0,) * (arr.ndim - 1)
+        must = blocks if k not in SAMPLE_VARS else [b for b in blocks if done_blocks.get(b)]
+        missing = {b for b in must if not _chunk_file(root, arr, (b,) + rest).exists()}
+        out += [Damage(k, b, *span(b), "chunk file missing") for b in sorted(missing)]
+        readable = [b for b in blocks if b not in missing]
+        values = []
+        if readable:
+            # one read of the whole selection (fast); block by block only to locate damage
+            lo, hi = readable[0], readable[-1] + 1
+            try:
+                if len(readable) != hi - lo:
+                    raise LookupError
+                values = [(lo, arr.get_block_selection((slice(lo, hi),) + rest))]
+            except Exception:  # noqa: BLE001  (checksum mismatch, bad zstd frame, ...)
+                values = []
+                for b in readable:
+                    try:
+                        values.append((b, arr.get_block_selection((b,) + rest)))
+                    except Exception as e:  # noqa: BLE001
+                        out.append(Damage(k, b, *span(b), f"unreadable ({type(e).__name__}: "
+                                          f"{str(e)[:120]})"))
+        if k == "status":
+            done_blocks = {b: False for b in missing}
+            for b0, v in values:
+                st = np.array([str(x) for x in np.asarray(v, dtype=object)], dtype=str)
+                for b in range(b0, b0 + -(-st.size // c0)):
+                    sb = st[(b - b0) * c0:(b - b0 + 1) * c0]
+                    bad = ~(is_done(sb) | (sb == PENDING))
+                    if np.any(bad):
+                        out.append(Damage(k, b, *span(b), f"{int(bad.sum())} invalid status "
+                                          f"values (e.g. {sb[bad][0]!r})"))
+                    done_blocks[b] = bool(np.all(is_done(sb)))
+    return out
+
+
+def study_recompute_command(path) -> str:
+    """The command that recomputes a study store's damaged chunks (and only those)."""
+    return ("snakemake -j2 --forcerun simulate (the runner keeps its own copy of every "
+            "finished chunk and recomputes only the damaged ones)")
+
+
+def open_verified(path, samples=None, command=None) -> xr.Dataset:
+    """:func:`verify`, then :func:`open_store`; :class:`StoreDamaged` if anything is wrong."""
+    damage = verify(path, samples)
+    if damage:
+        raise StoreDamaged(path, damage, command or study_recompute_command(path))
+    return open_store(path)
+
+
+# ---------------------------------------------------------------------------- one writer
+
+class StoreBusy(RuntimeError):
+    """Another live process holds a store's lock."""
+
+
+def lock_path(store) -> Path:
+    store = Path(store)
+    return store.with_name(f".{store.name.lstrip('.')}.lock")
+
+
+class StoreLock:
+    """An exclusive ``flock`` on ``<store>.lock`` beside a store, for a writer's lifetime.
+
+    The lock file holds the holder's pid, host, start time and command line, so a
+    second writer can say who holds it.  ``timeout`` seconds are waited for the
+    holder to finish (0: do not wait), with a line of progress every
+    ``say_every`` seconds; then :class:`StoreBusy`.  The kernel releases a flock
+    when its holder dies, however it dies: there are no stale locks.  (On NFS,
+    flock needs a server with lock support, as Snakemake's own locking does.)
+    """
+
+    def __init__(self, store, timeout=120.0, log=None, say_every=10.0, poll=0.2):
+        self.path = lock_path(store)
+        self.timeout, self.log, self.say_every, self.poll = timeout, log, say_every, poll
+        self.fd = None
+
+    def holder(self) -> str:
+        try:
+            info = json.loads(self.path.read_text() or "{}")
+        except (OSError, ValueError):
+            return "another process"
+        return (f"pid {info.get('pid')} on {info.get('host')}, started {info.get('started')}"
+                f" ({info.get('cmd', '')[:120]})")
+
+    def acquire(self):
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as e:
+            raise StoreWriteError(self.path, e) from None
+        t0 = time.monotonic()
+        said = -np.inf
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                waited = time.monotonic() - t0
+                if waited >= self.timeout:
+                    os.close(fd)
+                    raise StoreBusy(
+                        f"{self.path.name}: another runner is writing this study ("
+                        f"{self.holder()}); waited {waited:.0f} s. Let it finish, or stop it "
+                        "(kill PID), then run the study again: finished chunks are kept")
+                if self.log and waited - said >= self.say_every:
+                    said = waited
+                    self.log(f"simulate: another runner is writing this study "
+                             f"({self.holder()}); waiting for it (up to {self.timeout:g} s)")
+                time.sleep(self.poll)
+        os.ftruncate(fd, 0)
+        os.write(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                                 "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+                                 "cmd": " ".join(sys.argv)}).encode())
+        self.fd = fd
+        return self
+
+    def release(self):
+        if self.fd is not None:
+            try:
+                os.ftruncate(self.fd, 0)
+            except OSError:
+                pass
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
+            self.fd = None
+
+    __enter__ = acquire
+
+    def __exit__(self, *exc):
+        self.release()
+
+
+# ---------------------------------------------------------------------------- publishing
+
+def publish(work, out):
+    """Make ``out`` a copy of the finished ``work`` store, keeping ``work``.
+
+    Chunk files are hard links (no data copied; zarr replaces a file to write it,
+    so a later write to one never shows in the other); the small ``zarr.json``
+    metadata files are copied, so attributes written to ``out`` stay there.  The
+    copy is built in ``<out>.linking-<pid>`` and renamed into place.
+    """
+    work, out = Path(work), Path(out)
+    tmp = out.with_name(f"{out.name}.linking-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+
+    def link(src, dst):
+        if Path(src).name == "zarr.json" or ".partial" in Path(src).name:
+            return shutil.copy2(src, dst)
+        try:
+            os.link(src, dst)
+        except OSError:  # a file system without hard links
+            shutil.copy2(src, dst)
+        return dst
+
+    try:
+        shutil.copytree(work, tmp, copy_function=link,
+                        ignore=shutil.ignore_patterns("*.partial"))
+        if out.exists():
+            shutil.rmtree(out)
+        os.rename(tmp, out)
+    except OSError as e:
+        raise StoreWriteError(out, e) from None
+
+
+def remove_leftovers(*stores):
+    """Delete the ``<store>.creating-*`` / ``<store>.linking-*`` folders an interrupted
+    run left beside the given stores."""
+    for store in map(Path, stores):
+        for pattern in (f"{store.name}.creating-*", f"{store.name}.linking-*"):
+            for p in store.parent.glob(pattern):
+                shutil.rmtree(p, ignore_errors=True)
 
 
 def failed_samples(ds) -> list:
