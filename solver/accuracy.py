@@ -46,6 +46,7 @@ from solver.errors import InputError
 from solver.exact import dambreak_depth
 from solver.kernels.build import SCHEMES
 from solver.scene import Scene, load_scene
+from solver.schema import check_plain_name
 from solver.simulate import run
 
 #: resolutions (cells over the whole bed) when ``--cells`` is not given
@@ -687,6 +688,14 @@ def accuracy_cli(scene, cells=None, schemes=None, out=None, overrides=None) -> i
         raise InputError("--cells", cells, f"a largest value of at most "
                          f"{MAX_CELLS // REFERENCE_FACTOR:,} (the reference runs "
                          f"{REFERENCE_FACTOR}x it)")
+    if not out:
+        # the default folder is named after the scene: a plain name, never a path
+        try:
+            check_plain_name("name", name)
+        except InputError as e:
+            raise InputError("name", name, e.allowed, "the default --out is "
+                             "results/accuracy/<scene name>; rename the scene or give --out"
+                             ) from None
     out_dir = Path(out) if out else Path("results") / "accuracy" / name
     try:
         out_dir.mkdir(parents=True, exist_ok=True)

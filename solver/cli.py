@@ -55,8 +55,10 @@ def cmd_run(args):
     from solver.simulate import run
 
     scene = load_scene(args.scene, args.set)
-    if args.out:
-        import solver.dataset  # noqa: F401  (import errors before computing)
+    if args.out is not None:
+        from solver.dataset import check_out_path  # (import errors before computing)
+
+        check_out_path(args.out)
     result = run(scene)
     if args.out:
         from solver.dataset import write
@@ -77,6 +79,16 @@ def cmd_scenes(args):
 def cmd_rerun(args):
     from solver.study.rerun import rerun
 
+    if args.out is not None:
+        from pathlib import Path
+
+        from solver.dataset import check_out_path
+        from solver.errors import InputError
+
+        check_out_path(args.out)
+        if Path(args.out).resolve() == Path(args.store).resolve():
+            raise InputError("--out", args.out, "a path other than STUDY.zarr",
+                             "it would overwrite the study store")
     summary = rerun(args.store, args.sample, out=args.out)
     _print_summary(summary, args.json)
     return 0

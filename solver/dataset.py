@@ -3,9 +3,16 @@
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 
 import numpy as np
 import xarray as xr
+
+from solver.errors import InputError
+
+#: files that mark a folder as a zarr store (v3, v2)
+ZARR_MARKERS = ("zarr.json", ".zgroup", ".zarray", ".zattrs")
 
 
 def _attr(v):
@@ -50,6 +57,42 @@ def to_dataset(result) -> xr.Dataset:
         attrs={k: _attr(v) for k, v in result.summary.items()},
     )
     return ds
+
+
+def is_zarr_store(path) -> bool:
+    """True if ``path`` is a folder holding a zarr store's metadata."""
+    p = Path(path)
+    return p.is_dir() and any((p / m).exists() for m in ZARR_MARKERS)
+
+
+def check_out_path(path, key="--out") -> Path:
+    """Check, before anything is computed, that the run dataset can be written at ``path``.
+
+    Allowed: a new path in an existing, writable folder, or an existing zarr
+    store (overwritten, as :func:`write` does) or empty folder.  Refused
+    (:class:`InputError`, exit 2): an existing file, a folder with other
+    contents (it would be emptied), a folder that does not exist.
+    """
+    text = str(path)
+    allowed = ("a new path in an existing folder, or an existing zarr store "
+               "(overwritten)")
+    if not text.strip():
+        raise InputError(key, text, allowed, "an empty path")
+    p = Path(text)
+    if p.exists() or p.is_symlink():
+        if not p.is_dir():
+            raise InputError(key, text, allowed, "an existing file, not a zarr store")
+        if not is_zarr_store(p) and any(p.iterdir()):
+            raise InputError(key, text, allowed, "an existing folder that is not a zarr "
+                             "store; writing there would delete what it holds")
+    parent = p.parent
+    if not parent.exists():
+        raise InputError(key, text, allowed, f"the folder {parent} does not exist")
+    if not parent.is_dir():
+        raise InputError(key, text, allowed, f"{parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(key, text, allowed, f"the folder {parent} is not writable")
+    return p
 
 
 def write(result, path) -> None:

@@ -19,7 +19,8 @@ import yaml
 
 from solver import effects as fx
 from solver.errors import InputError
-from solver.schema import check_friction_angles, validate
+from solver.schema import (MAX_DOMAIN_LENGTH, MAX_RELEASE_HEIGHT, check_friction_angles,
+                           validate)
 
 SCENES_DIR = Path(__file__).resolve().parent.parent / "config" / "scenes"
 
@@ -29,13 +30,213 @@ def scenes_dir() -> Path:
     return SCENES_DIR
 
 
+#: the largest scene file read (bytes): a scene is a few hundred bytes; reading
+#: stops here, so ``debrisflow run /dev/zero`` or a stray binary fails at once
+MAX_SCENE_BYTES = 1 << 20
+#: the largest YAML document, counted as the nodes it would have with every
+#: alias copied out (a scene has about 60): limits "billion laughs" alias bombs
+#: before anything is built or echoed
+MAX_YAML_NODES = 100_000
+#: the most alias (``*name``) uses in one document
+MAX_YAML_ALIASES = 1_000
+#: the deepest nesting of YAML collections (a scene nests 4 deep); deeper
+#: input would exhaust the Python stack of the recursive composer
+MAX_YAML_DEPTH = 50
+
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+def _line(mark):
+    return f"line {mark.line + 1}, column {mark.column + 1}"
+
+
+class StrictLoader(yaml.SafeLoader):
+    """A :class:`yaml.SafeLoader` for input from users (scenes, ``--set`` values, configs).
+
+    On top of the safe loader it refuses, with :class:`InputError` naming the
+    key (the dotted path, e.g. ``material.phi_bed_deg``):
+
+    * a key given twice in one mapping (both lines named; ``<<`` merges may
+      still be overridden, as YAML defines);
+    * more than :data:`MAX_YAML_ALIASES` alias uses, nesting deeper than
+      :data:`MAX_YAML_DEPTH`, a recursive alias, and a document that would
+      expand to more than :data:`MAX_YAML_NODES` nodes with its aliases copied
+      out; all of it checked on the composed node graph, before any Python
+      object is built.
+
+    Use :func:`load_yaml_text` or :func:`read_yaml_file` rather than this class.
+    """
+
+    _df_source = "YAML"
+    _df_prefix = ""
+
+    def __init__(self, stream, source="YAML", prefix=""):
+        super().__init__(stream)
+        self._df_source, self._df_prefix = source, prefix
+        self._aliases = 0
+        self._depth = 0
+        self._paths = {}
+
+    def _refuse(self, key, value, allowed, why):
+        raise InputError(key or self._df_source, value, allowed, f"{why}, in {self._df_source}")
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_YAML_ALIASES:
+                ev = self.peek_event()
+                self._refuse(None, f"*{ev.anchor}", f"at most {MAX_YAML_ALIASES:,} alias uses",
+                             f"too many YAML aliases at {_line(ev.start_mark)}")
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                ev = self.peek_event()
+                self._refuse(None, "<nested collections>",
+                             f"collections nested at most {MAX_YAML_DEPTH} deep",
+                             f"nested too deep at {_line(ev.start_mark)}")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def get_single_node(self):
+        node = super().get_single_node()
+        if node is not None:
+            self._check_expansion(node)
+        return node
+
+    def _check_expansion(self, root):
+        """Count the nodes of the document with aliases copied out; name paths of mappings."""
+        size = {}
+        active = set()
+        stack = [(root, self._df_prefix, False)]
+        while stack:
+            node, path, done = stack.pop()
+            nid = id(node)
+            kids = self._children(node, path)
+            if done:
+                active.discard(nid)
+                total = 1 + sum(size[id(c)] for c, _ in kids)
+                size[nid] = total
+                if total > MAX_YAML_NODES:
+                    self._refuse(path, f"<YAML of more than {MAX_YAML_NODES:,} nodes>",
+                                 f"at most {MAX_YAML_NODES:,} YAML nodes with aliases expanded",
+                                 f"the value starting at {_line(node.start_mark)} expands to "
+                                 f"{total:,} nodes")
+                continue
+            if nid in size:
+                continue
+            if nid in active:
+                self._refuse(path, "<recursive alias>", "a value that does not contain itself",
+                             f"a recursive YAML alias at {_line(node.start_mark)}")
+            active.add(nid)
+            if isinstance(node, yaml.MappingNode):
+                self._paths.setdefault(nid, path)
+            stack.append((node, path, True))
+            for c, cpath in kids:
+                if id(c) in active:
+                    self._refuse(cpath, "<recursive alias>", "a value that does not contain "
+                                 "itself", f"a recursive YAML alias at {_line(c.start_mark)}")
+                if id(c) not in size:
+                    stack.append((c, cpath, False))
+
+    @staticmethod
+    def _children(node, path):
+        def join(k):
+            return f"{path}.{k}" if path else str(k)
+        if isinstance(node, yaml.SequenceNode):
+            return [(c, f"{path}[{i}]") for i, c in enumerate(node.value)]
+        if isinstance(node, yaml.MappingNode):
+            out = []
+            for k, v in node.value:
+                name = k.value if isinstance(k, yaml.ScalarNode) else "?"
+                out += [(k, join(name)), (v, join(name))]
+            return out
+        return []
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            path = self._paths.get(id(node), self._df_prefix)
+            seen = {}
+            for key_node, _ in node.value:
+                if key_node.tag == _MERGE_TAG or not isinstance(key_node, yaml.ScalarNode):
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.get(key)
+                except TypeError:
+                    continue
+                full = f"{path}.{key}" if path else str(key)
+                if first is not None:
+                    self._refuse(full, key, "each key once in a mapping",
+                                 f"duplicate key: first at {_line(first)}, again at "
+                                 f"{_line(key_node.start_mark)}")
+                seen[key] = key_node.start_mark
+        return super().construct_mapping(node, deep=deep)
+
+
+def load_yaml_text(text: str, source: str = "YAML", prefix: str = ""):
+    """Parse user YAML with :class:`StrictLoader`; every failure is an :class:`InputError`.
+
+    Parameters
+    ----------
+    text : str
+        The YAML text (at most :data:`MAX_SCENE_BYTES` of UTF-8).
+    source : str
+        What the text is, for messages: ``"SCENE path/to/s.yaml"``, ``"--set material"``.
+    prefix : str
+        The dotted key the document sits at (``--set material={...}``: ``"material"``),
+        so that duplicate keys are named in full.
+    """
+    if len(text) > MAX_SCENE_BYTES or len(text.encode("utf-8", "replace")) > MAX_SCENE_BYTES:
+        raise InputError(source, text, f"at most {MAX_SCENE_BYTES:,} bytes of YAML", "too long")
+    loader = StrictLoader(text, source, prefix)
+    try:
+        return loader.get_single_data()
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(e, "problem", None) or str(e)
+        raise InputError(source, f"<YAML{where}>", "valid YAML", problem) from None
+    except (ValueError, OverflowError, RecursionError) as e:  # e.g. an int of 5000 digits
+        raise InputError(source, "<YAML>", "valid YAML of values a scene can hold",
+                         f"{type(e).__name__}: {e}") from None
+    finally:
+        loader.dispose()
+
+
+def read_yaml_file(path, key: str = "SCENE"):
+    """Read and parse a YAML file from a user: at most :data:`MAX_SCENE_BYTES`, strict UTF-8.
+
+    Every failure (unreadable, too large, not UTF-8, bad YAML, duplicate key,
+    alias bomb) is an :class:`InputError` naming ``key`` and the file.
+    """
+    p = Path(path)
+    what = f"{key} {p}"
+    try:
+        with open(p, "rb") as f:
+            raw = f.read(MAX_SCENE_BYTES + 1)
+    except OSError as e:
+        raise InputError(key, str(p), "a readable YAML file", e.strerror or str(e)) from None
+    if len(raw) > MAX_SCENE_BYTES:
+        raise InputError(key, str(p), f"a YAML file of at most {MAX_SCENE_BYTES:,} bytes "
+                         f"({MAX_SCENE_BYTES >> 20} MiB)", "the file is larger")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[:e.start].count(b"\n") + 1
+        raise InputError(key, str(p), "a UTF-8 text file (YAML)",
+                         f"byte 0x{raw[e.start]:02x} at offset {e.start} (line {line}) is not "
+                         "UTF-8") from None
+    return load_yaml_text(text, what)
+
+
 def list_scenes():
     """[(name, description)] for the scenes in :func:`scenes_dir`."""
     out = []
     for p in sorted(scenes_dir().glob("*.yaml")):
         try:
-            d = yaml.safe_load(p.read_text()) or {}
-        except yaml.YAMLError:
+            d = read_yaml_file(p) or {}
+        except InputError:
             d = {}
         out.append((p.stem, d.get("description", "") if isinstance(d, dict) else ""))
     return out
@@ -56,14 +257,9 @@ def resolve_scene_path(scene: str) -> Path:
     return cand
 
 
-def parse_yaml(text: str, what: str):
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise InputError(what, f"<YAML{where}>", "valid YAML",
-                         str(getattr(e, "problem", e))) from None
+def parse_yaml(text: str, what: str, prefix: str = ""):
+    """Parse YAML from a user (kept for callers; :func:`load_yaml_text` does the work)."""
+    return load_yaml_text(text, what, prefix)
 
 
 def apply_overrides(data: dict, overrides) -> dict:
@@ -74,7 +270,7 @@ def apply_overrides(data: dict, overrides) -> dict:
             if "=" not in item:
                 raise InputError("--set", item, "KEY=VALUE with a dotted scene key")
             key, text = item.split("=", 1)
-            value = parse_yaml(text, f"--set {key}")
+            value = load_yaml_text(text, f"--set {key.strip()}", key.strip())
         else:
             key, value = item
         set_dotted(data, key.strip(), value)
@@ -110,11 +306,7 @@ def load_scene(scene, overrides=()) -> "Scene":
         data, default_name = copy.deepcopy(scene), scene.get("name", "scene")
     else:
         path = resolve_scene_path(str(scene))
-        try:
-            text = path.read_text()
-        except OSError as e:
-            raise InputError("SCENE", str(scene), "a readable YAML file", str(e)) from None
-        data = parse_yaml(text, f"SCENE {path}")
+        data = read_yaml_file(path, "SCENE")
         default_name = path.stem
     if data is None:
         data = {}
@@ -174,6 +366,7 @@ class Scene:
     def __post_init__(self):
         d = self.data
         self.release_length, self.release_height = release_size(d["release"])
+        self._check_extent()
         self.effects, self.reasons, self.term_scales = fx.choose(d, self)
         check_friction_angles(d["material"], "earth_pressure" in self.effects)
         x0, x1 = -self.release_length, self.bed_end
@@ -181,6 +374,48 @@ class Scene:
             if not (x0 <= gx <= x1):
                 raise InputError(f"gauges[{i}]", gx, f"a position in [{x0:g}, {x1:g}] m "
                                  "(the bed, from the back of the release to its end)")
+
+    def _check_extent(self):
+        """The release and the bed a 1-D grid can hold; what the run's arrays need.
+
+        Each key has its own range (:mod:`solver.schema`); this checks what
+        follows from several: the release's length and height (from volume,
+        width and aspect ratio), the bed's total length (segments and bends),
+        that the release is deeper than ``numerics.h_dry`` on the grid (else
+        there is nothing to simulate), and the memory the run will allocate
+        (:func:`solver.simulate.check_memory`).
+        """
+        d = self.data
+        r = d["release"]
+        L, H = self.release_length, self.release_height
+        combo = (f"release.volume = {r['volume']:g} m3, release.width = {r['width']:g} m and "
+                 f"release.aspect_ratio = {r['aspect_ratio']:g} make a {r['shape']} "
+                 f"{L:.3g} m long and {H:.3g} m high")
+        if not L <= MAX_DOMAIN_LENGTH:
+            raise InputError("release.volume", r["volume"], f"a release at most "
+                             f"{MAX_DOMAIN_LENGTH:g} m long", combo)
+        if not H <= MAX_RELEASE_HEIGHT:
+            raise InputError("release.volume", r["volume"], f"a release at most "
+                             f"{MAX_RELEASE_HEIGHT:g} m high", combo)
+        b = d["bed"]
+        end = self.bed_end
+        if not end <= MAX_DOMAIN_LENGTH:
+            key = "bed.segments" if b["segments"] else "bed.length"
+            raise InputError(key, b["segments"] or b["length"], f"a bed at most "
+                             f"{MAX_DOMAIN_LENGTH:g} m long downslope of the gate",
+                             f"this one is {end:.3g} m long")
+        from solver.simulate import check_memory  # noqa: PLC0415  (simulate imports scene)
+
+        check_memory(d)
+        grid = self.grid()
+        deepest = float(np.max(self.initial_depth(grid)))
+        h_dry = d["numerics"]["h_dry"]
+        if not deepest > h_dry:
+            raise InputError("release.volume", r["volume"],
+                             f"a release deeper than numerics.h_dry = {h_dry:g} m in at least "
+                             f"one of the {grid.x.size} cells",
+                             f"{combo}; its deepest cell average is {deepest:.3g} m on cells of "
+                             f"{grid.dx:.3g} m: raise the volume or numerics.cells")
 
     @property
     def name(self) -> str:

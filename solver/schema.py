@@ -10,6 +10,7 @@ allowed.  Unknown keys are errors, not ignored.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,9 +43,12 @@ class Num:
     def check(self, key, value):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InputError(key, value, self.allowed())
-        if self.integer and (not isinstance(value, int) and not float(value).is_integer()):
+        try:
+            v = float(value)
+        except OverflowError:  # an int beyond the floats
+            raise InputError(key, value, self.allowed(), "not a finite number") from None
+        if self.integer and not isinstance(value, int) and not v.is_integer():
             raise InputError(key, value, self.allowed())
-        v = float(value)
         if not math.isfinite(v):
             raise InputError(key, value, self.allowed(), "not a finite number")
         bad_lo = v <= self.lo if self.lo_open else v < self.lo
@@ -75,14 +79,41 @@ class Text:
     default: Any
     doc: str
     units: str = "-"
+    max_len: int = 1000
 
     def allowed(self):
-        return "a string"
+        return f"a string of at most {self.max_len} characters"
 
     def check(self, key, value):
-        if not isinstance(value, str):
+        if not isinstance(value, str) or len(value) > self.max_len:
             raise InputError(key, value, self.allowed())
         return value
+
+
+#: a scene name is one plain path component: results go to results/accuracy/<name>/
+PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}")
+PLAIN_NAME_ALLOWED = ("a plain name: 1-100 of the letters A-Z a-z, digits, '_', '-', '+', '.', "
+                      "not starting with '.', '-' or '+' (no '/', no '..')")
+
+
+def check_plain_name(key, value):
+    """``value`` if it is a plain name (:data:`PLAIN_NAME`), else :class:`InputError`."""
+    if not isinstance(value, str) or not PLAIN_NAME.fullmatch(value):
+        raise InputError(key, value, PLAIN_NAME_ALLOWED)
+    return value
+
+
+@dataclass(frozen=True)
+class Name:
+    default: Any
+    doc: str
+    units: str = "-"
+
+    def allowed(self):
+        return PLAIN_NAME_ALLOWED
+
+    def check(self, key, value):
+        return check_plain_name(key, value)
 
 
 @dataclass(frozen=True)
@@ -122,15 +153,30 @@ class NumList:
 
 ANGLE_BED = dict(lo=0.0, hi=90.0, hi_open=True)
 
+# Physical ranges.  The model is 1-D and depth-averaged; these bounds are what
+# it can mean from a laboratory flume to a valley, with a wide margin on both
+# sides, and they keep every derived quantity (the release's length and
+# height, cell sizes, wave speeds) finite and resolvable in double precision.
+# A value outside them is an input error (exit 2), not a run that ends in a
+# traceback or in NaN.
+#: lengths along the bed (m): 1 mm (a bench-top chute) to 1000 km, beyond the
+#: longest lahar runouts (~300 km)
+LENGTH = dict(lo=1.0e-3, hi=1.0e6)
+#: the release (and the bed from the back of the release to its end) may not
+#: be longer than this (m): see LENGTH; the release's height H = eps L may not
+#: exceed MAX_RELEASE_HEIGHT (m), 10 km (higher than any mountain's relief)
+MAX_DOMAIN_LENGTH = 1.0e6
+MAX_RELEASE_HEIGHT = 1.0e4
+
 SEGMENT = {
-    "length": Num(None, "m", "length of a straight segment", lo=0.0, lo_open=True),
-    "bend_radius": Num(None, "m", "radius of a circular bend to slope_deg", lo=0.0, lo_open=True),
+    "length": Num(None, "m", "length of a straight segment", **LENGTH),
+    "bend_radius": Num(None, "m", "radius of a circular bend to slope_deg", **LENGTH),
     "slope_deg": Num(REQUIRED, "deg", "slope of the segment (at the end of a bend)",
                      lo=-45.0, hi=80.0),
 }
 
 SCHEMA = {
-    "name": Text(None, "scene name; defaults to the file name"),
+    "name": Name(None, "scene name (a plain name); defaults to the file name"),
     "description": Text("", "one line"),
     "effects": None,  # "auto" or a list of effect names: checked in validate()
     "bed": {
@@ -138,18 +184,22 @@ SCHEMA = {
                          lo=-45.0, hi=80.0),
         "segments": None,  # list of SEGMENT dicts: checked in validate()
         "length": Num(None, "m", "bed length downslope of the gate when there are no segments",
-                      lo=0.0, lo_open=True),
+                      **LENGTH),
     },
     "material": {
         "phi_bed_deg": Num(REQUIRED, "deg", "bed friction angle", **ANGLE_BED),
         "phi_int_deg": Num(REQUIRED, "deg", "internal friction angle", lo=0.0, hi=90.0,
                            lo_open=True, hi_open=True),
-        "density": Num(2000.0, "kg/m3", "bulk density", lo=0.0, lo_open=True),
-        "fluid_viscosity": Num(0.001, "Pa s", "pore-fluid viscosity", lo=0.0),
+        # from dry snow (~100) to far denser than any rock (~3000)
+        "density": Num(2000.0, "kg/m3", "bulk density", lo=100.0, hi=1.0e4),
+        # water 1e-3; muddy pore fluid 0.1-1; 1e4 Pa s: a stiff clay paste
+        "fluid_viscosity": Num(0.001, "Pa s", "pore-fluid viscosity", lo=0.0, hi=1.0e4),
         "fluid_fraction": Num(0.3, "-", "volume fraction of pore fluid v_f", lo=0.0, hi=1.0),
+        # m = 1 in the paper; m -> large is plug flow
         "profile_m": Num(1.0, "-", "velocity-profile shape m (the drag is v_f (m + 2) mu v / h^2)",
-                         lo=0.0),
-        "gravity": Num(9.81, "m/s2", "gravitational acceleration", lo=0.0, lo_open=True),
+                         lo=0.0, hi=100.0),
+        # from Ceres (0.28) to 10 g
+        "gravity": Num(9.81, "m/s2", "gravitational acceleration", lo=0.1, hi=100.0),
     },
     "pore_pressure": {
         "frame": Choice("flow", ("flow", "material"),
@@ -163,11 +213,17 @@ SCHEMA = {
     },
     "release": {
         "shape": Choice("wedge", ("wedge", "rectangle", "parabola"), "shape of the static mass"),
-        "volume": Num(REQUIRED, "m3", "released volume", lo=0.0, lo_open=True),
-        "width": Num(REQUIRED, "m", "channel width", lo=0.0, lo_open=True),
-        "aspect_ratio": Num(REQUIRED, "-", "epsilon = H / L of the release", lo=0.0, hi=10.0,
-                            lo_open=True),
-        "velocity": Num(0.0, "m/s", "initial velocity of the release (0: released from rest)"),
+        # 1 mm3 (a droplet of slurry on a bench) to 100 km3, beyond the largest known
+        # volcanic debris avalanches (Mount Shasta, ~26 km3)
+        "volume": Num(REQUIRED, "m3", "released volume", lo=1.0e-9, hi=1.0e11),
+        # a 1 mm laboratory channel to a 10 km wide valley floor
+        "width": Num(REQUIRED, "m", "channel width", lo=1.0e-3, hi=1.0e4),
+        # with volume and width these fix the release's length and height, which
+        # are checked too (MAX_DOMAIN_LENGTH, MAX_RELEASE_HEIGHT, numerics.h_dry)
+        "aspect_ratio": Num(REQUIRED, "-", "epsilon = H / L of the release", lo=1.0e-9, hi=10.0),
+        # the fastest rock avalanches reach about 100 m/s
+        "velocity": Num(0.0, "m/s", "initial velocity of the release (0: released from rest)",
+                        lo=-100.0, hi=100.0),
     },
     "gauges": NumList([], Num(None, "m", "gauge position"), "gauges, m downslope of the gate"),
     "numerics": {
@@ -175,7 +231,9 @@ SCHEMA = {
         "cells": Num(600, "-", "grid cells over the whole bed", lo=10, hi=2_000_000,
                      integer=True),
         "cfl": Num(0.45, "-", "Courant number", lo=0.0, hi=1.0, lo_open=True),
-        "t_end": Num(REQUIRED, "s", "simulated time", lo=0.0, lo_open=True),
+        # 1e6 s (11.6 days): any surge is long at rest; the memory the run's
+        # arrays need is checked too (solver.simulate.check_memory)
+        "t_end": Num(REQUIRED, "s", "simulated time", lo=0.0, lo_open=True, hi=1.0e6),
         "h_dry": Num(1.0e-9, "m", "depth at or below which a cell is dry", lo=0.0, lo_open=True,
                      hi=1.0e-3),
         "early_stop": Flag(True, "end the run once every cell is at rest for good"),
@@ -183,9 +241,11 @@ SCHEMA = {
     "output": {
         "times": NumList([], Num(None, "s", "snapshot time", lo=0.0), "snapshot times, s"),
         "depth_threshold": Num(0.01, "m", "depth whose first crossing at a gauge is the arrival",
-                               lo=0.0, lo_open=True),
+                               lo=0.0, lo_open=True, hi=1.0e3),
+        # 1 us (far below any time step; samples are interpolated) to 1e6 s; the
+        # number of samples, t_end / hydrograph_dt per gauge, is checked with the memory
         "hydrograph_dt": Num(0.05, "s", "sampling interval of the stored hydrographs",
-                             lo=0.0, lo_open=True),
+                             lo=1.0e-6, hi=1.0e6),
     },
 }
 

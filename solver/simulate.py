@@ -17,6 +17,7 @@ the run summary of INTERFACE.md.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from solver.earth import earth_pressure_coefficients
-from solver.errors import SimulationError
+from solver.errors import InputError, SimulationError
 from solver.kernels import template as T
 from solver.kernels.build import build_kernel
 from solver.kernels.physics import flow_frame_profile
@@ -39,6 +40,69 @@ UNITS = {
 STATUS = {T.ST_TIME: "ok", T.ST_STOPPED: "stopped", T.ST_EMPTY: "left the domain"}
 PROGRESS_AFTER = 2.0  # s of wall time before a run starts printing progress
 CHUNK_STEPS = 4000
+#: the most memory one run's arrays may take (bytes): 4 GiB, or half the
+#: machine's physical memory where that is less (:func:`check_memory`)
+MAX_RUN_BYTES = 4 << 30
+GIB = float(1 << 30)
+
+
+def memory_limit() -> int:
+    """The bytes a run may allocate: :data:`MAX_RUN_BYTES` or half the physical memory."""
+    try:
+        phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, OSError, ValueError):
+        phys = 0
+    return min(MAX_RUN_BYTES, phys // 2) if phys > 0 else MAX_RUN_BYTES
+
+
+def run_bytes(data: dict) -> dict:
+    """The bytes the big arrays of :func:`run` take for a validated scene dict, by part.
+
+    ``hydrographs``: ``gauge_depth`` and its times, (gauges + 1) x
+    (t_end / hydrograph_dt + 1) floats; ``snapshots``: the state at each of
+    ``output.times`` (h, q, m with ghost cells) and the depth, velocity and
+    pore-pressure ratio built from them, with their temporaries, about 8 x
+    times x cells floats; ``work``: the state, the work array and the grid,
+    (NWORK + 16) x (cells + 4) floats.  Computed in floats, so absurd inputs
+    give a large number rather than an overflow.
+    """
+    n = float(data["numerics"]["cells"])
+    nt = float(len(data["output"]["times"]))
+    ng = float(len(data["gauges"]))
+    nh = math.floor(data["numerics"]["t_end"] / data["output"]["hydrograph_dt"] + 1e-9) + 1.0
+    return {"hydrographs": 8.0 * (ng + 1.0) * nh,
+            "snapshots": 8.0 * nt * (3.0 * (n + 4.0) + 5.0 * n),
+            "work": 8.0 * (T.NWORK + 16.0) * (n + 4.0)}
+
+
+def check_memory(data: dict, limit=None):
+    """Refuse (InputError, exit 2) a run whose arrays need more than ``limit`` bytes.
+
+    Names the keys that make the largest part and the figure in GiB; called
+    when a scene is loaded, before anything is allocated.
+    """
+    limit = memory_limit() if limit is None else limit
+    parts = run_bytes(data)
+    need = sum(parts.values())
+    if need <= limit:
+        return need
+    num, out = data["numerics"], data["output"]
+    big = max(parts, key=parts.get)
+    if big == "hydrographs":
+        key = "numerics.t_end, output.hydrograph_dt"
+        value = f"t_end {num['t_end']:g} s, hydrograph_dt {out['hydrograph_dt']:g} s"
+        what = (f"{len(data['gauges'])} gauges x {parts[big] / 8 / (len(data['gauges']) + 1):.3g}"
+                " hydrograph samples (numerics.t_end / output.hydrograph_dt)")
+    elif big == "snapshots":
+        key = "output.times, numerics.cells"
+        value = f"{len(out['times'])} times, {num['cells']} cells"
+        what = f"{len(out['times'])} snapshots x {num['cells']} cells"
+    else:
+        key = "numerics.cells"
+        value = num["cells"]
+        what = f"{num['cells']} cells"
+    raise InputError(key, value, f"a run whose arrays fit in {limit / GIB:.3g} GiB",
+                     f"this one needs {need / GIB:.3g} GiB, for {what}")
 
 
 @dataclass
@@ -180,6 +244,10 @@ def run(scene: Scene, progress=None) -> Result:
     if nh:
         hyd[:, 0] = gprev
     wet = np.nonzero(h[2:-2] > 0)[0]
+    if wet.size == 0:  # Scene checks this on loading; a scene built some other way
+        raise InputError("release.volume", scene.data["release"]["volume"],
+                         "a release deeper than numerics.h_dry in at least one cell",
+                         "the initial depth is zero everywhere")
     st_i = np.zeros(T.NI, dtype=np.int64)
     st_f = np.zeros(T.NF)
     st_i[T.I_LO] = wet[0] + 2
