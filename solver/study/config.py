@@ -9,13 +9,26 @@ a bound the solver would refuse gets the solver's own message, prefixed with
 the study key that set it.  A ``material.phi_bed_deg`` range that reaches into
 the ``material.phi_int_deg`` range is an error too: some samples would have
 phi_bed > phi_int, where eq. (1c) has no earth-pressure coefficient.
+
+Every refusal is an :class:`~solver.errors.InputError` whose message leads
+with the dotted config key, the value given (shortened) and what is allowed
+(for schema errors: from the schema, the single source of truth), so that
+Snakemake stops with one line before any job (issue 7, section 5).  The
+study's scene is read with strict UTF-8 and identified by the hash of its
+resolved content (:func:`scene_sha256`), which the ``sample`` rule carries as
+a param: editing the scene reruns every step (issue 7, section 6);
+:func:`scene_file_drift` tells ``debrisflow rerun`` when the scene file now
+differs from the scene a study stored.
 """
 
 from __future__ import annotations
 
 import copy
+import hashlib
 import itertools
 import json
+import re
+import socket
 from pathlib import Path
 
 import yaml
@@ -29,6 +42,20 @@ DEFAULT_CONFIG = ROOT / "config" / "config.yaml"
 OUTPUTS = {"arrival_time": "s", "peak_depth": "m"}
 #: corners checked exhaustively up to this many parameters (2^D scene loads)
 MAX_CORNER_D = 10
+#: the most runs (rows of the Saltelli matrix, N (2D + 2) or N (D + 2)) a study may have:
+#: 2^20 = 1,048,576 runs, about 3.7 h at 79 runs/s on 2 cores; the sample matrix is then
+#: 8 D MB, and N = 2^16 with the default five parameters (786,432 runs) is the largest N
+MAX_RUNS = 2**20
+#: the most memory the hydrographs of every run may take (runs x gauges x hydrograph
+#: points x 4 bytes: study.zarr's gauge_depth, allocated whole when the store is created):
+#: 4 GiB, 3.8 GB for the default scene at N = 2^16
+MAX_HYDROGRAPH_BYTES = 4 * 2**30
+#: scheduler address schemes dask's distributed connects to over TCP
+ADDRESS_SCHEMES = ("tcp", "tls", "ws", "wss")
+#: seconds to wait for a TCP connection to the scheduler before any job
+CONNECT_TIMEOUT = 2.5
+#: config values longer than this are shortened in messages
+SHOW_CHARS = 60
 
 
 def load_schema() -> dict:
@@ -49,24 +76,144 @@ def _fill_defaults(schema: dict, inst):
             _fill_defaults(sub, inst[key])
 
 
+class _Shown:
+    """A config value as a message shows it: its repr, shortened if long."""
+
+    def __init__(self, value, raw=False):
+        r = str(value) if raw else repr(value)
+        self.text = r if len(r) <= SHOW_CHARS else r[: SHOW_CHARS - 4] + " ..."
+
+    def __repr__(self):
+        return self.text
+
+
+def shown(value):
+    """``value`` for a message (repr, at most SHOW_CHARS characters)."""
+    return _Shown(value)
+
+
+def _strict_validator():
+    """Draft 2020-12, except that ``type: integer`` refuses floats such as 8.0 (jsonschema
+    counts a float with an integral value as an integer) and booleans."""
+    import jsonschema
+
+    base = jsonschema.Draft202012Validator
+    checker = base.TYPE_CHECKER.redefine(
+        "integer", lambda _c, inst: isinstance(inst, int) and not isinstance(inst, bool))
+    return jsonschema.validators.extend(base, type_checker=checker)
+
+
+_TYPE_WORDS = {"integer": "an integer", "number": "a number", "string": "a string",
+               "boolean": "true or false", "object": "a mapping", "array": "a list",
+               "null": "null"}
+
+
+def _describe(node: dict) -> str:
+    """What a schema node allows, in words (one line)."""
+    if not isinstance(node, dict):
+        return "nothing" if node is False else "anything"
+    if "enum" in node:
+        return "one of: " + ", ".join(str(v) for v in node["enum"])
+    for alt in ("oneOf", "anyOf"):
+        if alt in node:
+            return " or ".join(_describe(sub) for sub in node[alt])
+    types = node.get("type")
+    types = [types] if isinstance(types, str) else list(types or [])
+    if types == ["array"] and "items" in node:
+        n_lo, n_hi = node.get("minItems"), node.get("maxItems")
+        items = _describe(node["items"])
+        if n_lo is not None and n_lo == n_hi:
+            text = f"a list of {n_lo} items, each {items}"
+        else:
+            text = f"a list, each item {items}"
+            if n_lo:
+                text += f", at least {n_lo}"
+            if n_hi is not None:
+                text += f", at most {n_hi}"
+        if node.get("uniqueItems"):
+            text += ", no repeats"
+        return text
+    if types == ["object"]:
+        props = node.get("properties")
+        if props and node.get("additionalProperties") is False:
+            return "a mapping with the keys " + ", ".join(props)
+        extra = node.get("additionalProperties")
+        if isinstance(extra, dict):
+            return f"a mapping of dotted scene keys to {_describe(extra)}"
+        return "a mapping"
+    text = " or ".join(_TYPE_WORDS.get(t, t) for t in types) if types else "a value"
+    limits = [f"{op} {node[k]}" for k, op in (("minimum", ">="), ("exclusiveMinimum", ">"),
+                                               ("exclusiveMaximum", "<"), ("maximum", "<="))
+              if k in node]
+    if limits:
+        text += " " + " and ".join(limits)
+    if node.get("minLength") == 1:
+        text = "a non-empty string" if types == ["string"] else text
+    if "pattern" in node:
+        text += f" matching {node['pattern']}"
+    return text
+
+
+def _allowed(node: dict) -> str:
+    desc = " ".join(str(node.get("description", "")).split()) if isinstance(node, dict) else ""
+    text = _describe(node)
+    return f"{text} ({desc})" if desc else text
+
+
+def _dotted(path) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
+def schema_error(e) -> InputError:
+    """One jsonschema ValidationError as an InputError: the dotted key, the value given
+    (shortened) and what the schema allows, in one line (not a dump of the schema)."""
+    path = list(e.absolute_path)
+    node, value, why = e.schema, e.instance, None
+    if e.validator == "additionalProperties" and isinstance(e.instance, dict):
+        known = list(e.schema.get("properties", {}))
+        extra = [k for k in e.instance if k not in known]
+        if extra:
+            where = _dotted(path) or "the config"
+            path.append(extra[0])
+            return InputError(f"config {_dotted(path)}", shown(e.instance[extra[0]]),
+                              f"the keys of {where}: " + ", ".join(map(str, known)),
+                              f"not a key of {where}")
+    if e.validator == "required" and isinstance(e.instance, dict):
+        missing = [k for k in e.validator_value if k not in e.instance]
+        if missing:
+            path.append(missing[0])
+            node = e.schema.get("properties", {}).get(missing[0], {})
+            return InputError(f"config {_dotted(path)}", _Shown("nothing", raw=True),
+                              _allowed(node), "a required key")
+    if e.validator == "propertyNames":
+        why = "not a dotted scene key"
+        value = e.instance
+    elif e.validator in ("minProperties", "minItems", "maxItems", "uniqueItems"):
+        why = e.message if len(e.message) <= SHOW_CHARS else None
+        if why is None:
+            why = {"minProperties": "too few keys", "minItems": "too few items",
+                   "maxItems": "too many items", "uniqueItems": "an item is repeated"}[
+                       e.validator]
+    return InputError(f"config {_dotted(path) or '(the whole config)'}", shown(value),
+                      _allowed(node), why)
+
+
 def validate_config(config: dict) -> dict:
     """Validate ``config`` against the schema (filling defaults); raise InputError.
 
     Returns a new dict; parameters set to ``null`` (dropped by a later config
-    file) are removed.
+    file) are removed.  Integer keys refuse floats (``samples: 8.0``).
     """
-    import jsonschema
-
     cfg = copy.deepcopy(config) if config is not None else {}
     schema = load_schema()
     _fill_defaults(schema, cfg)
-    v = jsonschema.Draft202012Validator(schema)
-    errors = sorted(v.iter_errors(cfg), key=lambda e: list(e.absolute_path))
+    v = _strict_validator()(schema)
+    errors = sorted(v.iter_errors(cfg), key=lambda e: [str(p) for p in e.absolute_path])
     if errors:
-        e = errors[0]
-        key = ".".join(str(p) for p in e.absolute_path) or "config"
-        raise InputError(f"config {key}", e.instance, e.schema.get("description", e.message),
-                         e.message)
+        raise schema_error(errors[0])
     return normalise(cfg)
 
 
@@ -88,10 +235,7 @@ def load_config(path=None, overrides=None) -> dict:
     (a dict, recursively, except that ``study.parameters`` given in the
     overrides replaces the whole set), validate, check the bounds."""
     p = Path(path) if path else DEFAULT_CONFIG
-    try:
-        cfg = yaml.safe_load(p.read_text()) or {}
-    except OSError as e:
-        raise InputError("--configfile", str(p), "a readable YAML file", str(e)) from None
+    cfg = _read_yaml(p, "--configfile") or {}
     if overrides:
         cfg = merge(cfg, overrides)
     cfg = validate_config(cfg)
@@ -126,21 +270,209 @@ def _schema_spec(key: str):
     return node
 
 
-def base_scene(cfg: dict):
-    """The study's scene with ``study.scene_overrides`` applied (validated)."""
+def scene_file(scene: str) -> Path:
+    """The file of a study's ``study.scene`` (a scene name or a YAML file), absolute."""
+    from solver.scene import resolve_scene_path
+
+    try:
+        return resolve_scene_path(str(scene)).resolve()
+    except InputError as e:
+        raise InputError("config study.scene", shown(scene), e.allowed, e.why) from None
+
+
+def _read_yaml(path, key):
+    """A YAML file from a user, every failure an InputError naming ``key`` and the file:
+    :func:`solver.scene.read_yaml_file` (strict UTF-8, no duplicate keys, limited alias
+    expansion) where it exists, else a strict UTF-8 read and the safe loader."""
+    import solver.scene as sc
+
+    path = Path(path)
+    if hasattr(sc, "read_yaml_file"):
+        try:
+            return sc.read_yaml_file(path, key)
+        except InputError as e:
+            if str(e.key).startswith(key):
+                raise
+            # a key inside the file (e.g. a duplicate): name the config key and the file too
+            raise InputError(f"{key} ({path}): {e.key}", e.value, e.allowed, e.why) from None
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise InputError(key, shown(str(path)), "a readable YAML file",
+                         e.strerror or str(e)) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise InputError(key, shown(str(path)), "a UTF-8 text file (YAML)",
+                         f"byte 0x{raw[e.start]:02x} at offset {e.start} (line {line}) is "
+                         "not UTF-8") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise InputError(key, shown(str(path)), "valid YAML",
+                         f"{getattr(e, 'problem', None) or e}{where}") from None
+
+
+def read_scene_file(path, key="config study.scene"):
+    """A scene file's mapping (see :func:`_read_yaml`); errors name ``key`` and the file."""
+    path = Path(path)
+    data = _read_yaml(path, key)
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise InputError(key, shown(str(path)), "a YAML mapping of scene keys",
+                         f"the file holds a {type(data).__name__}")
+    if data.get("name") is None:
+        data["name"] = path.stem  # as solver.scene.load_scene names a scene file
+    return data
+
+
+def _resolve(scene, overrides=()):
+    """(Scene, its file) of a scene name or file with overrides (validated)."""
     from solver.scene import load_scene
 
+    path = scene_file(scene)
+    return load_scene(read_scene_file(path), list(overrides)), path
+
+
+def base_scene(cfg: dict):
+    """The study's scene with ``study.scene_overrides`` applied (validated)."""
+    return resolved_scene(cfg)[0]
+
+
+def resolved_scene(cfg: dict):
+    """(the study's scene with ``study.scene_overrides`` applied, the scene file)."""
     st = cfg["study"]
-    ov = list((st.get("scene_overrides") or {}).items())
+    ov = st.get("scene_overrides") or {}
+    bad = [k for k in ov if not isinstance(k, str)]
+    if bad:
+        raise InputError(f"config study.scene_overrides.{bad[0]}", shown(ov[bad[0]]),
+                         "dotted scene keys such as numerics.cells", "not a dotted scene key")
     try:
-        return load_scene(st["scene"], ov)
+        return _resolve(st["scene"], ov.items())
     except InputError as e:
-        raise InputError(f"config study.scene / scene_overrides: {e.key}", e.value, e.allowed,
-                         e.why) from None
+        if str(e.key).startswith("config "):
+            raise
+        where = (f"config study.scene_overrides.{e.key}" if e.key in ov
+                 else f"config study.scene / scene_overrides: {e.key}")
+        raise InputError(where, e.value, e.allowed, e.why) from None
 
 
-def check_study(cfg: dict) -> None:
-    """Check the study's parameter bounds against the scene's rules; raise InputError.
+def scene_sha256(scene_yaml: str) -> str:
+    """The hash of a resolved scene (its YAML as the study stores it)."""
+    return hashlib.sha256(scene_yaml.encode()).hexdigest()
+
+
+def scene_identity(cfg: dict) -> dict:
+    """``{"file": absolute path of the scene file, "sha256": hash of the resolved scene}``:
+    what the ``sample`` rule depends on, so that a study follows its scene."""
+    scene, path = resolved_scene(cfg)
+    return {"file": str(path), "sha256": scene_sha256(scene.to_yaml())}
+
+
+def check_samples(N, D: int, second_order: bool) -> None:
+    """``study.samples``: an integer power of two with at most MAX_RUNS runs."""
+    key = "config study.samples"
+    runs_word = "N (2D + 2)" if second_order else "N (D + 2)"
+    per = (2 * D + 2) if second_order else (D + 2)
+    n_max = 1 << max(0, (MAX_RUNS // per).bit_length() - 1)
+    allowed = (f"an integer power of two from 2 to {n_max:,} (runs = {runs_word} = {per} N "
+               f"here, at most {MAX_RUNS:,})")
+    if isinstance(N, bool) or not isinstance(N, int):
+        raise InputError(key, shown(N), allowed, f"a {type(N).__name__}, not an integer")
+    if N < 2 or N & (N - 1):
+        raise InputError(key, N, allowed,
+                         "Sobol sequences keep their balance properties only at powers of two")
+    if N * per > MAX_RUNS:
+        raise InputError(key, N, allowed, f"that is {N * per:,} runs")
+
+
+def check_dask(cfg: dict) -> None:
+    """``dask``: the form of ``scheduler_address`` (its reachability is
+    :func:`check_scheduler_reachable`, checked before any job)."""
+    addr = (cfg.get("dask") or {}).get("scheduler_address")
+    if addr is not None:
+        parse_scheduler_address(addr)
+
+
+_HOST = re.compile(r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?)$")
+ADDRESS_ALLOWED = ("an address of a running dask scheduler, SCHEME://HOST:PORT with SCHEME one "
+                   f"of {', '.join(ADDRESS_SCHEMES)} and PORT 1-65535 (e.g. tcp://head:8786), "
+                   "or null for a local cluster")
+
+
+def parse_scheduler_address(addr):
+    """(scheme, host, port) of ``dask.scheduler_address``; InputError if malformed.
+
+    ``HOST:PORT`` without a scheme is TCP, as for dask."""
+    key = "config dask.scheduler_address"
+    if not isinstance(addr, str):
+        raise InputError(key, shown(addr), ADDRESS_ALLOWED)
+    text = addr.strip()
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "tcp", text
+    if scheme not in ADDRESS_SCHEMES:
+        raise InputError(key, shown(addr), ADDRESS_ALLOWED, f"unknown scheme {scheme!r}")
+    host, colon, port = rest.rstrip("/").rpartition(":")
+    if not colon or not host:
+        raise InputError(key, shown(addr), ADDRESS_ALLOWED, "no :PORT")
+    if not _HOST.match(host):
+        raise InputError(key, shown(addr), ADDRESS_ALLOWED, f"{host!r} is not a host name")
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise InputError(key, shown(addr), ADDRESS_ALLOWED,
+                         f"port {port!r} is not a number in 1-65535")
+    return scheme, host.strip("[]"), int(port)
+
+
+def check_scheduler_reachable(addr, timeout: float = CONNECT_TIMEOUT) -> None:
+    """A TCP connection to the scheduler within ``timeout`` s, or InputError saying why."""
+    _scheme, host, port = parse_scheduler_address(addr)
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return
+    except ConnectionRefusedError:
+        why = "nothing listens there: connection refused"
+    except socket.gaierror as e:
+        why = f"host {host!r} is not known: {e.strerror or e}"
+    except (socket.timeout, TimeoutError):
+        why = f"no answer within {timeout:g} s"
+    except OSError as e:
+        why = f"cannot connect: {e.strerror or e}"
+    raise InputError("config dask.scheduler_address", shown(addr), ADDRESS_ALLOWED, why)
+
+
+def _check_scene_for_study(scene, cfg: dict) -> None:
+    """The resolved scene has what the study measures: gauges, and hydrographs that fit."""
+    st = cfg["study"]
+    ov = st.get("scene_overrides") or {}
+    d = scene.data
+    gauges = d.get("gauges") or []
+    where = ("config study.scene_overrides.gauges" if "gauges" in ov
+             else f"config study.scene ({st['scene']}) gauges")
+    if len(gauges) == 0:
+        raise InputError(where, shown(d.get("gauges")),
+                         "at least one gauge position (m downslope of the gate)",
+                         "the study's outputs (" + ", ".join(st["outputs"])
+                         + ") are measured at the gauges")
+    runs = n_runs(st["samples"], len(st["parameters"]), st["second_order"])
+    nh = int(d["numerics"]["t_end"] / d["output"]["hydrograph_dt"] + 1e-9) + 1
+    need = runs * len(gauges) * nh * 4
+    if need > MAX_HYDROGRAPH_BYTES:
+        raise InputError(
+            "config study.samples", st["samples"],
+            f"a study whose hydrographs (runs x gauges x hydrograph points x 4 bytes) take "
+            f"at most {MAX_HYDROGRAPH_BYTES / 2**30:g} GiB",
+            f"{runs:,} runs x {len(gauges)} gauges x {nh} points = {need / 2**30:.1f} GiB; "
+            "fewer samples, a larger output.hydrograph_dt or a shorter numerics.t_end")
+
+
+def check_study(cfg: dict):
+    """Check the study's settings and its parameter bounds against the scene's rules;
+    raise InputError.  Returns the study's base scene.
 
     Nothing is run: every check is a scene load (validation only).
     """
@@ -148,11 +480,10 @@ def check_study(cfg: dict) -> None:
     from solver.scene import load_scene
 
     st = cfg["study"]
-    N = st["samples"]
-    if N < 2 or N & (N - 1):
-        raise InputError("config study.samples", N, "a power of two >= 2 (e.g. 64, 128, 256)",
-                         "Sobol sequences keep their balance properties only at powers of two")
+    check_samples(st["samples"], len(st["parameters"]), st.get("second_order", True))
+    check_dask(cfg)
     scene = base_scene(cfg)
+    _check_scene_for_study(scene, cfg)
     data = scene.data
     params = st["parameters"]
     for key, (lo, hi) in params.items():
@@ -189,6 +520,7 @@ def check_study(cfg: dict) -> None:
                              f"bounds within: {e.allowed}",
                              f"the bound {e.value!r} is refused by the scene"
                              + (f": {e.why}" if e.why else "")) from None
+    return scene
 
 
 def _check_friction_ranges(scene, params):
@@ -228,3 +560,56 @@ def problem_json(prob: dict) -> str:
 def n_runs(N: int, D: int, second_order: bool) -> int:
     """Rows of the Saltelli matrix: N (2D + 2) with second order, N (D + 2) without."""
     return N * (2 * D + 2) if second_order else N * (D + 2)
+
+
+def _flat(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and v:
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def scene_file_drift(stored_scene_yaml: str, scene, overrides=None) -> str | None:
+    """One line saying how the scene file now differs from a study's stored scene, or None.
+
+    ``stored_scene_yaml`` is the resolved scene a study stored (``study.zarr``'s ``scene``
+    attribute, study.json's ``scene_yaml``); ``scene`` the scene name or file it came
+    from (study.json's ``scene_file``, else ``scene``); ``overrides`` the study's
+    ``scene_overrides`` (a dict), applied to the file as the study did.  The file's
+    scene is resolved the same way (defaults filled in) and compared key by key, so a
+    comment or a default written out does not count as a difference.
+    """
+    try:
+        now, path = _resolve(scene, (overrides or {}).items())
+    except InputError as e:
+        return (f"the scene file {scene} no longer makes a valid scene ({e}); the rerun "
+                "uses the study's stored scene")
+    old = yaml.safe_load(stored_scene_yaml) or {}
+    new = yaml.safe_load(now.to_yaml()) or {}
+    a, b = _flat(old), _flat(new)
+    unset = _Shown("(unset)", raw=True)
+
+    def show(d, k):
+        return shown(d[k]) if k in d else unset
+
+    diffs = [f"{k} {show(a, k)!r} -> {show(b, k)!r}"
+             for k in list(a) + [k for k in b if k not in a]
+             if k not in a or k not in b or a[k] != b[k]]
+    if not diffs:
+        return None
+    more = f" and {len(diffs) - 5} more" if len(diffs) > 5 else ""
+    return (f"the scene file {path} now differs from the study's stored scene: "
+            + "; ".join(diffs[:5]) + more + " (the rerun uses the stored scene)")
+
+
+def study_scene_drift(spec: dict, stored_scene_yaml: str | None = None) -> str | None:
+    """:func:`scene_file_drift` for a study's spec (its ``study.json``)."""
+    scene = spec.get("scene_file") or spec.get("scene")
+    if not scene or spec.get("model", "debrisflow") != "debrisflow":
+        return None
+    return scene_file_drift(stored_scene_yaml if stored_scene_yaml is not None
+                            else spec["scene_yaml"], scene, spec.get("scene_overrides"))

@@ -12,15 +12,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from solver.study.config import n_runs
+from solver.study.config import MAX_RUNS, n_runs
 
 
 def sample(problem: dict, N: int, second_order: bool, seed: int) -> np.ndarray:
-    """The (runs, D) parameter matrix; ``seed`` fixes the scrambling."""
+    """The (runs, D) parameter matrix; ``seed`` fixes the scrambling.
+
+    At most :data:`solver.study.config.MAX_RUNS` rows (the config check says so
+    first, with the key; this guards direct calls)."""
     from SALib.sample import sobol
 
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)):
+        raise ValueError(f"N = {N!r}: an integer power of two is needed for the Sobol sequence")
     if N < 1 or N & (N - 1):
         raise ValueError(f"N = {N}: a power of two is needed for the Sobol sequence")
+    if n_runs(int(N), problem["num_vars"], second_order) > MAX_RUNS:
+        raise ValueError(f"N = {N}: {n_runs(int(N), problem['num_vars'], second_order):,} runs, "
+                         f"more than the {MAX_RUNS:,} a study may have")
     X = sobol.sample(problem, N, calc_second_order=second_order, scramble=True, seed=seed)
     assert X.shape == (n_runs(N, problem["num_vars"], second_order), problem["num_vars"])
     return X
@@ -51,15 +59,23 @@ def study_spec(cfg: dict, model: str = "debrisflow") -> dict:
     """Everything the later steps need, resolved from a validated, checked config.
 
     The scene is stored fully resolved (every default filled in) as YAML: the
-    workers and ``debrisflow rerun`` both parse exactly this text.
+    workers and ``debrisflow rerun`` both parse exactly this text.  With it:
+    ``scene_file``, the scene's file (absolute), and ``scene_sha256``, the hash
+    of the resolved YAML (:func:`solver.study.config.scene_sha256`), so that
+    :func:`solver.study.config.study_scene_drift` can tell a rerun whether the
+    file now differs.
     """
-    from solver.study.config import base_scene, problem
+    from solver.study.config import problem, resolved_scene, scene_sha256
 
     st = cfg["study"]
-    scene_yaml = base_scene(cfg).to_yaml() if model == "debrisflow" else ""
+    scene_yaml, scene_path = "", None
+    if model == "debrisflow":
+        scene, path = resolved_scene(cfg)
+        scene_yaml, scene_path = scene.to_yaml(), str(path)
     return {
         "name": st["name"], "model": model, "scene": st["scene"],
         "scene_overrides": st.get("scene_overrides") or {},
+        "scene_file": scene_path, "scene_sha256": scene_sha256(scene_yaml) if scene_path else None,
         "scene_yaml": scene_yaml, "problem": problem(cfg), "N": int(st["samples"]),
         "seed": int(st["seed"]), "second_order": bool(st["second_order"]),
         "outputs": list(st["outputs"]), "chunk": int(st["chunk"]),

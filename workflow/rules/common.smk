@@ -4,27 +4,41 @@ import sys
 
 import yaml
 from snakemake.exceptions import WorkflowError
-from snakemake.utils import validate
 
 from solver.errors import InputError
 from solver.study import config as study_config
 
 # A study.parameters given in a --configfile replaces the default set, instead of
-# Snakemake's key-by-key merge (which could only ever add parameters).
+# Snakemake's key-by-key merge (which could only ever add parameters). Anything that is
+# not a mapping is left for the schema check below to name.
 for _path in workflow.overwrite_configfiles or ():
     with open(_path) as _fh:
         _over = yaml.safe_load(_fh) or {}
-    _params = (_over.get("study") or {}).get("parameters") if isinstance(_over, dict) else None
-    if _params is not None:
-        config.setdefault("study", {})["parameters"] = dict(_params)
+    _st = _over.get("study") if isinstance(_over, dict) else None
+    _params = _st.get("parameters") if isinstance(_st, dict) else None
+    if _params is not None and isinstance(config.get("study"), dict):
+        config["study"]["parameters"] = dict(_params) if isinstance(_params, dict) else _params
 
-validate(config, "../schemas/config.schema.yaml")
+
+def _config_error(e):
+    # one line that leads with the key, the value and what is allowed; no traceback
+    return WorkflowError(f"{e}\n(config error: nothing was run; fix config/config.yaml or "
+                         "the --configfile)")
+
+
 try:
-    CFG = study_config.normalise(config)
+    # the schema (workflow/schemas/config.schema.yaml, filling its defaults), with integer
+    # keys that refuse 8.0; then the study against its scene: samples, the scheduler
+    # address's form, the scene file (UTF-8), its gauges, every corner of the bounds
+    CFG = study_config.validate_config(config)
     study_config.check_study(CFG)
+    # what the sample rule depends on: the scene's file and the hash of the resolved scene
+    SCENE = study_config.scene_identity(CFG)
+    if CFG["dask"].get("scheduler_address"):
+        # an external cluster must answer now, not after `sample` and 30 s of retries
+        study_config.check_scheduler_reachable(CFG["dask"]["scheduler_address"])
 except InputError as _e:
-    raise WorkflowError(f"config error: {_e}\n(nothing was run; fix config/config.yaml or the "
-                        "--configfile)") from None
+    raise _config_error(_e) from None
 
 PY = sys.executable
 STUDY = CFG["study"]["name"]

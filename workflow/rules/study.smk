@@ -2,12 +2,18 @@
 
 
 rule sample:
+    # A study follows its scene: the scene file is an input (edited -> newer) and the hash
+    # of the resolved scene (file, scene_overrides, solver defaults) a param, so any change
+    # re-samples, and simulate, analyze and report follow (their inputs change).
+    input:
+        scene=SCENE["file"],
     output:
         samples=f"{R}/samples.csv",
         spec=f"{R}/study.json",
     params:
         # any change of the study's settings re-samples (Snakemake's params trigger)
         study=CFG["study"],
+        scene_sha256=SCENE["sha256"],
     log:
         f"{R}/logs/sample.log",
     run:

@@ -24,13 +24,17 @@ properties:
       scene_overrides:
         type: object
         default: {}
+        propertyNames: {type: string, minLength: 1}
         description: >
           dotted scene keys set for every sample (e.g. numerics.cells: 200), applied
           before the study parameters
       samples:
         type: integer
         minimum: 2
-        description: Sobol base sample count N, a power of two; runs = N (2D + 2) with second order, N (D + 2) without
+        description: >
+          Sobol base sample count N, a power of two; runs = N (2D + 2) with second order,
+          N (D + 2) without, at most 1,048,576 (solver.study.config.MAX_RUNS; N = 65,536
+          with five parameters); 8.0, true or "8" are not integers
       second_order:
         type: boolean
         default: true
@@ -44,6 +48,7 @@ properties:
       parameters:
         type: object
         minProperties: 1
+        propertyNames: {type: string, minLength: 1}
         description: dotted scene keys with [low, high] bounds; null drops a parameter set by an earlier config file
         additionalProperties:
           oneOf:
@@ -100,4 +105,7 @@ properties:
       scheduler_address:
         type: ["string", "null"]
         default: null
-        description: e.g. tcp://host:8786 to use an existing dask cluster instead of a local one
+        description: >
+          e.g. tcp://host:8786 (SCHEME://HOST:PORT, SCHEME tcp, tls, ws or wss) to use an
+          existing dask cluster instead of a local one; it must answer a TCP connection
+          within 2.5 s before any job runs
