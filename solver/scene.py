@@ -189,8 +189,9 @@ def load_yaml_text(text: str, source: str = "YAML", prefix: str = ""):
     """
     if len(text) > MAX_SCENE_BYTES or len(text.encode("utf-8", "replace")) > MAX_SCENE_BYTES:
         raise InputError(source, text, f"at most {MAX_SCENE_BYTES:,} bytes of YAML", "too long")
-    loader = StrictLoader(text, source, prefix)
+    loader = None
     try:
+        loader = StrictLoader(text, source, prefix)  # refuses unprintable characters here
         return loader.get_single_data()
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
@@ -201,7 +202,8 @@ def load_yaml_text(text: str, source: str = "YAML", prefix: str = ""):
         raise InputError(source, "<YAML>", "valid YAML of values a scene can hold",
                          f"{type(e).__name__}: {e}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def read_yaml_file(path, key: str = "SCENE"):
