@@ -289,8 +289,6 @@ def test_study_follows_its_scene(tmp_path):
     target = "results/tiny/sobol.zarr"
     r = _snakemake(tmp_path, cfg, target)
     assert r.returncode == 0, r.stderr
-    spec = json.loads((tmp_path / "results/tiny/study.json").read_text())
-    assert spec["scene_file"] == str(scene.resolve())
     assert _jobs(_snakemake(tmp_path, cfg, "-n", target).stdout) == set()
     old = (tmp_path / "results/tiny/samples.csv").stat().st_mtime_ns
 
@@ -313,3 +311,6 @@ def test_study_follows_its_scene(tmp_path):
     with xr.open_zarr(tmp_path / "results/tiny/study.zarr", consolidated=False) as ds:
         assert yaml.safe_load(ds.attrs["scene"])["material"]["density"] == 2100.0
     assert _jobs(_snakemake(tmp_path, cfg, "-n", target).stdout) == set()
+    spec = json.loads((tmp_path / "results/tiny/study.json").read_text())
+    assert spec["scene_file"] == str(scene.resolve())
+    assert spec["scene_sha256"] == C.scene_sha256(spec["scene_yaml"])

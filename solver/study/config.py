@@ -77,19 +77,21 @@ def _fill_defaults(schema: dict, inst):
 
 
 class _Shown:
-    """A config value as a message shows it: its repr, shortened if long."""
+    """Shows as ``text`` in a message (e.g. ``got nothing`` for a missing key)."""
 
-    def __init__(self, value, raw=False):
-        r = str(value) if raw else repr(value)
-        self.text = r if len(r) <= SHOW_CHARS else r[: SHOW_CHARS - 4] + " ..."
+    def __init__(self, text):
+        self.text = text
 
     def __repr__(self):
         return self.text
 
 
-def shown(value):
-    """``value`` for a message (repr, at most SHOW_CHARS characters)."""
-    return _Shown(value)
+def shown(value) -> _Shown:
+    """``value`` for a message of our own: its repr, shortened if long and never built in
+    full (:func:`solver.errors.short_repr`; an InputError shortens its value itself)."""
+    from solver.errors import short_repr
+
+    return _Shown(short_repr(value, SHOW_CHARS))
 
 
 def _strict_validator():
@@ -178,7 +180,7 @@ def schema_error(e) -> InputError:
         if extra:
             where = _dotted(path) or "the config"
             path.append(extra[0])
-            return InputError(f"config {_dotted(path)}", shown(e.instance[extra[0]]),
+            return InputError(f"config {_dotted(path)}", e.instance[extra[0]],
                               f"the keys of {where}: " + ", ".join(map(str, known)),
                               f"not a key of {where}")
     if e.validator == "required" and isinstance(e.instance, dict):
@@ -186,7 +188,7 @@ def schema_error(e) -> InputError:
         if missing:
             path.append(missing[0])
             node = e.schema.get("properties", {}).get(missing[0], {})
-            return InputError(f"config {_dotted(path)}", _Shown("nothing", raw=True),
+            return InputError(f"config {_dotted(path)}", _Shown("nothing"),
                               _allowed(node), "a required key")
     if e.validator == "propertyNames":
         why = "not a dotted scene key"
@@ -197,7 +199,7 @@ def schema_error(e) -> InputError:
             why = {"minProperties": "too few keys", "minItems": "too few items",
                    "maxItems": "too many items", "uniqueItems": "an item is repeated"}[
                        e.validator]
-    return InputError(f"config {_dotted(path) or '(the whole config)'}", shown(value),
+    return InputError(f"config {_dotted(path) or '(the whole config)'}", value,
                       _allowed(node), why)
 
 
@@ -277,7 +279,7 @@ def scene_file(scene: str) -> Path:
     try:
         return resolve_scene_path(str(scene)).resolve()
     except InputError as e:
-        raise InputError("config study.scene", shown(scene), e.allowed, e.why) from None
+        raise InputError("config study.scene", scene, e.allowed, e.why) from None
 
 
 def _read_yaml(path, key):
@@ -298,13 +300,13 @@ def _read_yaml(path, key):
     try:
         raw = path.read_bytes()
     except OSError as e:
-        raise InputError(key, shown(str(path)), "a readable YAML file",
+        raise InputError(key, str(path), "a readable YAML file",
                          e.strerror or str(e)) from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:
         line = raw[: e.start].count(b"\n") + 1
-        raise InputError(key, shown(str(path)), "a UTF-8 text file (YAML)",
+        raise InputError(key, str(path), "a UTF-8 text file (YAML)",
                          f"byte 0x{raw[e.start]:02x} at offset {e.start} (line {line}) is "
                          "not UTF-8") from None
     try:
@@ -312,7 +314,7 @@ def _read_yaml(path, key):
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise InputError(key, shown(str(path)), "valid YAML",
+        raise InputError(key, str(path), "valid YAML",
                          f"{getattr(e, 'problem', None) or e}{where}") from None
 
 
@@ -323,7 +325,7 @@ def read_scene_file(path, key="config study.scene"):
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise InputError(key, shown(str(path)), "a YAML mapping of scene keys",
+        raise InputError(key, str(path), "a YAML mapping of scene keys",
                          f"the file holds a {type(data).__name__}")
     if data.get("name") is None:
         data["name"] = path.stem  # as solver.scene.load_scene names a scene file
@@ -349,7 +351,7 @@ def resolved_scene(cfg: dict):
     ov = st.get("scene_overrides") or {}
     bad = [k for k in ov if not isinstance(k, str)]
     if bad:
-        raise InputError(f"config study.scene_overrides.{bad[0]}", shown(ov[bad[0]]),
+        raise InputError(f"config study.scene_overrides.{bad[0]}", ov[bad[0]],
                          "dotted scene keys such as numerics.cells", "not a dotted scene key")
     try:
         return _resolve(st["scene"], ov.items())
@@ -382,7 +384,7 @@ def check_samples(N, D: int, second_order: bool) -> None:
     allowed = (f"an integer power of two from 2 to {n_max:,} (runs = {runs_word} = {per} N "
                f"here, at most {MAX_RUNS:,})")
     if isinstance(N, bool) or not isinstance(N, int):
-        raise InputError(key, shown(N), allowed, f"a {type(N).__name__}, not an integer")
+        raise InputError(key, N, allowed, f"a {type(N).__name__}, not an integer")
     if N < 2 or N & (N - 1):
         raise InputError(key, N, allowed,
                          "Sobol sequences keep their balance properties only at powers of two")
@@ -410,20 +412,20 @@ def parse_scheduler_address(addr):
     ``HOST:PORT`` without a scheme is TCP, as for dask."""
     key = "config dask.scheduler_address"
     if not isinstance(addr, str):
-        raise InputError(key, shown(addr), ADDRESS_ALLOWED)
+        raise InputError(key, addr, ADDRESS_ALLOWED)
     text = addr.strip()
     scheme, sep, rest = text.partition("://")
     if not sep:
         scheme, rest = "tcp", text
     if scheme not in ADDRESS_SCHEMES:
-        raise InputError(key, shown(addr), ADDRESS_ALLOWED, f"unknown scheme {scheme!r}")
+        raise InputError(key, addr, ADDRESS_ALLOWED, f"unknown scheme {scheme!r}")
     host, colon, port = rest.rstrip("/").rpartition(":")
     if not colon or not host:
-        raise InputError(key, shown(addr), ADDRESS_ALLOWED, "no :PORT")
+        raise InputError(key, addr, ADDRESS_ALLOWED, "no :PORT")
     if not _HOST.match(host):
-        raise InputError(key, shown(addr), ADDRESS_ALLOWED, f"{host!r} is not a host name")
+        raise InputError(key, addr, ADDRESS_ALLOWED, f"{host!r} is not a host name")
     if not port.isdigit() or not 1 <= int(port) <= 65535:
-        raise InputError(key, shown(addr), ADDRESS_ALLOWED,
+        raise InputError(key, addr, ADDRESS_ALLOWED,
                          f"port {port!r} is not a number in 1-65535")
     return scheme, host.strip("[]"), int(port)
 
@@ -442,7 +444,7 @@ def check_scheduler_reachable(addr, timeout: float = CONNECT_TIMEOUT) -> None:
         why = f"no answer within {timeout:g} s"
     except OSError as e:
         why = f"cannot connect: {e.strerror or e}"
-    raise InputError("config dask.scheduler_address", shown(addr), ADDRESS_ALLOWED, why)
+    raise InputError("config dask.scheduler_address", addr, ADDRESS_ALLOWED, why)
 
 
 def _check_scene_for_study(scene, cfg: dict) -> None:
@@ -454,7 +456,7 @@ def _check_scene_for_study(scene, cfg: dict) -> None:
     where = ("config study.scene_overrides.gauges" if "gauges" in ov
              else f"config study.scene ({st['scene']}) gauges")
     if len(gauges) == 0:
-        raise InputError(where, shown(d.get("gauges")),
+        raise InputError(where, d.get("gauges"),
                          "at least one gauge position (m downslope of the gate)",
                          "the study's outputs (" + ", ".join(st["outputs"])
                          + ") are measured at the gauges")
@@ -591,7 +593,7 @@ def scene_file_drift(stored_scene_yaml: str, scene, overrides=None) -> str | Non
     old = yaml.safe_load(stored_scene_yaml) or {}
     new = yaml.safe_load(now.to_yaml()) or {}
     a, b = _flat(old), _flat(new)
-    unset = _Shown("(unset)", raw=True)
+    unset = _Shown("(unset)")
 
     def show(d, k):
         return shown(d[k]) if k in d else unset
