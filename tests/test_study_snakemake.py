@@ -1,6 +1,7 @@
 """`snakemake -j2` end to end in a temporary folder: report in a real browser, one
 sample's run dataset, and an interrupted study that resumes to the same numbers."""
 
+import contextlib
 import json
 import os
 import re
@@ -127,51 +128,101 @@ def test_one_samples_run_dataset_target(e2e):
     np.testing.assert_array_equal(run["peak_depth"].values, ds["peak_depth"].values[3])
 
 
-def test_killed_study_resumes_to_the_same_numbers(tmp_path):
-    cfg = tiny_config(name="resume", N=32, chunk=8)   # 384 runs in 48 chunks
+def _start_and_wait_for_chunks(tmp_path, name, chunks_done=3):
+    """Start `snakemake -j2` on a 384-run study in its own session; return when at least
+    ``chunks_done`` of its 48 chunks are in the work store (the store appears only once
+    complete: it is created aside and renamed into place)."""
+    cfg = tiny_config(name=name, N=32, chunk=8)   # 384 runs in 48 chunks
     cf = write_cfg(tmp_path, cfg)
     cmd = [SNAKEMAKE, "-j2", "--snakefile", str(ROOT / "Snakefile"), "--directory",
            str(tmp_path), "--configfile", str(cf)]
-    work = tmp_path / "results" / "resume" / ".study.zarr.partial"
-    first_log = open(tmp_path / "first.log", "w")
-    p = subprocess.Popen(cmd, stdout=first_log, stderr=subprocess.STDOUT,
-                         start_new_session=True)
+    work = tmp_path / "results" / name / ".study.zarr.partial"
+    log = open(tmp_path / f"{name}.log", "w")
+    p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     done = 0
-    t0 = time.time()
+    deadline = time.monotonic() + 240  # a guard against a hang, not a wait for an instant
+    while time.monotonic() < deadline and p.poll() is None:
+        if (work / "zarr.json").exists():
+            done = 48 - len(S.pending_chunks(work))
+            if done >= chunks_done:
+                break
+        time.sleep(0.05)
+    log.close()
+    text = (tmp_path / f"{name}.log").read_text()[-3000:]
+    assert p.poll() is None and done >= chunks_done, \
+        f"the study ended before it could be interrupted ({done} chunks):\n{text}"
+    return cfg, cmd, work, p
+
+
+def _same_as_reference(cfg, store):
+    spec, X = prepared(cfg)
+    ref = run_chunk("debrisflow", spec["scene_yaml"], spec["problem"]["names"], X)
+    ds = S.open_verified(store).load()
+    for k in ("arrival_time", "peak_depth", "reached", "gauge_depth", "steps"):
+        assert np.array_equal(ds[k].values, ref[k]), k
+
+
+def test_killed_study_resumes_to_the_same_numbers(tmp_path):
+    cfg, cmd, work, p = _start_and_wait_for_chunks(tmp_path, "resume")
     try:
-        while time.time() - t0 < 200 and p.poll() is None:
-            if (work / "status" / "zarr.json").exists():
-                try:
-                    done = 48 - len(S.pending_chunks(work))
-                except Exception:  # noqa: BLE001  (a chunk being written)
-                    pass
-                if done >= 3:
-                    break
-            time.sleep(0.05)
-        assert p.poll() is None, ("the study ended before it could be interrupted:\n"
-                                  + (tmp_path / "first.log").read_text()[-3000:])
         os.killpg(p.pid, signal.SIGINT)  # Ctrl-C: snakemake, the simulate job, its workers
-        p.wait(timeout=60)
+        p.wait(timeout=120)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
-        first_log.close()
-    first = (tmp_path / "first.log").read_text()[-3000:]
+    first = (tmp_path / "resume.log").read_text()[-3000:]
     assert p.returncode != 0, first
     assert not (tmp_path / "results" / "resume" / "study.zarr").exists(), first
     left = S.pending_chunks(work)
     assert 0 < len(left) < 48, f"finished chunks survive the interruption ({len(left)} " \
         f"pending)\n{first}"
+    assert S.verify(work) == [], first
     r = subprocess.run(cmd[:1] + ["results/resume/study.zarr"] + cmd[1:], capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 0, first + "\n----- resumed:\n" + r.stderr[-3000:]
     log = (tmp_path / "results" / "resume" / "logs" / "simulate.log").read_text()
     assert re.search(rf"resuming: {8 * (48 - len(left))}/384 runs already done, "
                      rf"{len(left)} of 48 chunks to go", log), log
-    spec, X = prepared(cfg)
-    ref = run_chunk("debrisflow", spec["scene_yaml"], spec["problem"]["names"], X)
-    ds = S.open_store(tmp_path / "results" / "resume" / "study.zarr").load()
-    for k in ("arrival_time", "peak_depth", "reached", "gauge_depth", "steps"):
-        assert np.array_equal(ds[k].values, ref[k]), k
-    assert not work.exists()
+    _same_as_reference(cfg, tmp_path / "results" / "resume" / "study.zarr")
+    assert S.verify(work) == []  # kept beside study.zarr, for the next rerun of the job
+
+
+def test_kill_9_of_snakemake_leaves_no_orphans_and_the_recovery_redoes_nothing(tmp_path):
+    """kill -9 of Snakemake alone: the runner (watching Snakemake's pid), tee and the dask
+    workers end by themselves; the documented recovery (--unlock, then --rerun-incomplete)
+    keeps every finished run, and a forced rerun of the job recomputes nothing."""
+    import psutil
+
+    cfg, cmd, work, p = _start_and_wait_for_chunks(tmp_path, "kill9")
+    procs = psutil.Process(p.pid).children(recursive=True)
+    assert any("solver.study.runner" in " ".join(q.cmdline()) for q in procs), procs
+    try:
+        os.kill(p.pid, signal.SIGKILL)  # Snakemake only, not its process group
+        p.wait(timeout=60)
+        gone, alive = psutil.wait_procs(procs, timeout=90)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(p.pid, signal.SIGKILL)
+    assert not alive, f"orphans still running: {[q.cmdline() for q in alive]}"
+    done_at_kill = 48 - len(S.pending_chunks(work))
+    assert S.verify(work) == []
+    first = (tmp_path / "results" / "kill9" / "logs" / "simulate.log").read_text()
+    assert "has ended: stopping" in first, first[-2000:]
+    r = subprocess.run(cmd + ["--unlock"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = subprocess.run(cmd + ["--rerun-incomplete"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    log = (tmp_path / "results" / "kill9" / "logs" / "simulate.log").read_text()
+    assert f"resuming: {8 * done_at_kill}/384 runs already done" in log, log
+    store = tmp_path / "results" / "kill9" / "study.zarr"
+    _same_as_reference(cfg, store)
+    # the job forced to run again (Snakemake deletes study.zarr first): nothing recomputed
+    r = subprocess.run(cmd + ["--forcerun", "simulate"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    log = (tmp_path / "results" / "kill9" / "logs" / "simulate.log").read_text()
+    assert "all 384 runs already in" in log and "nothing to rerun" in log, log
+    assert not re.search(r"\d+ runs in [\d.]+ s wall", log), log
+    _same_as_reference(cfg, store)

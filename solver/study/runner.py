@@ -200,23 +200,32 @@ def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr
     solver_time = 0.0
     errors = []
     write_time = 0.0
-    for fut in as_completed(list(futures)):
-        g = futures[fut]
-        a, b = bounds[g[0]][0], bounds[g[-1]][1]
+    try:
+        for fut in as_completed(list(futures)):
+            g = futures[fut]
+            a, b = bounds[g[0]][0], bounds[g[-1]][1]
+            try:
+                res = fut.result()
+            except Exception as e:  # KilledWorker after repeated deaths, lost cluster, ...
+                errors.append((g, b - a, f"{type(e).__name__}: {e}"))
+                log(f"simulate: samples {a}-{b - 1} did not finish: {type(e).__name__}: {e}")
+                continue
+            tw = time.perf_counter()
+            writer.write(a, b, res)
+            write_time += time.perf_counter() - tw
+            solver_time += float(np.nansum(res["wall_time"]))
+            fut.release()
+            prog.update(b - a)
+            if on_task is not None:
+                on_task(list(g))
+    except BaseException:
+        # stopping early (Ctrl-C, a write error, the parent gone): cancel what is left, so
+        # that closing the cluster leaves no task to report on (no scheduler tracebacks)
         try:
-            res = fut.result()
-        except Exception as e:  # KilledWorker after repeated deaths, lost cluster, ...
-            errors.append((g, b - a, f"{type(e).__name__}: {e}"))
-            log(f"simulate: samples {a}-{b - 1} did not finish: {type(e).__name__}: {e}")
-            continue
-        tw = time.perf_counter()
-        writer.write(a, b, res)
-        write_time += time.perf_counter() - tw
-        solver_time += float(np.nansum(res["wall_time"]))
-        fut.release()
-        prog.update(b - a)
-        if on_task is not None:
-            on_task(list(g))
+            client.cancel(list(futures), force=True)
+        except Exception:  # noqa: BLE001  (a cluster already gone)
+            pass
+        raise
     wall = time.perf_counter() - t0
     ran = sum(bounds[i][1] - bounds[i][0] for i in pending) - sum(e[1] for e in errors)
     if errors:
@@ -385,6 +394,11 @@ def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
                                 X=X, chunk=chunk, log=log, on_task=on_task)
         finally:
             if own and client is not None:
+                if stats is None:
+                    # stopping early: the reason is already said in one line; the
+                    # in-process scheduler's complaints about tasks of a closing client
+                    # are not the user's business
+                    logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
                 client.close()
                 if cluster is not None:
                     cluster.close()
@@ -447,6 +461,10 @@ def main(argv=None):
         return 2 if isinstance(e, S.StoreDamaged) else 1
     except RuntimeError as e:  # tasks that did not finish, workers of another install
         _stderr(str(e))
+        return 1
+    except OSError as e:  # the spec or samples unreadable, no room for the cluster's files
+        _stderr(f"simulate: {e.strerror or e}: {e.filename or ''}; the finished chunks are "
+                "kept: fix that and run the study again")
         return 1
     return 0
 

@@ -465,9 +465,15 @@ def verify(path, samples=None) -> list:
     ``sample`` that hold them are read (the arrays without a sample dimension
     always are).
     """
+    with warnings.catch_warnings():
+        # Snakemake's .snakemake_timestamp inside a directory output is not a zarr node
+        warnings.filterwarnings("ignore", message=".*snakemake_timestamp.*")
+        return _verify(Path(path), samples)
+
+
+def _verify(root: Path, samples) -> list:
     import zarr
 
-    root = Path(path)
     try:
         g = zarr.open_group(str(root), mode="r")
         attrs = dict(g.attrs)

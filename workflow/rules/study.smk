@@ -42,9 +42,11 @@ rule simulate:
     log:
         f"{R}/logs/simulate.log",
     shell:
+        # --watch-pid $PPID: $PPID is Snakemake itself (the shell's parent), so the runner
+        # and its dask workers stop when Snakemake dies, even by kill -9 (never orphans)
         "{PY} -m solver.study.runner --spec {input.spec:q} --samples {input.samples:q} "
         "--out {output:q} --workers {params.workers} --threads-per-worker {params.tpw} "
-        "{params.address} 2>&1 | tee {log:q}"
+        "{params.address} --watch-pid $PPID 2>&1 | tee {log:q}"
 
 
 rule analyze:
