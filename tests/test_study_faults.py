@@ -500,3 +500,26 @@ def test_full_disk_mid_study_then_resume(tmp_path, ish, client1):
     assert S.verify(work) == []
     simulate(spec, X, out, client=client1, log=quiet)
     assert_same(out, ref)
+
+
+def test_rerun_says_when_the_scene_file_now_differs(tmp_path, client1, capsys):
+    """A study follows its scene; a rerun reruns the stored scene exactly, and says when
+    the scene file has changed since."""
+    from solver.cli import main
+
+    scene = tmp_path / "my-flume.yaml"
+    from solver.study.config import resolved_scene, validate_config
+
+    cfg = tiny_config(N=8, chunk=8)
+    src, _ = resolved_scene(validate_config(cfg))
+    scene.write_text(src.to_yaml())
+    cfg["study"]["scene"] = str(scene)
+    spec, X = prepared(cfg)
+    store = tmp_path / "study.zarr"
+    simulate(spec, X, store, client=client1, log=quiet)
+    assert main(["rerun", str(store), "3"]) == 0
+    assert "differs" not in capsys.readouterr().err
+    scene.write_text(scene.read_text().replace("density: 2000.0", "density: 2100.0"))
+    assert main(["rerun", str(store), "3"]) == 0  # still exact: the stored scene is rerun
+    err = capsys.readouterr().err
+    assert "now differs" in err and "material.density" in err and "2100" in err, err

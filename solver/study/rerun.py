@@ -91,6 +91,13 @@ def rerun(store, sample, out=None, log=None) -> dict:
     if ds.attrs.get("code_hash") and ds.attrs["code_hash"] != S.code_hash():
         log("rerun: the solver's source differs from the one that ran the study "
             f"(code hash {ds.attrs['code_hash']} -> {S.code_hash()})")
+    if ds.attrs.get("scene_file"):
+        from solver.study.config import scene_file_drift
+
+        drift = scene_file_drift(ds.attrs["scene"], ds.attrs["scene_file"],
+                                 json.loads(ds.attrs.get("scene_overrides") or "{}"))
+        if drift:
+            log(f"rerun: note: {drift}")
     log(f"rerun: sample {i} of {n} (status {status!r}): "
         + ", ".join(f"{k} = {v!r}" for k, v in zip(names, row)))
     scene = scene_for(ds.attrs["scene"], names, row)

@@ -376,7 +376,11 @@ def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
                          chunk=chunk,
                          outputs=spec.get("outputs", ["arrival_time", "peak_depth"]),
                          model=model, study_name=spec.get("name", "study"),
-                         extra_attrs={"sessions": "[]"})
+                         extra_attrs={"sessions": "[]",
+                                      # where the scene came from: rerun says if it drifted
+                                      "scene_file": spec.get("scene_file") or "",
+                                      "scene_overrides": json.dumps(
+                                          spec.get("scene_overrides") or {})})
             except OSError as e:
                 raise S.StoreWriteError(work, e) from None
             log(f"simulate: {X.shape[0]} runs ({N} x {X.shape[0] // N}) in chunks of {chunk}, "
