@@ -123,15 +123,60 @@ def test_scheduler_address_malformed(addr, why):
     assert "SCHEME://HOST:PORT" in msg and why in msg
 
 
+def _serve_once(reply):
+    """A listener on 127.0.0.1 that accepts one connection, sends ``reply`` (None: closes at
+    once) and ends; returns (address, thread)."""
+    import contextlib
+    import threading
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen()
+
+    def serve():
+        conn, _ = srv.accept()
+        with conn:
+            if reply is not None:
+                with contextlib.suppress(OSError):  # the checker may hang up first
+                    conn.sendall(reply)
+                    conn.recv(1)  # until the checker hangs up
+        srv.close()
+
+    t = threading.Thread(target=serve, daemon=True)
+    t.start()
+    return f"tcp://127.0.0.1:{srv.getsockname()[1]}", t
+
+
+#: how a dask scheduler's handshake starts: 58 bytes in 1 frame of 42 (distributed.comm.tcp)
+DASK_HANDSHAKE = (58).to_bytes(8, "little") + (1).to_bytes(8, "little") \
+    + (42).to_bytes(8, "little") + b"\x83\xabcompression\xc0"
+
+
 def test_scheduler_reachable(refused_address):
-    with pytest.raises(InputError) as e:
-        C.check_scheduler_reachable(refused_address)
-    assert str(e.value).startswith(f"config dask.scheduler_address: got '{refused_address}'")
-    assert str(e.value).endswith("(nothing listens there: connection refused)")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        s.listen()
-        C.check_scheduler_reachable(f"tcp://127.0.0.1:{s.getsockname()[1]}")
+    def why(addr, timeout=C.CONNECT_TIMEOUT):
+        with pytest.raises(InputError) as e:
+            C.check_scheduler_reachable(addr, timeout)
+        msg = str(e.value)
+        assert msg.startswith(f"config dask.scheduler_address: got '{addr}'; allowed: ")
+        return msg
+
+    assert why(refused_address).endswith("(nothing listens there: connection refused)")
+    with socket.socket() as silent:  # listens (the kernel accepts), never speaks
+        silent.bind(("127.0.0.1", 0))
+        silent.listen()
+        addr = f"tcp://127.0.0.1:{silent.getsockname()[1]}"
+        assert why(addr, 0.2).endswith("(something listens there, but sent no dask "
+                                       "handshake within 0.2 s)")
+        # tls: the server waits for the client's hello, so only the connection is checked
+        C.check_scheduler_reachable(addr.replace("tcp://", "tls://"), 0.2)
+    for reply, text in [(b"SSH-2.0-OpenSSH_9.2\r\n", "it is not a dask scheduler"),
+                        (None, "closed the connection without a dask handshake")]:
+        addr, t = _serve_once(reply)
+        assert text in why(addr)
+        t.join()
+    addr, t = _serve_once(DASK_HANDSHAKE)
+    C.check_scheduler_reachable(addr)
+    t.join()
 
 
 # -- schema errors: one line, the key, the value, what the schema allows -----------------
@@ -304,13 +349,13 @@ def test_study_follows_its_scene(tmp_path):
     denser = flume.replace("density: 2000.0", "density: 2100.0")
     assert edit(denser, keep_mtime=True) == {"sample", "simulate", "analyze"}
     assert edit(denser, keep_mtime=False) == {"sample", "simulate", "analyze"}
-    r = _snakemake(tmp_path, cfg, target)
+    r = _snakemake(tmp_path, cfg, "results/tiny/study.zarr")  # sample and simulate again
     assert r.returncode == 0, r.stderr
     import xarray as xr
 
     with xr.open_zarr(tmp_path / "results/tiny/study.zarr", consolidated=False) as ds:
         assert yaml.safe_load(ds.attrs["scene"])["material"]["density"] == 2100.0
-    assert _jobs(_snakemake(tmp_path, cfg, "-n", target).stdout) == set()
+    assert _jobs(_snakemake(tmp_path, cfg, "-n", target).stdout) == {"analyze"}
     spec = json.loads((tmp_path / "results/tiny/study.json").read_text())
     assert spec["scene_file"] == str(scene.resolve())
     assert spec["scene_sha256"] == C.scene_sha256(spec["scene_yaml"])

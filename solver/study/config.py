@@ -430,12 +430,46 @@ def parse_scheduler_address(addr):
     return scheme, host.strip("[]"), int(port)
 
 
+def _dask_header(sock, timeout: float) -> str | None:
+    """None if the peer starts like a dask TCP comm, else why not.
+
+    A dask listener writes its handshake as soon as a connection is accepted: a uint64
+    (little-endian) byte count of the message, then a uint64 frame count and the frame
+    sizes (distributed.comm.tcp), e.g. 58 and 1 for the scheduler's handshake."""
+    import struct
+    import time
+
+    data = b""
+    end = time.monotonic() + timeout
+    while len(data) < 16:
+        left = end - time.monotonic()
+        if left <= 0:
+            return f"something listens there, but sent no dask handshake within {timeout:g} s"
+        sock.settimeout(left)
+        try:
+            got = sock.recv(16 - len(data))
+        except (socket.timeout, TimeoutError):
+            continue
+        except OSError as e:
+            return f"the connection failed: {e.strerror or e}"
+        if not got:
+            return "something listens there, but closed the connection without a dask handshake"
+        data += got
+    total, frames = struct.unpack("<QQ", data)
+    if not (1 <= frames <= 64 and 8 + 8 * frames <= total <= 2**20):
+        return f"something listens there, but it is not a dask scheduler (it sent {data[:12]!r})"
+    return None
+
+
 def check_scheduler_reachable(addr, timeout: float = CONNECT_TIMEOUT) -> None:
-    """A TCP connection to the scheduler within ``timeout`` s, or InputError saying why."""
-    _scheme, host, port = parse_scheduler_address(addr)
+    """A TCP connection to the scheduler within ``timeout`` s (for ``tcp://``, also the
+    start of a dask handshake within ``timeout``), or InputError saying why not."""
+    scheme, host, port = parse_scheduler_address(addr)
+    why = None
     try:
-        with socket.create_connection((host, port), timeout=timeout):
-            return
+        with socket.create_connection((host, port), timeout=timeout) as sock:
+            if scheme == "tcp":  # tls, ws, wss: the server waits for the client to speak
+                why = _dask_header(sock, timeout)
     except ConnectionRefusedError:
         why = "nothing listens there: connection refused"
     except socket.gaierror as e:
@@ -444,7 +478,8 @@ def check_scheduler_reachable(addr, timeout: float = CONNECT_TIMEOUT) -> None:
         why = f"no answer within {timeout:g} s"
     except OSError as e:
         why = f"cannot connect: {e.strerror or e}"
-    raise InputError("config dask.scheduler_address", addr, ADDRESS_ALLOWED, why)
+    if why:
+        raise InputError("config dask.scheduler_address", addr, ADDRESS_ALLOWED, why)
 
 
 def _check_scene_for_study(scene, cfg: dict) -> None:
