@@ -312,6 +312,19 @@ def test_snakemake_stops_before_any_job(tmp_path, refused_address):
         assert "nothing was run" in lines[2] and len(lines) <= 4, err
         assert "Traceback" not in err and "Building DAG" not in err, err
         assert not (work / "results").exists(), err
+    # a key given twice in a config file (Snakemake's own reading keeps the last silently)
+    work = tmp_path / "duplicate"
+    work.mkdir()
+    text = yaml.safe_dump(tiny_config(N=2, parameters=ONE_PARAM), sort_keys=False)
+    (work / "cfg.yaml").write_text(text.replace("  samples: 2\n", "  samples: 2\n  samples: 4\n"))
+    r = subprocess.run(
+        [SNAKEMAKE, "-j1", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(work),
+         "--configfile", str(work / "cfg.yaml")], capture_output=True, text=True, timeout=300)
+    lines = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
+    assert r.returncode != 0 and lines[1].startswith(
+        f"--configfile ({work / 'cfg.yaml'}): study.samples: got 'samples'; allowed: each key "
+        "once"), lines
+    assert not (work / "results").exists()
 
 
 def _jobs(out: str) -> set:

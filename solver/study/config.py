@@ -237,7 +237,7 @@ def load_config(path=None, overrides=None) -> dict:
     (a dict, recursively, except that ``study.parameters`` given in the
     overrides replaces the whole set), validate, check the bounds."""
     p = Path(path) if path else DEFAULT_CONFIG
-    cfg = _read_yaml(p, "--configfile") or {}
+    cfg = read_yaml(p, "--configfile") or {}
     if overrides:
         cfg = merge(cfg, overrides)
     cfg = validate_config(cfg)
@@ -282,7 +282,7 @@ def scene_file(scene: str) -> Path:
         raise InputError("config study.scene", scene, e.allowed, e.why) from None
 
 
-def _read_yaml(path, key):
+def read_yaml(path, key):
     """A YAML file from a user, every failure an InputError naming ``key`` and the file:
     :func:`solver.scene.read_yaml_file` (strict UTF-8, no duplicate keys, limited alias
     expansion) where it exists, else a strict UTF-8 read and the safe loader."""
@@ -321,7 +321,7 @@ def _read_yaml(path, key):
 def read_scene_file(path, key="config study.scene"):
     """A scene file's mapping (see :func:`_read_yaml`); errors name ``key`` and the file."""
     path = Path(path)
-    data = _read_yaml(path, key)
+    data = read_yaml(path, key)
     if data is None:
         data = {}
     if not isinstance(data, dict):

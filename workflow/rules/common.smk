@@ -2,28 +2,33 @@
 # all before any job starts (a bad bound stops here, nothing is run).
 import sys
 
-import yaml
 from snakemake.exceptions import WorkflowError
 
 from solver.errors import InputError
 from solver.study import config as study_config
-
-# A study.parameters given in a --configfile replaces the default set, instead of
-# Snakemake's key-by-key merge (which could only ever add parameters). Anything that is
-# not a mapping is left for the schema check below to name.
-for _path in workflow.overwrite_configfiles or ():
-    with open(_path) as _fh:
-        _over = yaml.safe_load(_fh) or {}
-    _st = _over.get("study") if isinstance(_over, dict) else None
-    _params = _st.get("parameters") if isinstance(_st, dict) else None
-    if _params is not None and isinstance(config.get("study"), dict):
-        config["study"]["parameters"] = dict(_params) if isinstance(_params, dict) else _params
 
 
 def _config_error(e):
     # one line that leads with the key, the value and what is allowed; no traceback
     return WorkflowError(f"{e}\n(config error: nothing was run; fix config/config.yaml or "
                          "the --configfile)")
+
+
+# Each config file read again with the strict loader (Snakemake's own reading lets a key
+# given twice pass: the later one wins silently). A study.parameters given in a
+# --configfile replaces the default set, instead of Snakemake's key-by-key merge (which
+# could only ever add parameters); anything that is not a mapping is left for the schema
+# check below to name.
+try:
+    _over = {_p: study_config.read_yaml(_p, "--configfile") or {}
+             for _p in dict.fromkeys([*workflow.configfiles, *workflow.overwrite_configfiles])}
+except InputError as _e:
+    raise _config_error(_e) from None
+for _path in workflow.overwrite_configfiles or ():
+    _st = _over[_path].get("study") if isinstance(_over[_path], dict) else None
+    _params = _st.get("parameters") if isinstance(_st, dict) else None
+    if _params is not None and isinstance(config.get("study"), dict):
+        config["study"]["parameters"] = dict(_params) if isinstance(_params, dict) else _params
 
 
 try:
