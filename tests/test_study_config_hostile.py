@@ -220,6 +220,20 @@ def test_scene_without_gauges():
                           "gauge")
 
 
+@pytest.mark.parametrize("over,first", [
+    ({"numerics..cells": 1}, "config study.scene_overrides: got 'numerics..cells'; allowed: a "
+     "dotted scene key"),
+    ({"nope.key": 1}, "config study.scene_overrides.nope.key: nope: got {'key': 1}; allowed: "
+     "a known key"),
+    ({"numerics": {"cells": "x"}}, "config study.scene_overrides.numerics: numerics.cells: got "
+     "'x'; allowed: an integer"),
+    ({"output.hydrograph_dt": 0}, "config study.scene_overrides.output.hydrograph_dt: got 0"),
+])
+def test_scene_override_named_by_its_config_key(over, first):
+    cfg = tiny_config(scene_overrides=over)
+    assert refusal(cfg).startswith(first)
+
+
 def test_scene_file_not_utf8(tmp_path):
     p = latin1_scene(tmp_path)
     cfg = tiny_config()

@@ -358,8 +358,15 @@ def resolved_scene(cfg: dict):
     except InputError as e:
         if str(e.key).startswith("config "):
             raise
-        where = (f"config study.scene_overrides.{e.key}" if e.key in ov
-                 else f"config study.scene / scene_overrides: {e.key}")
+        if e.key in ov:
+            where = f"config study.scene_overrides.{e.key}"
+        elif e.key == "--set" and e.value in ov:  # a malformed dotted key
+            where = "config study.scene_overrides"
+        else:
+            top = str(e.key).split(".")[0].split("[")[0]
+            hit = [k for k in ov if str(k).split(".")[0] == top]
+            where = (f"config study.scene_overrides.{hit[0]}: {e.key}" if hit
+                     else f"config study.scene / scene_overrides: {e.key}")
         raise InputError(where, e.value, e.allowed, e.why) from None
 
 
