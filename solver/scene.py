@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -172,6 +173,14 @@ class StrictLoader(yaml.SafeLoader):
                                  f"{_line(key_node.start_mark)}")
                 seen[key] = key_node.start_mark
         return super().construct_mapping(node, deep=deep)
+
+
+# YAML 1.1 (PyYAML) reads 1e3 as the string '1e3' (its floats need a dot); scientists write
+# 1e3, and YAML 1.2 reads it as a number: so does this loader (1e3, -2.5E-4, 5e-324).
+StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
 
 
 def load_yaml_text(text: str, source: str = "YAML", prefix: str = ""):

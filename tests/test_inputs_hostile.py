@@ -6,6 +6,7 @@ and what is allowed, no traceback, a short message, nothing computed.  The
 an error, so "before any computing" is asserted, not timed.
 """
 
+import json
 import subprocess
 import sys
 
@@ -405,3 +406,18 @@ def test_short_repr():
     s = short_repr("x" * 5_000_000)
     assert len(s) < ECHO_LIMIT + 40 and s.endswith("... (5,000,000 characters)")
     assert len(short_repr([list(range(1000))] * 1000)) < ECHO_LIMIT + 40
+
+
+@pytest.mark.parametrize("text,value", [("1e1", 10.0), ("9.4e0", 9.4), ("-2.5E-1", -0.25),
+                                        ("1E+1", 10.0)])
+def test_exponent_floats_are_numbers_as_in_yaml_1_2(text, value, capsys):
+    """PyYAML (YAML 1.1) reads 1e1 as the string '1e1'; a scene value is a number."""
+    from solver.scene import load_yaml_text
+
+    assert load_yaml_text(f"v: {text}")["v"] == value
+    if value > 0:
+        assert main(["run", "usgs-flume-1995", "--set", f"release.volume={text}",
+                     "--set", "numerics.cells=50", "--set", "numerics.t_end=0.1",
+                     "--set", "output.times=[]", "--json"]) == 0
+        summary = json.loads(capsys.readouterr().out)
+        assert summary["mass"]["initial"] == pytest.approx(value / 2.0)
