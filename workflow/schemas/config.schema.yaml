@@ -33,8 +33,8 @@ properties:
         minimum: 2
         description: >
           Sobol base sample count N, a power of two; runs = N (2D + 2) with second order,
-          N (D + 2) without, at most 1,048,576 (solver.study.config.MAX_RUNS; N = 65,536
-          with five parameters); 8.0, true or "8" are not integers
+          N (D + 2) without, at most 1,048,576 (N = 65,536 with five parameters;
+          solver.study.config.MAX_RUNS)
       second_order:
         type: boolean
         default: true
