@@ -285,37 +285,17 @@ def scene_file(scene: str) -> Path:
 def read_yaml(path, key):
     """A YAML file from a user, every failure an InputError naming ``key`` and the file:
     :func:`solver.scene.read_yaml_file` (strict UTF-8, no duplicate keys, limited alias
-    expansion) where it exists, else a strict UTF-8 read and the safe loader."""
-    import solver.scene as sc
+    expansion, at most 1 MiB)."""
+    from solver.scene import read_yaml_file
 
     path = Path(path)
-    if hasattr(sc, "read_yaml_file"):
-        try:
-            return sc.read_yaml_file(path, key)
-        except InputError as e:
-            if str(e.key).startswith(key):
-                raise
-            # a key inside the file (e.g. a duplicate): name the config key and the file too
-            raise InputError(f"{key} ({path}): {e.key}", e.value, e.allowed, e.why) from None
     try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise InputError(key, str(path), "a readable YAML file",
-                         e.strerror or str(e)) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise InputError(key, str(path), "a UTF-8 text file (YAML)",
-                         f"byte 0x{raw[e.start]:02x} at offset {e.start} (line {line}) is "
-                         "not UTF-8") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise InputError(key, str(path), "valid YAML",
-                         f"{getattr(e, 'problem', None) or e}{where}") from None
+        return read_yaml_file(path, key)
+    except InputError as e:
+        if str(e.key).startswith(key):
+            raise
+        # a key inside the file (e.g. a duplicate): name the config key and the file too
+        raise InputError(f"{key} ({path}): {e.key}", e.value, e.allowed, e.why) from None
 
 
 def read_scene_file(path, key="config study.scene"):
