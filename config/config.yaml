@@ -19,6 +19,9 @@ study:
   chunk: 16                      # runs per zarr chunk; dask tasks take 1-4 chunks (large first)
   bootstrap: 200                 # resamples for the confidence intervals
   conf_level: 0.95
+  noise:                         # numerical noise, measured (rule noise; docs/study.md "Noise")
+    samples: 256                 # M study samples rerun with inputs moved: 2 M runs (~8% of the study)
+    relative_step: 1.0e-9        # each input moved by this fraction of its value
   accuracy_in_report: true       # the report shows what accuracy costs in time (docs/accuracy.md)
 dask:
   workers: 2                     # local worker processes (Snakemake threads match)

@@ -12,6 +12,10 @@ Arrival times are analysed as stored: censored at ``t_end`` where the flow
 never reached the gauge (``reached`` false); the count is in ``sobol.zarr``
 (``censored``) and in the report.
 
+With the study's ``noise.zarr`` (rule ``noise``, :mod:`solver.study.noise`),
+``noise_share(output, gauge)`` is the share of each output's variance that the
+solver makes by itself, with its bootstrap interval and the number of pairs.
+
 The convergence of the indices with N comes from the prefix property of the
 Sobol sample: the first n (2D + 2) runs are the study of base size n, so the
 indices for n = 8, 16, ..., N are computed from the same runs.
@@ -37,6 +41,12 @@ class StudyIncomplete(DebrisflowError):
     """Failed or unfinished samples: the indices would be wrong (exit 3)."""
 
     exit_code = 3
+
+
+class NoiseMismatch(DebrisflowError):
+    """A noise.zarr made from another study (exit 2)."""
+
+    exit_code = 2
 
 
 def sobol_indices(problem: dict, Y, *, N: int, second_order: bool, seed: int,
@@ -110,8 +120,13 @@ def check_complete(ds, store_path="results/<study>/study.zarr"):
 
 
 def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
-                    convergence_resamples=100, log=None) -> xr.Dataset:
-    """The ``sobol.zarr`` dataset of a finished study dataset ``ds``."""
+                    convergence_resamples=100, log=None, noise=None) -> xr.Dataset:
+    """The ``sobol.zarr`` dataset of a finished study dataset ``ds``.
+
+    ``noise``: the ``noise.zarr`` dataset of the study (rule ``noise``); with it,
+    ``noise_share(output, gauge)`` is the numerical share of each output's
+    variance (:mod:`solver.study.noise`), with its bootstrap interval and counts.
+    """
     check_complete(ds, store_path or "results/<study>/study.zarr")
     prob = S.load_problem(ds)
     N, seed = int(ds.attrs["N"]), int(ds.attrs["seed"])
@@ -200,14 +215,75 @@ def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
              "problem": ds.attrs["problem"], "runs": int(ds.sizes["sample"]),
              "study": ds.attrs.get("study", ""), "t_end": ds.attrs.get("t_end"),
              "method": "SALib.analyze.sobol (Saltelli 2002, 2010) on SALib.sample.sobol"}
+    if noise is not None:
+        data.update(_noise_vars(noise, ds, outputs, num_resamples, conf_level, seed, log))
+        attrs.update(noise_samples=int(noise.attrs["M"]),
+                     noise_relative_step=float(noise.attrs["relative_step"]),
+                     noise_runs=int(noise.attrs["runs"]), noise_wall=float(noise.attrs["wall"]),
+                     noise_solver_time=float(noise.attrs.get("solver_time", np.nan)),
+                     noise_base_unequal=int((~noise["base_equal"].values).sum()),
+                     noise_method="var(Y_perturbed - Y_base) / 2 / var(Y): M study samples "
+                     "rerun with every input moved by relative_step (solver.study.noise)")
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def analyze_store(study_path, out_path, *, num_resamples=200, conf_level=0.95, log=None):
-    """Rule ``analyze``: read ``study.zarr``, write ``sobol.zarr``; return the dataset."""
+def _noise_vars(noise, ds, outputs, num_resamples, conf_level, seed, log):
+    from solver.study import noise as N
+
+    if noise.attrs.get("study_fingerprint") != ds.attrs.get("fingerprint"):
+        raise NoiseMismatch(
+            "analyze: the noise store is of another study (its study_fingerprint "
+            f"{noise.attrs.get('study_fingerprint')!r}, the study's {ds.attrs.get('fingerprint')!r})"
+            ": rerun the noise rule (snakemake -j2 --forcerun noise)")
+    if log and int((~noise["base_equal"].values).sum()):
+        log(f"analyze: {int((~noise['base_equal'].values).sum())} noise base runs differ from "
+            "the stored study values: the solver changed since the study was run, or its runs "
+            "are not reproducible (debrisflow rerun tells which)")
+    r = N.shares(noise, ds, outputs, num_resamples=num_resamples, conf_level=conf_level,
+                 seed=seed)
+    M = int(noise.attrs["M"])
+    og = ("output", "gauge")
+    pct = f"{100 * conf_level:g}%"
+    if log:
+        for o, out in enumerate(outputs):
+            for g, gx in enumerate(ds["gauge"].values):
+                log(f"analyze: numerical noise share of {out} at {gx:g} m: "
+                    f"{r['noise_share'][o, g]:.3g} ({pct} interval {r['noise_share_low'][o, g]:.3g}"
+                    f" to {r['noise_share_high'][o, g]:.3g}; {r['noise_pairs_used'][o, g]} of "
+                    f"{M} pairs)")
+        if r["noise_failed"]:
+            log(f"analyze: {int(r['noise_failed'])} of {M} noise pairs had a failed run: left "
+                "out of the noise share (counted in noise_failed)")
+    return {
+        "noise_share": (og, r["noise_share"], {
+            "units": "1", "long_name": "numerical share of the output's variance: "
+            "var(Y_perturbed - Y_base) / 2 / var(Y), inputs moved by a relative "
+            f"{float(noise.attrs['relative_step']):g}"}),
+        "noise_share_low": (og, r["noise_share_low"], {
+            "units": "1", "long_name": f"noise_share, lower end of the {pct} bootstrap interval"}),
+        "noise_share_high": (og, r["noise_share_high"], {
+            "units": "1", "long_name": f"noise_share, upper end of the {pct} bootstrap interval"}),
+        "noise_pairs_used": (og, r["noise_pairs_used"], {
+            "units": "1", "long_name": "noise pairs (of noise_samples) whose two runs "
+            "succeeded: the pairs of the noise share"}),
+        "noise_failed": ((), r["noise_failed"], {
+            "units": "1", "long_name": "noise pairs with a failed run (left out of the share)"}),
+        "noise_censored": (("gauge",), r["noise_censored"], {
+            "units": "1", "long_name": "noise pairs with an arrival censored at t_end (kept, "
+            "as the study analyses them)"}),
+        "noise_censored_mixed": (("gauge",), r["noise_censored_mixed"], {
+            "units": "1", "long_name": "noise pairs where one run reached the gauge and the "
+            "other did not"}),
+    }
+
+
+def analyze_store(study_path, out_path, *, num_resamples=200, conf_level=0.95, log=None,
+                  noise_path=None):
+    """Rule ``analyze``: read ``study.zarr`` (and ``noise.zarr``), write ``sobol.zarr``."""
     ds = S.open_verified(study_path).load()  # every chunk against its checksum
+    noise = S.open_zarr(noise_path).load() if noise_path else None  # CRC32C checked on read
     res = analyze_dataset(ds, num_resamples=num_resamples, conf_level=conf_level,
-                          store_path=str(study_path), log=log)
+                          store_path=str(study_path), log=log, noise=noise)
     res.to_zarr(str(out_path), mode="w", consolidated=False)
     if log:
         for g, gx in enumerate(res["gauge"].values):
@@ -226,6 +302,8 @@ def main(argv=None):
     p.add_argument("--out", required=True, help="sobol.zarr to write")
     p.add_argument("--bootstrap", type=int, default=200)
     p.add_argument("--conf-level", type=float, default=0.95)
+    p.add_argument("--noise", default=None, help="noise.zarr (rule noise): the numerical "
+                   "share of each output's variance")
     a = p.parse_args(argv)
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     if not Path(a.study).exists():
@@ -233,7 +311,7 @@ def main(argv=None):
         return 2
     try:
         analyze_store(a.study, a.out, num_resamples=a.bootstrap, conf_level=a.conf_level,
-                      log=log)
+                      log=log, noise_path=a.noise)
     except DebrisflowError as e:  # failed or pending samples (3), a damaged store (2)
         log(f"analyze: {e}" if isinstance(e, S.StoreDamaged) else str(e))
         return e.exit_code

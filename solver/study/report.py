@@ -26,6 +26,20 @@ from solver.study import store as S
 from solver.study.config import OUTPUTS
 
 LABELS = {"arrival_time": "arrival time", "peak_depth": "peak depth"}
+#: the share of an output's variance that is numerical above which the report warns
+WARN_SHARE = 0.01
+
+
+def _pct(x) -> str:
+    """A share as a percentage with sensible digits (1.2e-15 -> '1.2e-13%')."""
+    if not np.isfinite(x):
+        return "n/a"
+    p = 100.0 * float(x)
+    if p == 0.0:
+        return "0%"
+    if abs(p) >= 0.1:
+        return f"{p:.2f}%"
+    return f"{p:.2g}%"
 
 
 def _units(name):
@@ -67,7 +81,16 @@ def fig_indices(sob):
                    capsize=2, label="ST (total)", color="#ee6677")
             ax.axhline(0, color="k", lw=0.5)
             ax.set_xticks(x, [_short(p) for p in params], rotation=30, ha="right")
-            ax.set_title(f"{LABELS.get(outs[o], outs[o])}, gauge {float(gauges[g]):g} m")
+            title = f"{LABELS.get(outs[o], outs[o])}, gauge {float(gauges[g]):g} m"
+            if "noise_share" in sob:
+                sh = float(sob["noise_share"].values[o, g])
+                title += f"\nnumerical noise {_pct(sh)} of variance"
+                if sh > WARN_SHARE:
+                    ax.set_title(title, color="#aa0000")
+                else:
+                    ax.set_title(title)
+            else:
+                ax.set_title(title)
             if g == 0:
                 ax.set_ylabel("Sobol index (1)")
     axes[0, 0].legend(loc="upper left", fontsize=7)
@@ -311,8 +334,163 @@ def accuracy_section(acc_dir) -> str:
             f"</p>{tab}")
 
 
+def noise_section(sob, noise=None) -> str:
+    """HTML: the numerical share of each output's variance, a warning above 1%, and the
+    noise runs that failed or were censored (none dropped silently)."""
+    if "noise_share" not in sob:
+        return ("<p class='warn'>No noise measurement for this study (analyze was run without "
+                "noise.zarr): how much of each output's variance is numerical is unknown.</p>")
+    outs = list(map(str, sob["output"].values))
+    gauges = sob["gauge"].values
+    M = int(sob.attrs.get("noise_samples", 0))
+    step = float(sob.attrs.get("noise_relative_step", np.nan))
+    conf = 100 * float(sob.attrs["conf_level"])
+    rows, warns = [], []
+    for o, out in enumerate(outs):
+        for g, gx in enumerate(gauges):
+            sh = float(sob["noise_share"].values[o, g])
+            lo = float(sob["noise_share_low"].values[o, g])
+            hi = float(sob["noise_share_high"].values[o, g])
+            used = int(sob["noise_pairs_used"].values[o, g])
+            flag = "above 1%: WARNING" if sh > WARN_SHARE else (
+                "could be above 1%" if hi > WARN_SHARE else "below 1%")
+            rows.append((LABELS.get(out, out), f"{gx:g} m", _pct(sh),
+                         f"{_pct(lo)} to {_pct(hi)}", f"{used} of {M}", flag))
+            if sh > WARN_SHARE:
+                warns.append(
+                    f"<p class='warn'><b>Warning:</b> {_pct(sh)} of the variance of the "
+                    f"{html.escape(LABELS.get(out, out))} at {gx:g} m is numerical noise (the "
+                    "solver's own scatter, not the inputs): more than 1%. Its indices are not "
+                    "to be trusted to that level, and the noise inflates the total indices "
+                    "(ST) and the interactions; a finer grid or a smoother solver is needed "
+                    "before they are read as sensitivity.</p>")
+            elif hi > WARN_SHARE:
+                warns.append(
+                    f"<p class='warn'>The numerical noise of the "
+                    f"{html.escape(LABELS.get(out, out))} at {gx:g} m is {_pct(sh)} of its "
+                    f"variance, but its {conf:g}% interval reaches {_pct(hi)}: with {M} pairs "
+                    "more than 1% cannot be ruled out (raise study.noise.samples).</p>")
+    tab = _table(["output", "gauge", "numerical share of variance",
+                  f"{conf:g}% interval", "pairs used", ""], rows, left=2)
+    extra = []
+    failed = int(sob["noise_failed"].values) if "noise_failed" in sob else 0
+    if failed:
+        extra.append(f"<p class='warn'>{failed} of {M} noise pairs had a failed run: they are "
+                     "left out of the share (listed below).</p>")
+    cens = sob["noise_censored"].values if "noise_censored" in sob else np.zeros(gauges.size)
+    mixed = sob["noise_censored_mixed"].values if "noise_censored_mixed" in sob else cens * 0
+    if np.any(cens):
+        extra.append("<p class='note'>Noise pairs with an arrival censored at t_end (kept in "
+                     "the share, as the study analyses them): " + ", ".join(
+                         f"{int(c)} at {gx:g} m" + (f" ({int(m)} with one run reaching the "
+                                                    "gauge and the other not)" if m else "")
+                         for c, m, gx in zip(cens, mixed, gauges) if c) + ".</p>")
+    if noise is not None:
+        frows = []
+        for which in ("base", "perturbed"):
+            st = np.array([str(x) for x in np.asarray(noise[f"{which}_status"].values,
+                                                       dtype=object)])
+            for i in np.nonzero(st != "ok")[0]:
+                frows.append((int(noise["sample"].values[i]), which, st[i][:200]))
+        if frows:
+            extra.append(_table(["sample", "run", "status"], sorted(frows), left=3))
+    unequal = int(sob.attrs.get("noise_base_unequal", 0))
+    if unequal:
+        extra.append(f"<p class='warn'>{unequal} of the {M} base reruns did not equal the "
+                     "stored study values: the solver changed after the study ran, or runs "
+                     "are not reproducible.</p>")
+    cost = (f"{int(sob.attrs.get('noise_runs', 0))} extra runs, "
+            f"{float(sob.attrs.get('noise_wall', np.nan)):.1f} s wall")
+    intro = (f"<p>How much of each output's variance is numerical: {M} samples of the study "
+             "(the first Sobol points, spread over the whole box) were run again as stored and "
+             f"with every input moved by a relative {step:g}. A smooth output changes by "
+             "about that fraction; anything more is scatter the solver makes by itself (a "
+             "cell edge crossing a gauge, a sliver cell at the gate). The two runs of a pair "
+             "are two draws of that scatter, so the numerical share of the variance is "
+             "var(Y<sub>moved</sub> - Y<sub>base</sub>) / 2 / var(Y). Numerical variance is "
+             f"read by the Sobol analysis as sensitivity. Cost: {cost}.</p>")
+    return intro + tab + "".join(warns) + "".join(extra)
+
+
+def bounds_section(viol, study_path) -> str:
+    """HTML: every run outside physical bounds, with the command that reruns it."""
+    if not viol:
+        return ("<p>Every run is within physical bounds: no arrival earlier than a "
+                "frictionless dam break allows (solver.bounds.earliest_arrival of the sample's "
+                "scene), no non-finite output, no negative depth.</p>")
+    rows = [(v["sample"], "" if v["gauge"] is None else f"{v['gauge']:g} m", v["what"],
+             f"{v['value']:.4g}", v["bound"], v["command"]) for v in viol]
+    shown = rows[:500]
+    more = (f"<p class='note'>... and {len(rows) - 500} more (solver.study.noise."
+            "out_of_bounds lists them all).</p>") if len(rows) > 500 else ""
+    return (f"<p class='warn'>{len(viol)} value(s) of {len({v['sample'] for v in viol})} run(s) "
+            "are outside physical bounds: an arrival no front could make (earlier than a "
+            "frictionless dam break from the release), a non-finite output or a negative "
+            "depth. They enter the indices as they are; rerun one to see it.</p>"
+            + _table(["sample", "gauge", "value of", "value", "bound", "rerun"], shown, left=3)
+            + more)
+
+
+def dominant_sentences(sob) -> list:
+    """One sentence per output: the inputs that dominate it at each gauge (by ST)."""
+    outs = list(map(str, sob["output"].values))
+    params = list(map(str, sob["parameter"].values))
+    out = []
+    for o, name in enumerate(outs):
+        parts = []
+        for g, gx in enumerate(sob["gauge"].values):
+            if bool(sob["constant"].values[o, g]):
+                parts.append(f"at {gx:g} m by nothing (it is the same in every run)")
+                continue
+            st, cf = sob["ST"].values[o, g], sob["ST_conf"].values[o, g]
+            order = [j for j in np.argsort(-st) if np.isfinite(st[j])]
+            top = [order[0]] + [j for j in order[1:3] if st[j] >= max(0.1, st[order[0]] / 3)]
+            names = [f"{params[j]} (ST {st[j]:.2f} ± {cf[j]:.2f})" for j in top]
+            txt = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+            parts.append(f"at {gx:g} m by {txt}")
+        out.append(f"The {LABELS.get(name, name)} is dominated " + "; ".join(parts) + ".")
+    return out
+
+
+def estimator_note(sob) -> str:
+    """Why an S1 can exceed its ST or dip below 0 here: estimator noise, read the intervals."""
+    outs = list(map(str, sob["output"].values))
+    params = list(map(str, sob["parameter"].values))
+    cases = []
+    for o, name in enumerate(outs):
+        for g, gx in enumerate(sob["gauge"].values):
+            for j, pn in enumerate(params):
+                s1, c1 = sob["S1"].values[o, g, j], sob["S1_conf"].values[o, g, j]
+                st, ct = sob["ST"].values[o, g, j], sob["ST_conf"].values[o, g, j]
+                if not (np.isfinite(s1) and np.isfinite(st)):
+                    continue
+                if s1 > st:
+                    ok = s1 - c1 <= st + ct
+                    cases.append(f"S1 {s1:.3f} ± {c1:.3f} > ST {st:.3f} ± {ct:.3f} for {pn}, "
+                                 f"{LABELS.get(name, name)} at {gx:g} m ("
+                                 + ("the intervals overlap" if ok else
+                                    "the intervals do not overlap: more samples are needed, or "
+                                    "numerical noise is at work") + ")")
+                if s1 < 0:
+                    ok = s1 + c1 >= 0
+                    cases.append(f"S1 {s1:.3f} ± {c1:.3f} < 0 for {pn}, "
+                                 f"{LABELS.get(name, name)} at {gx:g} m ("
+                                 + ("its interval holds 0" if ok else
+                                    "its interval excludes 0: more samples are needed") + ")")
+    txt = ("<p>A first-order index is a part of its total index, and both are shares of a "
+           "variance: the true indices have 0 &le; S1 &le; ST. The values here are estimates "
+           f"from N = {sob.attrs['N']} base points, so an S1 above its ST, or below 0, is "
+           "estimator noise, not physics: read the intervals; where they overlap, the "
+           "difference is not resolved.</p>")
+    if cases:
+        txt += (f"<p class='note'>In this study ({len(cases)}): "
+                + "; ".join(html.escape(c) for c in cases[:30])
+                + (" ..." if len(cases) > 30 else "") + ".</p>")
+    return txt
+
+
 def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, log=None,
-                 accuracy_dirs=()):
+                 accuracy_dirs=(), noise_path=None):
     """Rule ``report``: write the page (and its figures into ``figures_dir``).
 
     ``accuracy_dirs``: folders written by ``debrisflow accuracy`` (what accuracy
@@ -320,6 +498,10 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
     """
     ds = S.open_verified(study_path).load()  # every chunk against its checksum
     sob = S.open_zarr(sobol_path).load()
+    noise = S.open_zarr(noise_path).load() if noise_path else None
+    from solver.study.noise import out_of_bounds
+
+    viol = out_of_bounds(ds, str(study_path))
     out_html = Path(out_html)
     out_html.parent.mkdir(parents=True, exist_ok=True)
     fdir = Path(figures_dir) if figures_dir else out_html.parent / "figures"
@@ -371,13 +553,19 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
         ("sessions (a resumed study has more than one)", len(st["sessions"])),
     ])
     rows = []
+    has_noise = "noise_share" in sob
     for o, out in enumerate(map(str, sob["output"].values)):
         for g, gx in enumerate(sob["gauge"].values):
+            sh = float(sob["noise_share"].values[o, g]) if has_noise else np.nan
+            ntxt = (_pct(sh) + (" WARNING: above 1%" if sh > WARN_SHARE else "")) \
+                if has_noise else "not measured"
             for j, pn in enumerate(map(str, sob["parameter"].values)):
                 rows.append((LABELS.get(out, out), f"{gx:g} m", pn,
                              f"{sob['S1'].values[o, g, j]:.3f} ± {sob['S1_conf'].values[o, g, j]:.3f}",
-                             f"{sob['ST'].values[o, g, j]:.3f} ± {sob['ST_conf'].values[o, g, j]:.3f}"))
-    itab = _table(["output", "gauge", "parameter", "S1", "ST"], rows, left=3)
+                             f"{sob['ST'].values[o, g, j]:.3f} ± {sob['ST_conf'].values[o, g, j]:.3f}",
+                             ntxt))
+    itab = _table(["output", "gauge", "parameter", "S1", "ST",
+                   "numerical noise (share of the output's variance)"], rows, left=3)
     versions = json.loads(ds.attrs.get("versions", "{}"))
     vtxt = ", ".join(f"{k} {v}" for k, v in versions.items())
     cens_note = ""
@@ -397,10 +585,19 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
             f"{', '.join(LABELS.get(o, o) + ' (' + OUTPUTS.get(o, '1') + ')' for o in map(str, sob['output'].values))}"
             f" at gauges {', '.join(f'{g:g} m' for g in sob['gauge'].values)}.</p>",
             ptab, cens_note, const_note, "<h2>Contents</h2><ul>"
+            + "<li><a href='#dominant'>What dominates each output</a></li>"
+            + "<li><a href='#noise'>Numerical noise</a></li>"
+            + "<li><a href='#bounds'>Runs outside physical bounds</a></li>"
             + "".join(f"<li><a href='#{k}'>{html.escape(t)}</a></li>" for k, t, _, _ in parts)
             + "<li><a href='#table'>Index table</a></li>"
             + ("<li><a href='#accuracy'>What accuracy costs in time</a></li>"
                if accuracy_dirs else "") + "</ul>"]
+    body.append("<h2 id='dominant'>What dominates each output</h2>"
+                + "".join(f"<p>{html.escape(t)}</p>" for t in dominant_sentences(sob))
+                + estimator_note(sob))
+    body.append("<h2 id='noise'>Numerical noise</h2>" + noise_section(sob, noise))
+    body.append("<h2 id='bounds'>Runs outside physical bounds</h2>"
+                + bounds_section(viol, study_path))
     for key, title, uri, caption in parts:
         body.append(f"<h2 id='{key}'>{html.escape(title)}</h2>")
         if key == "runstats":
@@ -425,6 +622,10 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
             "<body>" + "\n".join(body) + f"<script>{CHECK_JS}</script></body></html>")
     out_html.write_text(page)
     if log:
+        if viol:
+            log(f"report: {len(viol)} value(s) outside physical bounds (listed in the report; "
+                f"first: sample {viol[0]['sample']}, {viol[0]['what']} {viol[0]['value']:.4g}, "
+                f"bound {viol[0]['bound']})")
         log(f"report: wrote {out_html} ({len(parts)} figures, {len(page) / 1e6:.1f} MB)")
     return out_html
 
@@ -444,13 +645,14 @@ def main(argv=None):
     p.add_argument("--sobol", required=True)
     p.add_argument("--out", required=True, help="report.html")
     p.add_argument("--figures", default=None, help="folder for the PNG files")
+    p.add_argument("--noise", default=None, help="noise.zarr (rule noise): its failed runs")
     p.add_argument("--accuracy", nargs="*", default=[],
                    help="folders written by `debrisflow accuracy` to include")
     a = p.parse_args(argv)
     try:
         build_report(a.study, a.sobol, a.out, a.figures,
                      log=lambda m: print(m, file=sys.stderr, flush=True),
-                     accuracy_dirs=a.accuracy)
+                     accuracy_dirs=a.accuracy, noise_path=a.noise)
     except S.StoreDamaged as e:
         print(f"report: {e}", file=sys.stderr)
         return e.exit_code

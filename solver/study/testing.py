@@ -24,7 +24,7 @@ DEFAULT_PARAMETERS = {
 
 def tiny_config(name="tiny", N=8, chunk=16, seed=7, workers=2, scene_overrides=None,
                 parameters=None, second_order=True, bootstrap=50, address=None,
-                accuracy_in_report=False) -> dict:
+                accuracy_in_report=False, noise_samples=6) -> dict:
     """A complete study config (as config/config.yaml would hold it)."""
     return {
         "study": {
@@ -34,6 +34,9 @@ def tiny_config(name="tiny", N=8, chunk=16, seed=7, workers=2, scene_overrides=N
             "parameters": dict(parameters or DEFAULT_PARAMETERS),
             "outputs": ["arrival_time", "peak_depth"], "chunk": chunk, "bootstrap": bootstrap,
             "conf_level": 0.95, "accuracy_in_report": accuracy_in_report,
+            # a small noise set (2 x noise_samples runs), so test studies stay fast; 6, a
+            # number no test uses for study.samples (tests edit the dumped text by value)
+            "noise": {"samples": noise_samples, "relative_step": 1e-9},
         },
         "dask": {"workers": workers, "threads_per_worker": 1, "scheduler_address": address},
     }

@@ -49,9 +49,34 @@ rule simulate:
         "{params.address} --watch-pid $PPID 2>&1 | tee {log:q}"
 
 
-rule analyze:
+rule noise:
+    # The numerical noise (solver/study/noise.py): M study samples rerun as stored and with
+    # every input moved by a relative step, on dask like simulate; 2 M runs, timed in the log.
     input:
         f"{R}/study.zarr",
+    output:
+        directory(f"{R}/noise.zarr"),
+    threads: SIM_THREADS
+    params:
+        samples=CFG["study"]["noise"]["samples"],
+        step=CFG["study"]["noise"]["relative_step"],
+        workers=DASK["workers"],
+        tpw=DASK["threads_per_worker"],
+        address=f"--scheduler-address {ADDRESS}" if ADDRESS else "",
+    log:
+        f"{R}/logs/noise.log",
+    shell:
+        # --watch-pid $PPID: stop with Snakemake, as simulate does
+        "{PY} -m solver.study.noise --study {input:q} --out {output:q} "
+        "--samples {params.samples} --relative-step {params.step} "
+        "--workers {params.workers} --threads-per-worker {params.tpw} {params.address} "
+        "--watch-pid $PPID 2>&1 | tee {log:q}"
+
+
+rule analyze:
+    input:
+        study=f"{R}/study.zarr",
+        noise=f"{R}/noise.zarr",
     output:
         directory(f"{R}/sobol.zarr"),
     params:
@@ -60,14 +85,16 @@ rule analyze:
     log:
         f"{R}/logs/analyze.log",
     shell:
-        "{PY} -m solver.study.analyze --study {input:q} --out {output:q} "
-        "--bootstrap {params.bootstrap} --conf-level {params.conf} 2>&1 | tee {log:q}"
+        "{PY} -m solver.study.analyze --study {input.study:q} --noise {input.noise:q} "
+        "--out {output:q} --bootstrap {params.bootstrap} --conf-level {params.conf} "
+        "2>&1 | tee {log:q}"
 
 
 rule report:
     input:
         study=f"{R}/study.zarr",
         sobol=f"{R}/sobol.zarr",
+        noise=f"{R}/noise.zarr",
         # what accuracy costs in time (workflow/rules/accuracy.smk), shown in the report
         accuracy=ACCURACY_REPORT if CFG["study"].get("accuracy_in_report", True) else [],
     output:
@@ -80,7 +107,7 @@ rule report:
         f"{R}/logs/report.log",
     shell:
         "{PY} -m solver.study.report --study {input.study:q} --sobol {input.sobol:q} "
-        "--out {output.html:q} --figures {output.figures:q} "
+        "--noise {input.noise:q} --out {output.html:q} --figures {output.figures:q} "
         "--accuracy {params.accuracy_dirs} 2>&1 | tee {log:q}"
 
 

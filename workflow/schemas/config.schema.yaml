@@ -82,6 +82,32 @@ properties:
         exclusiveMinimum: 0
         exclusiveMaximum: 1
         default: 0.95
+      noise:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: >
+          the numerical noise of the study's outputs (rule noise, solver.study.noise):
+          `samples` study samples rerun as stored and with every input moved by a relative
+          `relative_step`; var(difference) / 2 over the study's variance is the numerical
+          share of each output's variance, shown in the report
+        properties:
+          samples:
+            type: integer
+            minimum: 2
+            maximum: 65536
+            default: 256
+            description: >
+              M, the noise pairs: the first M points of the study's Sobol sample (at most
+              N of them are used); 2 M runs
+          relative_step:
+            type: number
+            exclusiveMinimum: 0
+            maximum: 0.001
+            default: 1.0e-9
+            description: >
+              each study input moved by this fraction of its value (a seeded random sign,
+              inward at a bound; an input of 0 by this fraction of its range)
       accuracy_in_report:
         type: boolean
         default: true

@@ -1,0 +1,461 @@
+"""The study's numerical noise, measured, and its runs checked against physical bounds.
+
+Rule ``noise`` (between ``simulate`` and ``analyze``): M samples of the study
+(the first M 'A' rows of the Saltelli matrix, i.e. the first M points of the
+scrambled Sobol sequence, spread over the whole box) are run twice with the
+current solver: once as stored (the *base*) and once with every study input
+moved by a relative ``relative_step`` (1e-9 by default), each in a seeded
+random direction (inward where a step would leave the study's bounds).  An
+input change of 1e-9 changes a smooth output by ~1e-9 of its range; what
+changes more is noise the solver makes by itself (a cell edge crossing a gauge,
+a sliver cell at the gate, a time step that lands elsewhere).
+
+The numerical share of an output's variance (:func:`noise_share`)::
+
+    share = var(Y_perturbed - Y_base) / 2 / var(Y over the study)
+
+The base and the perturbed run are two independent draws of the noise, so
+their difference has twice its variance; a smooth output gives ~0.  Its
+sampling error comes from a bootstrap over the M pairs
+(:func:`noise_share_interval`).  Runs that failed are recorded (``status``)
+and left out of the share, with their number kept beside it; censored
+arrivals (the flow never reached the gauge: arrival = t_end) enter as the
+study analyses them, and their number is kept too.
+
+Both runs of a pair are made here, with the same code, rather than taking the
+base from ``study.zarr``: the difference is then never a code change, and
+each base rerun is also compared with the stored value (``base_equal``).
+
+:func:`out_of_bounds` lists every run of ``study.zarr`` outside physical
+bounds: an arrival earlier than :func:`solver.bounds.earliest_arrival` for that
+sample's scene, a non-finite output of a run that succeeded, a negative depth.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+#: the default noise set and step (config ``study.noise``)
+DEFAULT_SAMPLES = 256
+DEFAULT_RELATIVE_STEP = 1e-9
+#: share of the variance above which the report warns
+WARN_SHARE = 0.01
+
+
+def _stderr(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------ which samples, how moved
+
+def noise_rows(N: int, D: int, second_order: bool, M: int) -> np.ndarray:
+    """Sample numbers of the first ``min(M, N)`` 'A' rows of the Saltelli matrix.
+
+    Row ``i (2D + 2)`` (``i (D + 2)`` without second order) is A_i, the i-th point
+    of the scrambled Sobol sequence: the first M of them cover the box evenly.
+    """
+    per = 2 * D + 2 if second_order else D + 2
+    return np.arange(min(int(M), int(N)), dtype=np.int64) * per
+
+
+def perturb(X, bounds, relative_step: float, seed: int):
+    """(X moved, signs): each entry moved by ``relative_step`` of its value.
+
+    The sign of each move (per sample and input) is seeded random; a move that
+    would leave ``[low, high]`` goes the other way.  An input of exactly 0 is
+    moved by ``relative_step`` of its range instead (a relative move of 0 is none).
+    """
+    X = np.asarray(X, dtype=float)
+    lo = np.array([b[0] for b in bounds], dtype=float)
+    hi = np.array([b[1] for b in bounds], dtype=float)
+    rng = np.random.default_rng([int(seed), 8])  # issue 8: its own stream of the seed
+    sign = rng.choice([-1.0, 1.0], size=X.shape)
+    scale = np.where(X != 0.0, np.abs(X), hi - lo)
+    step = relative_step * scale
+    out = X + sign * step
+    flip = (out > hi) | (out < lo)
+    sign = np.where(flip, -sign, sign)
+    out = X + sign * step
+    return out, sign
+
+
+# ------------------------------------------------------------------------------ the share
+
+def noise_share(base, perturbed, study_values) -> float:
+    """var(perturbed - base) / 2 / var(study_values); NaN without two pairs or variance.
+
+    ``base`` and ``perturbed`` are the outputs of the same M samples (non-finite
+    pairs are left out: the caller counts them); ``study_values`` are the output
+    over the whole study.
+    """
+    d = np.asarray(perturbed, dtype=float) - np.asarray(base, dtype=float)
+    d = d[np.isfinite(d)]
+    v = float(np.var(np.asarray(study_values, dtype=float)))
+    if d.size < 2 or not v > 0.0:
+        return float("nan")
+    return float(np.var(d, ddof=1)) / 2.0 / v
+
+
+def noise_share_interval(base, perturbed, study_values, *, num_resamples=200,
+                         conf_level=0.95, seed=1):
+    """(low, high) bootstrap percentile interval of :func:`noise_share` over the pairs.
+
+    The study's variance is taken as known (its own sampling error is far
+    smaller than that of M differences).  Seeded; NaN where the share is.
+    """
+    d = np.asarray(perturbed, dtype=float) - np.asarray(base, dtype=float)
+    d = d[np.isfinite(d)]
+    v = float(np.var(np.asarray(study_values, dtype=float)))
+    if d.size < 2 or not v > 0.0:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng([int(seed), 8])
+    idx = rng.integers(0, d.size, size=(int(num_resamples), d.size))
+    s = np.var(d[idx], axis=1, ddof=1) / 2.0 / v
+    a = (1.0 - conf_level) / 2.0
+    return float(np.quantile(s, a)), float(np.quantile(s, 1.0 - a))
+
+
+def shares(noise_ds: xr.Dataset, study_ds: xr.Dataset, outputs, *, num_resamples=200,
+           conf_level=0.95, seed=1) -> dict:
+    """The share, its interval and the counts per (output, gauge), as arrays.
+
+    Keys: ``noise_share``, ``noise_share_low``, ``noise_share_high`` (O, G);
+    ``noise_pairs_used`` (O, G), ``noise_failed`` (), ``noise_censored`` (G,):
+    pairs with at least one censored arrival, ``noise_censored_mixed`` (G,): pairs
+    where one run reached the gauge and the other did not.
+    """
+    G = study_ds.sizes["gauge"]
+    O = len(outputs)
+    ok = (_status(noise_ds, "base_status") == "ok") & (_status(noise_ds, "perturbed_status")
+                                                       == "ok")
+    out = {k: np.full((O, G), np.nan) for k in ("noise_share", "noise_share_low",
+                                                 "noise_share_high")}
+    out["noise_pairs_used"] = np.zeros((O, G), dtype=np.int64)
+    rb = noise_ds["base_reached"].values
+    rp = noise_ds["perturbed_reached"].values
+    out["noise_censored"] = ((~rb | ~rp) & ok[:, None]).sum(axis=0).astype(np.int64)
+    out["noise_censored_mixed"] = ((rb != rp) & ok[:, None]).sum(axis=0).astype(np.int64)
+    out["noise_failed"] = np.int64((~ok).sum())
+    for o, name in enumerate(outputs):
+        Yb, Yp = noise_ds[f"base_{name}"].values, noise_ds[f"perturbed_{name}"].values
+        Ys = study_ds[name].values
+        for g in range(G):
+            b, p = Yb[ok, g], Yp[ok, g]
+            fin = np.isfinite(b) & np.isfinite(p)
+            out["noise_pairs_used"][o, g] = int(fin.sum())
+            out["noise_share"][o, g] = noise_share(b[fin], p[fin], Ys[:, g])
+            lo, hi = noise_share_interval(b[fin], p[fin], Ys[:, g], num_resamples=num_resamples,
+                                          conf_level=conf_level, seed=seed)
+            out["noise_share_low"][o, g], out["noise_share_high"][o, g] = lo, hi
+    return out
+
+
+def _status(ds, name):
+    return np.array([str(s) for s in np.asarray(ds[name].values, dtype=object)], dtype=str)
+
+
+# -------------------------------------------------------------------------- the noise runs
+
+def noise_plan(study_ds: xr.Dataset, samples: int, relative_step: float, seed: int | None = None):
+    """(sample numbers, X base, X perturbed, signs) of a study dataset's noise set."""
+    from solver.study import store as S
+
+    prob = S.load_problem(study_ds)
+    names = prob["names"]
+    N, so = int(study_ds.attrs["N"]), bool(int(study_ds.attrs["second_order"]))
+    rows = noise_rows(N, len(names), so, samples)
+    Xb = np.stack([study_ds[n].values[rows] for n in names], axis=1).astype(float)
+    seed = int(study_ds.attrs["seed"]) if seed is None else int(seed)
+    Xp, sign = perturb(Xb, prob["bounds"], relative_step, seed)
+    return rows, Xb, Xp, sign
+
+
+def _tasks(n: int, workers: int, size: int = 16):
+    size = max(1, min(size, -(-n // max(2 * workers, 1))))
+    return [(a, min(a + size, n)) for a in range(0, n, size)]
+
+
+def run_set(client, model, scene_yaml, names, X, G, log=_stderr, label="noise") -> dict:
+    """Run the rows of ``X`` on dask (``run_chunk``), with progress lines; gather them."""
+    from distributed import as_completed
+
+    from solver.study.evaluate import run_chunk
+    from solver.study.runner import Progress
+
+    n = X.shape[0]
+    parts = {}
+    futs = {}
+    nw = max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
+    for a, b in _tasks(n, nw):
+        f = client.submit(run_chunk, model, scene_yaml, list(names), X[a:b], pure=False,
+                          key=f"{label}-{a:06d}-{b:06d}-{time.time_ns()}")
+        futs[f] = (a, b)
+    prog = Progress(n, 0, log=log, label=label)
+    try:
+        for fut in as_completed(list(futs)):
+            a, b = futs[fut]
+            try:
+                parts[a] = fut.result()
+            except Exception as e:  # a lost worker after retries: every run of it recorded
+                from solver.study.evaluate import _empty
+
+                parts[a] = _empty(b - a, G, 1)
+                parts[a]["status"] = [f"failed: {type(e).__name__}: {e}"] * (b - a)
+                log(f"{label}: runs {a}-{b - 1} did not finish: {type(e).__name__}: {e}")
+            fut.release()
+            prog.update(b - a)
+    except BaseException:
+        try:
+            client.cancel(list(futs), force=True)
+        except Exception:  # noqa: BLE001
+            pass
+        raise
+    keys = ("arrival_time", "peak_depth", "reached", "wall_time")
+    res = {"arrival_time": np.full((n, G), np.nan), "peak_depth": np.full((n, G), np.nan),
+           "reached": np.zeros((n, G), dtype=bool), "wall_time": np.full(n, np.nan),
+           "status": [""] * n}
+    for a, p in parts.items():
+        b = a + len(p["status"])
+        for k in keys:
+            res[k][a:b] = p[k]
+        res["status"][a:b] = list(p["status"])
+    return res
+
+
+def noise_dataset(study_ds, rows, Xb, Xp, sign, rb, rp, *, relative_step, seed, wall,
+                  workers) -> xr.Dataset:
+    """``noise.zarr``'s dataset from the two sets of runs (``run_chunk`` results)."""
+    from solver.study import store as S
+
+    prob = S.load_problem(study_ds)
+    names = prob["names"]
+    outputs = json.loads(study_ds.attrs["outputs"])
+    M = rows.size
+    dims = ("pair", "gauge")
+    data = {}
+    for j, n in enumerate(names):
+        data[f"base_{n}"] = (("pair",), Xb[:, j], {"units": S._units(n),
+                                                   "long_name": f"{n} of the study sample"})
+        data[f"perturbed_{n}"] = (("pair",), Xp[:, j], {
+            "units": S._units(n), "long_name": f"{n} moved by {relative_step:g} of its value"})
+    stored = {o: study_ds[o].values[rows] for o in outputs}
+    equal = np.ones(M, dtype=bool)
+    for which, r in (("base", rb), ("perturbed", rp)):
+        data[f"{which}_status"] = (("pair",), np.array(r["status"], dtype=object),
+                                   {"units": "1", "long_name": "ok or 'failed: <error>'"})
+        data[f"{which}_reached"] = (dims, r["reached"], {
+            "units": "1", "long_name": "the flow reached the gauge before t_end"})
+        data[f"{which}_wall_time"] = (("pair",), r["wall_time"],
+                                      {"units": "s", "long_name": "solver wall time"})
+        for o in outputs:
+            data[f"{which}_{o}"] = (dims, r[o], {
+                "units": {"arrival_time": "s", "peak_depth": "m"}.get(o, "1"),
+                "long_name": f"{o} of the {which} run (arrival censored at t_end)"})
+    for o in outputs:
+        equal &= np.all((rb[o] == stored[o]) | (np.isnan(rb[o]) & np.isnan(stored[o])), axis=1)
+    data["base_equal"] = (("pair",), equal, {
+        "units": "1", "long_name": "the base rerun equals the stored study values exactly"})
+    data["sign"] = (("pair", "parameter"), sign, {"units": "1",
+                                                   "long_name": "direction of each move"})
+    coords = {"pair": ("pair", np.arange(M), {"units": "1", "long_name": "noise pair"}),
+              "sample": ("pair", rows, {"units": "1", "long_name": "study sample number"}),
+              "gauge": ("gauge", study_ds["gauge"].values, {"units": "m",
+                                                            "long_name": "gauge position"}),
+              "parameter": ("parameter", np.array(names, dtype=object),
+                            {"long_name": "study parameter (dotted scene key)"})}
+    attrs = {"title": "debrisflow numerical-noise runs (issue 8)",
+             "relative_step": float(relative_step), "seed": int(seed), "M": int(M),
+             "runs": int(2 * M), "wall": float(wall), "workers": int(workers),
+             "solver_time": float(np.nansum(rb["wall_time"]) + np.nansum(rp["wall_time"])),
+             "outputs": json.dumps(outputs), "code_hash": S.code_hash(),
+             "study_fingerprint": study_ds.attrs.get("fingerprint", ""),
+             "t_end": float(study_ds.attrs.get("t_end", np.nan)),
+             "selection": "the first M 'A' rows of the Saltelli matrix (Sobol points 0..M-1)"}
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def write_store(ds: xr.Dataset, path) -> None:
+    """Write ``ds`` with zstd + CRC32C on every chunk, atomically (temporary, renamed)."""
+    from solver.study.store import _compressors
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.creating-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    enc = {v: {"compressors": _compressors()} for v in list(ds.data_vars) + list(ds.coords)}
+    ds.to_zarr(str(tmp), mode="w-", consolidated=False, encoding=enc)
+    if path.exists():
+        shutil.rmtree(path)
+    os.rename(tmp, path)
+
+
+def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
+              relative_step=DEFAULT_RELATIVE_STEP, seed=None, workers=2, threads_per_worker=1,
+              scheduler_address=None, client=None, log=_stderr) -> xr.Dataset:
+    """Rule ``noise``: the base and perturbed runs of the noise set into ``noise.zarr``."""
+    from solver.study import store as S
+    from solver.study.evaluate import warm_up
+    from solver.study.runner import make_client
+
+    t_all = time.perf_counter()
+    sds = S.open_verified(study_path)
+    model = sds.attrs.get("model", "debrisflow")
+    scene_yaml = sds.attrs["scene"]
+    names = S.load_problem(sds)["names"]
+    rows, Xb, Xp, sign = noise_plan(sds, samples, relative_step, seed)
+    M = rows.size
+    if M < int(samples):
+        log(f"noise: the study has N = {sds.attrs['N']} base points: {M} noise pairs, not "
+            f"{samples}")
+    log(f"noise: {M} samples of the study, each run as stored and with every input moved by "
+        f"a relative {relative_step:g}: {2 * M} runs")
+    own = client is None
+    cluster = None
+    try:
+        if own:
+            client, cluster = make_client(workers, threads_per_worker, scheduler_address,
+                                          log=lambda m: log(m.replace("simulate:", "noise:")))
+        t_w = time.perf_counter()
+        warm = client.run(warm_up, model, scene_yaml)
+        log(f"noise: {len(warm)} workers warmed up in {time.perf_counter() - t_w:.2f} s")
+        t0 = time.perf_counter()
+        # base and perturbed rows side by side, so the two halves see the same load
+        X = np.empty((2 * M, Xb.shape[1]))
+        X[0::2], X[1::2] = Xb, Xp
+        r = run_set(client, model, scene_yaml, names, X, sds.sizes["gauge"], log=log)
+        wall = time.perf_counter() - t0
+        nw = len(warm)
+    finally:
+        if own and client is not None:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    rb = {k: v[0::2] for k, v in r.items()}
+    rp = {k: v[1::2] for k, v in r.items()}
+    ds = noise_dataset(sds, rows, Xb, Xp, sign, rb, rp, relative_step=relative_step,
+                       seed=int(sds.attrs["seed"]) if seed is None else int(seed), wall=wall,
+                       workers=nw)
+    sds.close()
+    write_store(ds, out_path)
+    failed = [(int(ds["sample"].values[i]), w, s) for w in ("base", "perturbed")
+              for i, s in enumerate(_status(ds, f"{w}_status")) if s != "ok"]
+    for smp, w, s in failed[:10]:
+        log(f"noise: the {w} run of sample {smp} failed ({s}); the pair is left out of the "
+            f"share and counted")
+    neq = int((~ds["base_equal"].values).sum())
+    if neq:
+        log(f"noise: {neq} of {M} base reruns differ from the stored study values (the solver "
+            "changed since the study, or a run is not reproducible)")
+    log(f"noise: {2 * M} runs in {wall:.1f} s wall ({2 * M / max(wall, 1e-9):.1f} runs/s on "
+        f"{nw} workers; solver time {ds.attrs['solver_time']:.1f} s; "
+        f"{time.perf_counter() - t_all:.1f} s in all); {len(failed)} failed; wrote {out_path}")
+    return ds
+
+
+# -------------------------------------------------------------------- outside physical bounds
+
+def out_of_bounds(ds: xr.Dataset, study_path="results/<study>/study.zarr") -> list:
+    """Every run of a study dataset outside physical bounds, as dicts.
+
+    Each: ``sample``, ``gauge`` (m, or None), ``what``, ``value``, ``bound`` (text),
+    ``command`` (the rerun).  Checked: an arrival (of a flow that reached the
+    gauge) earlier than :func:`solver.bounds.earliest_arrival` of that sample's
+    scene; a non-finite arrival or peak depth of a run that succeeded; a negative
+    peak depth or hydrograph depth.
+    """
+    from solver.study import store as S
+
+    if ds.attrs.get("model", "debrisflow") != "debrisflow":
+        return []
+    from solver.bounds import earliest_arrival
+    from solver.study.evaluate import scene_for
+
+    names = S.load_problem(ds)["names"]
+    gauges = ds["gauge"].values.astype(float)
+    ok = S.status_array(ds) == S.OK
+    arr, peak = ds["arrival_time"].values, ds["peak_depth"].values
+    reached = ds["reached"].values
+    X = np.stack([ds[n].values for n in names], axis=1)
+    scene_yaml = ds.attrs["scene"]
+    out = []
+
+    def add(i, g, what, value, bound):
+        out.append({"sample": int(i), "gauge": None if g is None else float(gauges[g]),
+                    "what": what, "value": float(value), "bound": bound,
+                    "command": f"debrisflow rerun {study_path} {int(i)}"})
+
+    for i in np.nonzero(ok)[0]:
+        scene = None
+        for g in range(gauges.size):
+            for name, v in (("arrival_time", arr[i, g]), ("peak_depth", peak[i, g])):
+                if not np.isfinite(v):
+                    add(i, g, name, v, "a finite value")
+            if np.isfinite(peak[i, g]) and peak[i, g] < 0:
+                add(i, g, "peak_depth", peak[i, g], ">= 0 m")
+            if reached[i, g] and np.isfinite(arr[i, g]):
+                if scene is None:
+                    scene = scene_for(scene_yaml, names, X[i])
+                t_min = earliest_arrival(scene, float(gauges[g]))
+                if arr[i, g] < t_min:
+                    add(i, g, "arrival_time", arr[i, g],
+                        f">= {t_min:.4g} s (solver.bounds.earliest_arrival)")
+    if "gauge_depth" in ds:
+        h = ds["gauge_depth"].values
+        neg = np.nanmin(np.where(np.isfinite(h), h, np.inf), axis=2) < 0
+        for i, g in zip(*np.nonzero(neg & ok[:, None])):
+            add(i, g, "gauge_depth (hydrograph minimum)", float(np.nanmin(h[i, g])), ">= 0 m")
+    out.sort(key=lambda d: (d["sample"], d["gauge"] if d["gauge"] is not None else -1))
+    return out
+
+
+# ------------------------------------------------------------------------------------- CLI
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m solver.study.noise",
+                                description="rerun M study samples with their inputs moved "
+                                "by a relative step: the numerical noise, into noise.zarr")
+    p.add_argument("--study", required=True, help="study.zarr")
+    p.add_argument("--out", required=True, help="noise.zarr to write")
+    p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES)
+    p.add_argument("--relative-step", type=float, default=DEFAULT_RELATIVE_STEP)
+    p.add_argument("--seed", type=int, default=None, help="default: the study's seed")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--threads-per-worker", type=int, default=1)
+    p.add_argument("--scheduler-address", default=None)
+    p.add_argument("--watch-pid", type=int, default=None,
+                   help="stop when this process ends (Snakemake passes itself)")
+    a = p.parse_args(argv)
+    from solver.errors import DebrisflowError
+    from solver.study import runner
+
+    signal.signal(signal.SIGTERM, runner._on_sigterm)
+    if a.watch_pid:
+        runner.watch_parent(a.watch_pid, log=lambda m: _stderr(m.replace("simulate:", "noise:")))
+    if not Path(a.study).exists():
+        _stderr(f"noise: {a.study}: no such study store")
+        return 2
+    try:
+        run_noise(a.study, a.out, samples=a.samples, relative_step=a.relative_step,
+                  seed=a.seed, workers=a.workers, threads_per_worker=a.threads_per_worker,
+                  scheduler_address=a.scheduler_address or None)
+    except (KeyboardInterrupt, runner.Stopped) as e:
+        _stderr(f"noise: stopped ({e or 'interrupted'}); nothing was written")
+        return 130 if isinstance(e, KeyboardInterrupt) else 143
+    except DebrisflowError as e:
+        _stderr(f"noise: {e}")
+        return e.exit_code
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
