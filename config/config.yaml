@@ -22,6 +22,7 @@ study:
   noise:                         # numerical noise, measured (rule noise; docs/study.md "Noise")
     samples: 256                 # M study samples rerun with inputs moved: 2 M runs (~8% of the study)
     relative_step: 1.0e-9        # each input moved by this fraction of its value
+    method: pair                 # pair: 2 M runs; second_difference: 3 M runs, for steps ~5e-3
   accuracy_in_report: true       # the report shows what accuracy costs in time (docs/accuracy.md)
 dask:
   workers: 2                     # local worker processes (Snakemake threads match)

@@ -128,7 +128,7 @@ def test_out_of_bounds_lists_an_impossible_arrival_with_its_rerun_command(tmp_pa
     assert "debrisflow rerun results/tiny/study.zarr 3" in page and "0.02" in page
 
 
-def _noise_from(sds, rows, base, pert, status=None, reached_p=None):
+def _noise_from(sds, rows, base, pert, status=None, reached_p=None, minus=None):
     """A noise dataset from given base and perturbed outputs (dicts of (M, G) arrays)."""
     M = len(rows)
     names = S.load_problem(sds)["names"]
@@ -142,7 +142,9 @@ def _noise_from(sds, rows, base, pert, status=None, reached_p=None):
 
     return N.noise_dataset(sds, np.asarray(rows), Xb, Xb * (1 + 1e-9), np.ones_like(Xb),
                            res(base, None, None), res(pert, status, reached_p),
-                           relative_step=1e-9, seed=7, wall=1.5, workers=2)
+                           relative_step=1e-9, seed=7, wall=1.5, workers=2,
+                           Xm=None if minus is None else Xb * (1 - 1e-9),
+                           rm=None if minus is None else res(minus, None, None))
 
 
 def test_failed_and_censored_noise_runs_are_recorded_not_dropped(tmp_path):
@@ -249,3 +251,58 @@ def test_one_sentence_per_output_names_the_dominant_inputs(tmp_path):
     note = estimator_note(sob)
     assert "estimator noise" in note and "read the intervals" in note
     assert "S1 &le; ST" in note
+
+
+# -------------------------------------------------------- the second-difference stencil
+
+def test_second_difference_cancels_the_smooth_change_of_a_larger_step():
+    X = _box(256)
+    Xp, Xm, sign = N.stencil(X, BOUNDS, 5e-3, seed=3)
+    lo, hi = np.array(BOUNDS).T
+    assert np.all((Xp >= lo) & (Xp <= hi) & (Xm >= lo) & (Xm <= hi))
+    assert np.allclose(Xp - X, X - Xm)  # symmetric about the study sample
+    assert np.array_equal(sign, N.perturb(X, BOUNDS, 5e-3, seed=3)[1])
+    study = smooth(_box(4096, seed=2))
+    pair = N.noise_share(smooth(X), smooth(Xp), study)
+    second = N.noise_share(smooth(X), smooth(Xp), study, minus=smooth(Xm))
+    assert pair > 1e-6  # a step of 5e-3 is seen by the pair as "noise" ...
+    assert second < 1e-3 * pair  # ... and cancelled by the second difference
+    # at a bound the step is shortened, never out of the box
+    Xb = np.array([[24.0, 0.15, 0.4]])
+    p, m, _ = N.stencil(Xb, BOUNDS, 5e-3, seed=1)
+    assert np.all(p[0, [0, 2]] == Xb[0, [0, 2]]) and np.all(m[0, [0, 2]] == Xb[0, [0, 2]])
+
+
+def test_second_difference_gives_a_known_noise_share():
+    rng = np.random.default_rng(12)
+    M, sigma = 400, 0.05
+    X = _box(M)
+    Xp, Xm, _ = N.stencil(X, BOUNDS, 5e-3, seed=5)
+    Xs = _box(8192, seed=4)
+    study = smooth(Xs) + sigma * rng.standard_normal(len(Xs))
+    runs = [smooth(x) + sigma * rng.standard_normal(M) for x in (X, Xp, Xm)]
+    truth = sigma ** 2 / np.var(study)
+    share = N.noise_share(*runs[:2], study, minus=runs[2])
+    assert abs(share - truth) < 3 * truth * np.sqrt(2.0 / (M - 1)), (share, truth)
+    lo, hi = N.noise_share_interval(*runs[:2], study, minus=runs[2], seed=5)
+    assert lo < truth < hi
+
+
+def test_a_second_difference_noise_store_is_analysed_with_its_third_run(tmp_path):
+    sds, _, _ = _debrisflow_store(tmp_path / "study.zarr")
+    sds["peak_depth"].values[:] += np.random.default_rng(3).random(sds["peak_depth"].shape)
+    rows = N.noise_rows(8, 5, True, 8)
+    base = {o: sds[o].values[rows].copy() for o in ("arrival_time", "peak_depth")}
+    pert = {o: v + 0.1 * np.arange(8)[:, None] for o, v in base.items()}  # linear: cancelled
+    minus = {o: v - 0.1 * np.arange(8)[:, None] for o, v in base.items()}
+    minus["peak_depth"][3, 1] += 0.3  # one noisy run
+    nds = _noise_from(sds, rows, base, pert, minus=minus)
+    assert nds.attrs["method"] == "second_difference" and nds.attrs["runs"] == 24
+    N.write_store(nds, tmp_path / "noise.zarr")
+    sob = analyze_dataset(sds, num_resamples=20, noise=S.open_zarr(tmp_path / "noise.zarr"))
+    sh = sob["noise_share"].values
+    assert np.all(np.isnan(sh[0]))  # the arrival is the same in every run: no variance
+    assert np.allclose(sh[1, [0, 2]], 0.0, atol=1e-20)
+    d = np.zeros(8)
+    d[3] = 0.3
+    assert np.isclose(sh[1, 1], np.var(d, ddof=1) / 6 / np.var(sds["peak_depth"].values[:, 1]))

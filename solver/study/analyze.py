@@ -222,8 +222,13 @@ def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
                      noise_runs=int(noise.attrs["runs"]), noise_wall=float(noise.attrs["wall"]),
                      noise_solver_time=float(noise.attrs.get("solver_time", np.nan)),
                      noise_base_unequal=int((~noise["base_equal"].values).sum()),
-                     noise_method="var(Y_perturbed - Y_base) / 2 / var(Y): M study samples "
-                     "rerun with every input moved by relative_step (solver.study.noise)")
+                     noise_stencil=str(noise.attrs.get("method", "pair")),
+                     noise_method=("var(Y+ - 2 Y + Y-) / 6 / var(Y): M study samples rerun "
+                                   "with every input moved both ways by relative_step"
+                                   if noise.attrs.get("method") == "second_difference" else
+                                   "var(Y_perturbed - Y_base) / 2 / var(Y): M study samples "
+                                   "rerun with every input moved by relative_step")
+                     + " (solver.study.noise)")
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 

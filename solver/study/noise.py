@@ -50,6 +50,8 @@ DEFAULT_SAMPLES = 256
 DEFAULT_RELATIVE_STEP = 1e-9
 #: share of the variance above which the report warns
 WARN_SHARE = 0.01
+#: ``pair``: base and one moved run; ``second_difference``: base and runs moved both ways
+METHODS = ("pair", "second_difference")
 
 
 def _stderr(msg):
@@ -91,36 +93,62 @@ def perturb(X, bounds, relative_step: float, seed: int):
 
 # ------------------------------------------------------------------------------ the share
 
-def noise_share(base, perturbed, study_values) -> float:
+def stencil(X, bounds, relative_step: float, seed: int):
+    """(X + h s, X - h s, s): the second-difference stencil about each row of ``X``.
+
+    The signs ``s`` are those of :func:`perturb`; ``h`` is ``relative_step`` of each
+    value (of the range for a value of 0), shortened where ``X +- h`` would leave
+    ``[low, high]``.
+    """
+    X = np.asarray(X, dtype=float)
+    lo = np.array([b[0] for b in bounds], dtype=float)
+    hi = np.array([b[1] for b in bounds], dtype=float)
+    _, sign = perturb(X, bounds, relative_step, seed)
+    h = relative_step * np.where(X != 0.0, np.abs(X), hi - lo)
+    h = np.minimum(h, np.minimum(X - lo, hi - X))
+    return X + sign * h, X - sign * h, sign
+
+
+def _difference(base, perturbed, minus=None):
+    """(d, c): the difference that cancels the smooth part, and var(d) / var(noise)."""
+    b = np.asarray(base, dtype=float)
+    p = np.asarray(perturbed, dtype=float)
+    if minus is None:
+        d, c = p - b, 2.0
+    else:  # Y(x + h) - 2 Y(x) + Y(x - h): (1 + 4 + 1) times the noise variance
+        d, c = p - 2.0 * b + np.asarray(minus, dtype=float), 6.0
+    return d[np.isfinite(d)], c
+
+
+def noise_share(base, perturbed, study_values, minus=None) -> float:
     """var(perturbed - base) / 2 / var(study_values); NaN without two pairs or variance.
 
     ``base`` and ``perturbed`` are the outputs of the same M samples (non-finite
     pairs are left out: the caller counts them); ``study_values`` are the output
-    over the whole study.
+    over the whole study.  With ``minus`` (the runs moved the other way), the second
+    difference: var(perturbed - 2 base + minus) / 6 / var(study_values).
     """
-    d = np.asarray(perturbed, dtype=float) - np.asarray(base, dtype=float)
-    d = d[np.isfinite(d)]
+    d, c = _difference(base, perturbed, minus)
     v = float(np.var(np.asarray(study_values, dtype=float)))
     if d.size < 2 or not v > 0.0:
         return float("nan")
-    return float(np.var(d, ddof=1)) / 2.0 / v
+    return float(np.var(d, ddof=1)) / c / v
 
 
 def noise_share_interval(base, perturbed, study_values, *, num_resamples=200,
-                         conf_level=0.95, seed=1):
+                         conf_level=0.95, seed=1, minus=None):
     """(low, high) bootstrap percentile interval of :func:`noise_share` over the pairs.
 
     The study's variance is taken as known (its own sampling error is far
     smaller than that of M differences).  Seeded; NaN where the share is.
     """
-    d = np.asarray(perturbed, dtype=float) - np.asarray(base, dtype=float)
-    d = d[np.isfinite(d)]
+    d, c = _difference(base, perturbed, minus)
     v = float(np.var(np.asarray(study_values, dtype=float)))
     if d.size < 2 or not v > 0.0:
         return float("nan"), float("nan")
     rng = np.random.default_rng([int(seed), 8])
     idx = rng.integers(0, d.size, size=(int(num_resamples), d.size))
-    s = np.var(d[idx], axis=1, ddof=1) / 2.0 / v
+    s = np.var(d[idx], axis=1, ddof=1) / c / v
     a = (1.0 - conf_level) / 2.0
     return float(np.quantile(s, a)), float(np.quantile(s, 1.0 - a))
 
@@ -136,28 +164,36 @@ def shares(noise_ds: xr.Dataset, study_ds: xr.Dataset, outputs, *, num_resamples
     """
     G = study_ds.sizes["gauge"]
     O = len(outputs)
-    ok = (_status(noise_ds, "base_status") == "ok") & (_status(noise_ds, "perturbed_status")
-                                                       == "ok")
+    sets = _sets(noise_ds)
+    ok = np.all([_status(noise_ds, f"{w}_status") == "ok" for w in sets], axis=0)
     out = {k: np.full((O, G), np.nan) for k in ("noise_share", "noise_share_low",
                                                  "noise_share_high")}
     out["noise_pairs_used"] = np.zeros((O, G), dtype=np.int64)
-    rb = noise_ds["base_reached"].values
-    rp = noise_ds["perturbed_reached"].values
-    out["noise_censored"] = ((~rb | ~rp) & ok[:, None]).sum(axis=0).astype(np.int64)
-    out["noise_censored_mixed"] = ((rb != rp) & ok[:, None]).sum(axis=0).astype(np.int64)
+    rs = np.stack([noise_ds[f"{w}_reached"].values for w in sets])
+    out["noise_censored"] = (np.any(~rs, axis=0) & ok[:, None]).sum(axis=0).astype(np.int64)
+    mixed = np.any(rs, axis=0) & np.any(~rs, axis=0)
+    out["noise_censored_mixed"] = (mixed & ok[:, None]).sum(axis=0).astype(np.int64)
     out["noise_failed"] = np.int64((~ok).sum())
     for o, name in enumerate(outputs):
         Yb, Yp = noise_ds[f"base_{name}"].values, noise_ds[f"perturbed_{name}"].values
+        Ym = noise_ds[f"minus_{name}"].values if "minus" in sets else None
         Ys = study_ds[name].values
         for g in range(G):
             b, p = Yb[ok, g], Yp[ok, g]
-            fin = np.isfinite(b) & np.isfinite(p)
+            m = None if Ym is None else Ym[ok, g]
+            fin = np.isfinite(b) & np.isfinite(p) & (True if m is None else np.isfinite(m))
+            m = None if m is None else m[fin]
             out["noise_pairs_used"][o, g] = int(fin.sum())
-            out["noise_share"][o, g] = noise_share(b[fin], p[fin], Ys[:, g])
+            out["noise_share"][o, g] = noise_share(b[fin], p[fin], Ys[:, g], minus=m)
             lo, hi = noise_share_interval(b[fin], p[fin], Ys[:, g], num_resamples=num_resamples,
-                                          conf_level=conf_level, seed=seed)
+                                          conf_level=conf_level, seed=seed, minus=m)
             out["noise_share_low"][o, g], out["noise_share_high"][o, g] = lo, hi
     return out
+
+
+def _sets(ds):
+    """The run sets of a noise dataset: base, perturbed (and minus)."""
+    return ("base", "perturbed") + (("minus",) if "minus_status" in ds else ())
 
 
 def _status(ds, name):
@@ -166,8 +202,9 @@ def _status(ds, name):
 
 # -------------------------------------------------------------------------- the noise runs
 
-def noise_plan(study_ds: xr.Dataset, samples: int, relative_step: float, seed: int | None = None):
-    """(sample numbers, X base, X perturbed, signs) of a study dataset's noise set."""
+def noise_plan(study_ds: xr.Dataset, samples: int, relative_step: float, seed: int | None = None,
+               method: str = "pair"):
+    """(sample numbers, X base, X perturbed, X minus or None, signs) of the noise set."""
     from solver.study import store as S
 
     prob = S.load_problem(study_ds)
@@ -176,8 +213,13 @@ def noise_plan(study_ds: xr.Dataset, samples: int, relative_step: float, seed: i
     rows = noise_rows(N, len(names), so, samples)
     Xb = np.stack([study_ds[n].values[rows] for n in names], axis=1).astype(float)
     seed = int(study_ds.attrs["seed"]) if seed is None else int(seed)
+    if method == "second_difference":
+        Xp, Xm, sign = stencil(Xb, prob["bounds"], relative_step, seed)
+        return rows, Xb, Xp, Xm, sign
+    if method != "pair":
+        raise ValueError(f"noise method {method!r}: one of {METHODS}")
     Xp, sign = perturb(Xb, prob["bounds"], relative_step, seed)
-    return rows, Xb, Xp, sign
+    return rows, Xb, Xp, None, sign
 
 
 def _tasks(n: int, workers: int, size: int = 16):
@@ -233,7 +275,7 @@ def run_set(client, model, scene_yaml, names, X, G, log=_stderr, label="noise") 
 
 
 def noise_dataset(study_ds, rows, Xb, Xp, sign, rb, rp, *, relative_step, seed, wall,
-                  workers) -> xr.Dataset:
+                  workers, Xm=None, rm=None) -> xr.Dataset:
     """``noise.zarr``'s dataset from the two sets of runs (``run_chunk`` results)."""
     from solver.study import store as S
 
@@ -248,9 +290,12 @@ def noise_dataset(study_ds, rows, Xb, Xp, sign, rb, rp, *, relative_step, seed, 
                                                    "long_name": f"{n} of the study sample"})
         data[f"perturbed_{n}"] = (("pair",), Xp[:, j], {
             "units": S._units(n), "long_name": f"{n} moved by {relative_step:g} of its value"})
+        if Xm is not None:
+            data[f"minus_{n}"] = (("pair",), Xm[:, j], {
+                "units": S._units(n), "long_name": f"{n} moved the other way"})
     stored = {o: study_ds[o].values[rows] for o in outputs}
     equal = np.ones(M, dtype=bool)
-    for which, r in (("base", rb), ("perturbed", rp)):
+    for which, r in (("base", rb), ("perturbed", rp)) + ((("minus", rm),) if rm else ()):
         data[f"{which}_status"] = (("pair",), np.array(r["status"], dtype=object),
                                    {"units": "1", "long_name": "ok or 'failed: <error>'"})
         data[f"{which}_reached"] = (dims, r["reached"], {
@@ -275,8 +320,9 @@ def noise_dataset(study_ds, rows, Xb, Xp, sign, rb, rp, *, relative_step, seed, 
                             {"long_name": "study parameter (dotted scene key)"})}
     attrs = {"title": "debrisflow numerical-noise runs (issue 8)",
              "relative_step": float(relative_step), "seed": int(seed), "M": int(M),
-             "runs": int(2 * M), "wall": float(wall), "workers": int(workers),
-             "solver_time": float(np.nansum(rb["wall_time"]) + np.nansum(rp["wall_time"])),
+             "runs": int((3 if rm else 2) * M), "wall": float(wall), "workers": int(workers),
+             "solver_time": float(sum(np.nansum(r["wall_time"]) for r in (rb, rp, rm) if r)),
+             "method": "second_difference" if rm else "pair",
              "outputs": json.dumps(outputs), "code_hash": S.code_hash(),
              "study_fingerprint": study_ds.attrs.get("fingerprint", ""),
              "t_end": float(study_ds.attrs.get("t_end", np.nan)),
@@ -301,7 +347,7 @@ def write_store(ds: xr.Dataset, path) -> None:
 
 def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
               relative_step=DEFAULT_RELATIVE_STEP, seed=None, workers=2, threads_per_worker=1,
-              scheduler_address=None, client=None, log=_stderr) -> xr.Dataset:
+              scheduler_address=None, client=None, log=_stderr, method="pair") -> xr.Dataset:
     """Rule ``noise``: the base and perturbed runs of the noise set into ``noise.zarr``."""
     from solver.study import store as S
     from solver.study.evaluate import warm_up
@@ -312,13 +358,15 @@ def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
     model = sds.attrs.get("model", "debrisflow")
     scene_yaml = sds.attrs["scene"]
     names = S.load_problem(sds)["names"]
-    rows, Xb, Xp, sign = noise_plan(sds, samples, relative_step, seed)
+    rows, Xb, Xp, Xm, sign = noise_plan(sds, samples, relative_step, seed, method)
     M = rows.size
+    k = 2 if Xm is None else 3
     if M < int(samples):
         log(f"noise: the study has N = {sds.attrs['N']} base points: {M} noise pairs, not "
             f"{samples}")
+    how = "" if Xm is None else " either way (second differences)"
     log(f"noise: {M} samples of the study, each run as stored and with every input moved by "
-        f"a relative {relative_step:g}: {2 * M} runs")
+        f"a relative {relative_step:g}{how}: {k * M} runs")
     own = client is None
     cluster = None
     try:
@@ -330,8 +378,10 @@ def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
         log(f"noise: {len(warm)} workers warmed up in {time.perf_counter() - t_w:.2f} s")
         t0 = time.perf_counter()
         # base and perturbed rows side by side, so the two halves see the same load
-        X = np.empty((2 * M, Xb.shape[1]))
-        X[0::2], X[1::2] = Xb, Xp
+        X = np.empty((k * M, Xb.shape[1]))
+        X[0::k], X[1::k] = Xb, Xp
+        if Xm is not None:
+            X[2::k] = Xm
         r = run_set(client, model, scene_yaml, names, X, sds.sizes["gauge"], log=log)
         wall = time.perf_counter() - t0
         nw = len(warm)
@@ -340,14 +390,14 @@ def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
             client.close()
             if cluster is not None:
                 cluster.close()
-    rb = {k: v[0::2] for k, v in r.items()}
-    rp = {k: v[1::2] for k, v in r.items()}
-    ds = noise_dataset(sds, rows, Xb, Xp, sign, rb, rp, relative_step=relative_step,
+    rb, rp, rm = ({key: v[i::k] for key, v in r.items()} for i in range(3))
+    ds = noise_dataset(sds, rows, Xb, Xp, sign, rb, rp, Xm=Xm, rm=rm if k == 3 else None,
+                       relative_step=relative_step,
                        seed=int(sds.attrs["seed"]) if seed is None else int(seed), wall=wall,
                        workers=nw)
     sds.close()
     write_store(ds, out_path)
-    failed = [(int(ds["sample"].values[i]), w, s) for w in ("base", "perturbed")
+    failed = [(int(ds["sample"].values[i]), w, s) for w in _sets(ds)
               for i, s in enumerate(_status(ds, f"{w}_status")) if s != "ok"]
     for smp, w, s in failed[:10]:
         log(f"noise: the {w} run of sample {smp} failed ({s}); the pair is left out of the "
@@ -356,7 +406,7 @@ def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
     if neq:
         log(f"noise: {neq} of {M} base reruns differ from the stored study values (the solver "
             "changed since the study, or a run is not reproducible)")
-    log(f"noise: {2 * M} runs in {wall:.1f} s wall ({2 * M / max(wall, 1e-9):.1f} runs/s on "
+    log(f"noise: {k * M} runs in {wall:.1f} s wall ({k * M / max(wall, 1e-9):.1f} runs/s on "
         f"{nw} workers; solver time {ds.attrs['solver_time']:.1f} s; "
         f"{time.perf_counter() - t_all:.1f} s in all); {len(failed)} failed; wrote {out_path}")
     return ds
@@ -429,6 +479,8 @@ def main(argv=None):
     p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES)
     p.add_argument("--relative-step", type=float, default=DEFAULT_RELATIVE_STEP)
     p.add_argument("--seed", type=int, default=None, help="default: the study's seed")
+    p.add_argument("--method", choices=METHODS, default="pair",
+                   help="pair: var(Y+ - Y) / 2; second_difference: var(Y+ - 2 Y + Y-) / 6")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--threads-per-worker", type=int, default=1)
     p.add_argument("--scheduler-address", default=None)
@@ -446,7 +498,8 @@ def main(argv=None):
         return 2
     try:
         run_noise(a.study, a.out, samples=a.samples, relative_step=a.relative_step,
-                  seed=a.seed, workers=a.workers, threads_per_worker=a.threads_per_worker,
+                  seed=a.seed, method=a.method, workers=a.workers,
+                  threads_per_worker=a.threads_per_worker,
                   scheduler_address=a.scheduler_address or None)
     except (KeyboardInterrupt, runner.Stopped) as e:
         _stderr(f"noise: stopped ({e or 'interrupted'}); nothing was written")

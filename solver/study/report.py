@@ -409,6 +409,11 @@ def noise_section(sob, noise=None) -> str:
              "are two draws of that scatter, so the numerical share of the variance is "
              "var(Y<sub>moved</sub> - Y<sub>base</sub>) / 2 / var(Y). Numerical variance is "
              f"read by the Sobol analysis as sensitivity. Cost: {cost}.</p>")
+    if sob.attrs.get("noise_stencil") == "second_difference":
+        intro = intro.replace(
+            "var(Y<sub>moved</sub> - Y<sub>base</sub>) / 2 / var(Y)",
+            "var(Y<sub>+</sub> - 2 Y + Y<sub>-</sub>) / 6 / var(Y), from runs moved both ways "
+            "(the second difference cancels the smooth change of the step)")
     return intro + tab + "".join(warns) + "".join(extra)
 
 

@@ -60,6 +60,7 @@ rule noise:
     params:
         samples=CFG["study"]["noise"]["samples"],
         step=CFG["study"]["noise"]["relative_step"],
+        method=CFG["study"]["noise"]["method"],
         workers=DASK["workers"],
         tpw=DASK["threads_per_worker"],
         address=f"--scheduler-address {ADDRESS}" if ADDRESS else "",
@@ -68,7 +69,7 @@ rule noise:
     shell:
         # --watch-pid $PPID: stop with Snakemake, as simulate does
         "{PY} -m solver.study.noise --study {input:q} --out {output:q} "
-        "--samples {params.samples} --relative-step {params.step} "
+        "--samples {params.samples} --relative-step {params.step} --method {params.method} "
         "--workers {params.workers} --threads-per-worker {params.tpw} {params.address} "
         "--watch-pid $PPID 2>&1 | tee {log:q}"
 

@@ -100,6 +100,15 @@ properties:
             description: >
               M, the noise pairs: the first M points of the study's Sobol sample (at most
               N of them are used); 2 M runs
+          method:
+            type: string
+            enum: [pair, second_difference]
+            default: pair
+            description: >
+              pair: each sample run as stored and moved (2 M runs), share = var(Y+ - Y) / 2
+              / var(Y); second_difference: moved both ways (3 M runs), share = var(Y+ - 2 Y +
+              Y-) / 6 / var(Y), which cancels the smooth change of a larger step (e.g. 0.005,
+              the scale of the grid-alignment noise of issue 8)
           relative_step:
             type: number
             exclusiveMinimum: 0
