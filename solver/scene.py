@@ -447,10 +447,21 @@ class Scene:
         return yaml.safe_dump(self.data, sort_keys=False)
 
     def grid(self) -> Grid:
+        """The grid, laid from the gate with a cell size that the aspect ratio does not set.
+
+        See :func:`grid_layout`: a face at the gate (x = 0) and at the bed's
+        end, ``dx`` fixed by the bed, the release volume, width and shape and
+        ``numerics.cells``, and as many cells behind the gate as the release
+        needs, so the cells, the gate and the gauges stay where they are while
+        a study moves ``release.aspect_ratio``.
+        """
         d = self.data
-        n = d["numerics"]["cells"]
-        x_min, x_max = -self.release_length, self.bed_end
-        dx = (x_max - x_min) / n
+        n_r, n_b, dx = grid_layout(d, self.release_length, self.bed_end)
+        x_max = self.bed_end
+        if n_r is None:  # laid from the wall at the release's back
+            n, x_min = n_b, -self.release_length
+        else:
+            n, x_min = n_r + n_b, -n_r * dx
         x = x_min + dx * (np.arange(n) + 0.5)
         th0 = math.radians(d["bed"]["slope_deg"])
         theta = np.full(n, th0)
@@ -492,3 +503,66 @@ def release_size(release: dict):
     factor = {"rectangle": 1.0, "wedge": 0.5, "parabola": 2.0 / 3.0}[release["shape"]]
     L = math.sqrt(area / (factor * eps))
     return L, eps * L
+
+
+#: the aspect ratio of the release that sets the cell size (the flume heap's
+#: eps ~ 0.3, Iverson 1997): the grid of a scene at this ratio is the grid of
+#: numerics.cells cells over release and bed that the project always used
+REF_ASPECT = 0.3
+#: the smallest aspect ratio whose wedge the fixed domain behind
+#: the gate covers (the default study's lowest, config/config.yaml): between
+#: it and any larger ratio the grid, its back wall included, does not change
+COVER_ASPECT = 0.1
+
+
+def grid_layout(data: dict, release_length: float, bed_end: float):
+    """(cells behind the gate, cells on the bed, dx in m) of a scene's grid.
+
+    Issue 8: a grid laid from the release's back wall moves its faces
+    relative to the gate and the gauges whenever the release changes, and
+    the cell that straddles the gate then holds a sliver of the release
+    beside its full depth (a 1 mm sliver beside 1.26 m at aspect ratio
+    0.17312769712880255 produced a 185 m/s film and a 0.024 s arrival at
+    2 m).  So the grid is anchored at the bed: a face at the gate, ``n_b``
+    cells of ``dx = bed_end / n_b`` on the bed, and ``n_r`` cells behind the
+    gate with the back wall at ``-n_r dx``.  ``n_b`` is ``numerics.cells``
+    less the cells a release of the same volume, width and shape at
+    :data:`REF_ASPECT` would take, so ``dx`` depends on the bed, those and
+    ``numerics.cells``, never on ``release.aspect_ratio``.
+
+    A wedge is 0 deep at its back and, on a slope, drains away from it, so
+    the wall need not touch it: the domain behind the gate is fixed, long enough for the release at
+    :data:`COVER_ASPECT` (or for the release itself if that is longer), and
+    the release is integrated onto its cells wherever its back falls.  (With
+    the wall one cell behind the release's back, the wall moved by a cell
+    where ``ceil(L / dx)`` changed, and the outputs jumped there: the 67 m
+    peak by 0.9 % between aspect ratios 0.1785 and 0.179.)  A rectangle's
+    back is a face of full depth, and a parabolic heap's back edge is held by
+    its wall (with a gap of less than a cell behind it, the static heap's edge
+    moved, measured): for them the grid is still laid from the wall at the
+    release's back, ``numerics.cells`` cells over release and bed, returned
+    as ``(None, cells, dx)``; they are not swept by the default study.
+    """
+    n = int(data["numerics"]["cells"])
+    rel = data["release"]
+    if rel["shape"] != "wedge":
+        # the wall exactly at the release's back: the n cells over release and bed
+        return None, n, (release_length + bed_end) / n
+    l_ref = release_size(dict(rel, aspect_ratio=REF_ASPECT))[0]
+    n_ref = int(round(n * l_ref / (l_ref + bed_end)))
+    n_b = max(1, n - min(max(n_ref, 1), n - 1))
+    dx = bed_end / n_b
+    length = release_length
+    if rel["shape"] == "wedge":
+        length = max(length, release_size(dict(rel, aspect_ratio=COVER_ASPECT))[0])
+    n_r = max(1, int(math.ceil(length / dx * (1.0 - 1e-12))))
+    return n_r, n_b, dx
+
+
+def grid_cells(data: dict) -> int:
+    """The number of grid cells a validated scene dict makes (:func:`grid_layout`)."""
+    b = data["bed"]
+    prof = bed_profile(b["slope_deg"], b["segments"])
+    end = prof[-1][1] if prof else b["length"]
+    n_r, n_b, _ = grid_layout(data, release_size(data["release"])[0], end)
+    return n_b if n_r is None else n_r + n_b

@@ -29,7 +29,7 @@ from solver.errors import InputError, SimulationError
 from solver.kernels import template as T
 from solver.kernels.build import build_kernel
 from solver.kernels.physics import flow_frame_profile
-from solver.scene import Scene
+from solver.scene import Scene, grid_cells
 
 UNITS = {
     "x": "m", "arrival_time": "s", "peak_depth": "m", "runout": "m", "t_end": "s",
@@ -63,10 +63,11 @@ def run_bytes(data: dict) -> dict:
     ``output.times`` (h, q, m with ghost cells) and the depth, velocity and
     pore-pressure ratio built from them, with their temporaries, about 8 x
     times x cells floats; ``work``: the state, the work array and the grid,
-    (NWORK + 16) x (cells + 4) floats.  Computed in floats, so absurd inputs
+    (NWORK + 16) x (cells + 4) floats, with the cells the grid really has
+    (:func:`solver.scene.grid_layout`: a long release adds cells).  Computed in floats, so absurd inputs
     give a large number rather than an overflow.
     """
-    n = float(data["numerics"]["cells"])
+    n = float(grid_cells(data))
     nt = float(len(data["output"]["times"]))
     ng = float(len(data["gauges"]))
     nh = math.floor(data["numerics"]["t_end"] / data["output"]["hydrograph_dt"] + 1e-9) + 1.0
@@ -100,7 +101,7 @@ def check_memory(data: dict, limit=None):
     else:
         key = "numerics.cells"
         value = num["cells"]
-        what = f"{num['cells']} cells"
+        what = f"{grid_cells(data)} cells (numerics.cells and the release's length set them)"
     raise InputError(key, value, f"a run whose arrays fit in {limit / GIB:.3g} GiB",
                      f"this one needs {need / GIB:.3g} GiB, for {what}")
 

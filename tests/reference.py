@@ -12,6 +12,12 @@ import numpy as np
 
 EXTENT_FRACTION = 1.0e-3
 K_NEIGHBOUR = 1.0e-2
+EP_RATE = 0.5  # 1/s
+
+
+def nweight(hn, hc, hd):
+    """Weight of a neighbour of depth hn in the gradient of a cell of depth hc."""
+    return np.clip(hn / np.maximum(K_NEIGHBOUR * hc, hd) - 1.0, 0.0, 1.0)
 
 
 def limiter(name, a, b):
@@ -44,13 +50,23 @@ def lam_field(h, m, x, P, a, b):
         with np.errstate(divide="ignore", invalid="ignore"):
             lam = np.where(h > P["h_dry"], np.clip(m / h, 0, 1), 0.0)
         return lam
-    hm = h[a:b + 1].max()
-    ext = max(EXTENT_FRACTION * hm, P["h_dry"])
-    idx = np.nonzero(h[a:b + 1] > ext)[0] + a
+    # the extent: EXTENT_FRACTION of the mass lies behind the tail and as much
+    # ahead of the front, the mass of a cell spread evenly over it
     dx = x[3] - x[2]
-    tail, front = (idx[0], idx[-1]) if idx.size else (b, a)
-    xf = x[front] + 0.5 * dx
-    length = max(xf - (x[tail] - 0.5 * dx), dx)
+    seg = h[a:b + 1]
+    part = EXTENT_FRACTION * seg.sum()
+    left = x[a:b + 1] - 0.5 * dx
+    cum = np.concatenate([[0.0], np.cumsum(seg)])          # mass behind each face
+    if seg.sum() <= 0:
+        tail, xf = left[0], left[-1] + dx
+    else:
+        j = np.nonzero(cum[1:] > part)[0][0]
+        tail = left[j] + dx * (part - cum[j]) / seg[j]
+        rcum = np.concatenate([[0.0], np.cumsum(seg[::-1])])  # mass ahead of each face
+        j = np.nonzero(rcum[1:] > part)[0][0]
+        k = seg.size - 1 - j
+        xf = left[k] + dx - dx * (part - rcum[j]) / seg[k]
+    length = max(xf - tail, dx)
     s = np.clip((xf - x) / length, 0, 1)
     head, body, hf, rf = P["lam"]
     lam = np.where(s <= hf, head,
@@ -68,13 +84,14 @@ def stage(h, q, m, dt, x, P, a, b):
     with np.errstate(divide="ignore", invalid="ignore"):
         v = np.where(h > hd, q / h, 0.0)
     lam = lam_field(h, m, x, P, a, b)
-    # earth pressure coefficient per cell
-    hn_ = np.maximum(K_NEIGHBOUR * h, hd)
-    vl = np.where(np.roll(h, 1) > hn_, np.roll(v, 1), v)
-    vr = np.where(np.roll(h, -1) > hn_, np.roll(v, -1), v)
+    # earth pressure coefficient per cell: a linear ramp from k_a (strain rate
+    # >= 0) to k_p (strain rate <= -EP_RATE); each neighbour's difference
+    # weighted 0 below K_NEIGHBOUR of the cell's depth, 1 above twice that
+    nwl, nwr = nweight(np.roll(h, 1), h, hd), nweight(np.roll(h, -1), h, hd)
     if P["earth"]:
-        tol = 1e-8 * (np.abs(vl) + np.abs(vr)) + 1e-12
-        k = np.where(vr - vl < -tol, P["k_p"], P["k_a"])
+        vx = ((v - np.roll(v, 1)) * nwl + (np.roll(v, -1) - v) * nwr) / (2 * P["dx"])
+        ramp = np.clip(-vx / EP_RATE, 0.0, 1.0)
+        k = P["k_a"] + (P["k_p"] - P["k_a"]) * ramp
         K = k * (1 - lam) + lam if P["pore"] else k
     else:
         k = np.ones(N)
@@ -155,10 +172,8 @@ def stage(h, q, m, dt, x, P, a, b):
     qs = q[i] - r * ((FA[i + 1] - FA[i]) + beta[i] * (PW[i + 1] - PW[i])) + dt * g * P["sin_t"][i] * h[i]
     if P["earth"] and P["pore"]:
         hc = h[i]
-        hn2 = np.maximum(K_NEIGHBOUR * hc, hd)
-        ll = np.where(h[i - 1] > hn2, lam[i - 1], lam[i])
-        lr = np.where(h[i + 1] > hn2, lam[i + 1], lam[i])
-        qs = qs - np.where(hc > hd, dt * g * P["cos_t"][i] * (1 - k[i]) * hc * hc * (lr - ll) * (0.5 / P["dx"]), 0.0)
+        dlam = (lam[i] - lam[i - 1]) * nwl[i] + (lam[i + 1] - lam[i]) * nwr[i]
+        qs = qs - np.where(hc > hd, dt * g * P["cos_t"][i] * (1 - k[i]) * hc * hc * dlam * (0.5 / P["dx"]), 0.0)
     gn = g * P["cos_t"][i]
     if P["curvature"]:
         gn = np.maximum(gn + P["kappa"][i] * v[i] ** 2, 0.0)

@@ -63,6 +63,7 @@ import pytest
 import yaml
 
 from solver import simulate
+from solver.bounds import earliest_arrival, speed_bound
 from solver.kernels import template as T
 from solver.kernels.build import DEFAULT_SCHEME, SCHEMES, build_kernel
 from solver.scene import load_scene
@@ -281,9 +282,11 @@ def energy_model(scene):
 class StepLog:
     """What the solver's state did, step by step (see :func:`per_step`)."""
 
-    def __init__(self, h_dry, energy=None):
+    def __init__(self, h_dry, energy=None, speed_bound=None):
         self.h_dry = h_dry
         self.energy = energy
+        self.speed_bound = speed_bound  # t -> the largest speed physics allows (m/s)
+        self.overspeed = None       # (state, t, speed, bound) of the worst excess
         self.n = 0                  # states seen (the initial one included)
         self.nonfinite = None       # first state with a non-finite value
         self.h_min = math.inf
@@ -310,6 +313,14 @@ class StepLog:
         if qd.any():
             self.dry_momentum += 1
             self.dry_q_max = max(self.dry_q_max, float(np.abs(qd).max()))
+        if self.speed_bound is not None:
+            wet = hh > self.h_dry
+            if wet.any():
+                vmax = float(np.abs(qq[wet] / hh[wet]).max())
+                bound = self.speed_bound(t)
+                if vmax > bound and (self.overspeed is None
+                                     or vmax / bound > self.overspeed[2] / self.overspeed[3]):
+                    self.overspeed = (k, t, vmax, bound)
         rest = not qq.any()
         if self.fixed is not None:
             if self.rest_violation is None and (not rest or not np.array_equal(hh, self.fixed[1])):
@@ -353,7 +364,8 @@ def simulate_case(case_id, scheme):
     scene = load_scene(c.scene, list(c.overrides) + [
         ("numerics.scheme", scheme), ("numerics.early_stop", False),
         ("output.times", times_for(t_end, c.snapshots))])
-    log = StepLog(scene.data["numerics"]["h_dry"], energy_model(scene) if c.energy else None)
+    log = StepLog(scene.data["numerics"]["h_dry"], energy_model(scene) if c.energy else None,
+                  functools.partial(speed_bound, scene))
     with per_step(scene, log):
         r = simulate.run(scene, progress=lambda m: None)
     assert log.n == r.summary["steps"] + 1, "per-step plumbing changed"
@@ -411,6 +423,50 @@ def test_hard_case(case_id, scheme):
     assert log.nonfinite is None, f"non-finite state after step {log.nonfinite}"
     assert log.h_min >= 0.0, f"negative depth {log.h_min:.3e} m in some step"
     check_invariants(r, log)
+
+
+# Found by the bound when it was added (issue 8), not yet fixed: thin cells
+# beside deep ones (the first step from rest, and a thin film at the front)
+# get velocities q / h far above any frictionless dam break, e.g.
+# volume-10000m3-flume: 200.9 m/s after the first step, bound 3.34 m/s;
+# eps-0.001-flume (hll2): 23.3 m/s at 3.53 s, bound 21.7 m/s.  The velocity
+# desingularisation of Kurganov & Petrova (2007) was tried as a cure for the
+# study's noise (no effect there) but not for this.
+_THIN = "a thin cell beside a deep one moves faster than the dam-break bound"
+KNOWN_SPEED: dict = {
+    ("eps-0.001-flume", "hll2"): _THIN,
+    ("micrometre-layer-flume", "hll1"): _THIN,
+    ("micrometre-layer-flume", "hll2"): _THIN,
+    ("micrometre-layer-flume", "hll2-rk2"): _THIN,
+    ("volume-0.01m3-flume", "hll1"): _THIN,
+    ("volume-0.01m3-flume", "hll2"): _THIN,
+    ("volume-0.01m3-flume", "hll2-rk2"): _THIN,
+    ("volume-10000m3-flume", "hll1"): _THIN,
+    ("volume-10000m3-flume", "hll2"): _THIN,
+    ("volume-10000m3-flume", "hll2-rk2"): _THIN,
+    ("volume-1e+06m3-flume", "hll1"): _THIN,
+    ("volume-1e+06m3-flume", "hll2"): _THIN,
+    ("volume-1e+06m3-flume", "hll2-rk2"): _THIN,
+}
+
+
+@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_SPEED))
+def test_speed_bound(case_id, scheme):
+    """No cell with h > h_dry ever moves faster than a frictionless dam break allows.
+
+    solver.bounds.speed_bound: |v0| + 2 c0 + g sin(theta_max) t (issue 8: a
+    1 mm sliver beside the gate reached 185 m/s); and no gauge is reached
+    before solver.bounds.earliest_arrival.
+    """
+    r, log = simulate_case(case_id, scheme)
+    assert log.overspeed is None, (
+        "state {} at t = {:.4g} s: a cell at {:.4g} m/s, the bound is {:.4g} m/s".format(
+            *log.overspeed))
+    c = CASE[case_id]
+    scene = load_scene(c.scene, list(c.overrides))
+    for gx, ta in zip(r.gauges, r.arrival):
+        if not math.isnan(ta):
+            assert ta >= earliest_arrival(scene, gx), (gx, ta, earliest_arrival(scene, gx))
 
 
 @pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_DRY))
@@ -502,3 +558,56 @@ def test_deposit_ten_times_longer(deposit, scheme):
             f"deposit differs from the early-stopped one at t = {times[k]:.4g} s by up to "
             f"{np.abs(long.depth[k] - first.depth[-1]).max():.3e} m")
     assert long.summary["mass"]["relative_error"] < MASS_TOL
+
+
+# ------------------------------------------------------------- smooth in every input
+# Issue 8: a Sobol study reads noise between neighbouring inputs as sensitivity.
+# Each study input is swept with steps of 1/200 of its study range around a
+# few points of the box (the precursor's aspect ratios among them), with every
+# scheme at the default resolution; the largest second difference of each
+# output along a sweep must be at most 1 % of the output's mean, and no
+# arrival may beat solver.bounds.earliest_arrival.
+SWEEP_POINTS = 7
+SMOOTH_TOL = 0.01
+SWEEPS = [("release.aspect_ratio", 0.17312769712880255), ("release.aspect_ratio", 0.1731),
+          ("release.aspect_ratio", 0.3), ("material.phi_bed_deg", 28.0),
+          ("material.phi_bed_deg", 25.0), ("material.phi_int_deg", 42.0),
+          ("material.phi_int_deg", 38.0), ("pore_pressure.head", 0.0),
+          ("pore_pressure.head", 0.2), ("pore_pressure.body", 0.9),
+          ("pore_pressure.body", 0.6)]
+KNOWN_ROUGH: dict = {}
+
+
+def sweep_params():
+    out = []
+    for key, x0 in SWEEPS:
+        for s in SCHEMES:
+            marks = []
+            if (key, x0, s) in KNOWN_ROUGH:
+                marks = [pytest.mark.xfail(strict=True, reason=KNOWN_ROUGH[(key, x0, s)])]
+            out.append(pytest.param(key, x0, s, marks=marks, id=f"{key}={x0:g}-{s}"))
+    return out
+
+
+@pytest.mark.parametrize("key,x0,scheme", sweep_params())
+def test_outputs_smooth_in_inputs(key, x0, scheme):
+    lo, hi = BOX.get(key, {"release.aspect_ratio": [0.1, 0.4]}.get(key, [0.0, 1.0]))
+    step = (hi - lo) / 200.0
+    start = min(max(x0 - step * (SWEEP_POINTS // 2), lo), hi - step * (SWEEP_POINTS - 1))
+    arr, peak = [], []
+    for j in range(SWEEP_POINTS):
+        v = float(start + j * step)
+        scene = load_scene(CORNER_SCENE, CORNER_FIXED + [(key, v), ("numerics.scheme", scheme)])
+        r = simulate.run(scene, progress=lambda m: None)
+        for gx, ta in zip(r.gauges, r.arrival):
+            assert math.isnan(ta) or ta >= earliest_arrival(scene, gx), (key, v, gx, ta)
+        arr.append(r.arrival)
+        peak.append(r.peak)
+    for name, y in (("arrival_time", np.array(arr)), ("peak_depth", np.array(peak))):
+        for k in range(y.shape[1]):
+            col = y[:, k]
+            assert np.all(np.isfinite(col)), (name, k, col)
+            d2 = np.abs(col[2:] - 2 * col[1:-1] + col[:-2]).max() / abs(col.mean())
+            assert d2 <= SMOOTH_TOL, (f"{name} at gauge {k}: second difference {100 * d2:.3g} % "
+                                      f"of the mean along {key} from {start:g} by {step:g}: "
+                                      f"{np.round(col, 5)}")

@@ -123,9 +123,13 @@ def test_table1_earth_pressure(phi_int, phi_bed, ka, kp):
 
 
 def test_earth_k_ignores_noise():
-    assert ph.earth_k(-1e-13, 1e-12, 0.5, 5.0) == 0.5
-    assert ph.earth_k(-1e-3, 1e-12, 0.5, 5.0) == 5.0
-    assert ph.earth_k(0.0, 1e-12, 0.5, 5.0) == 0.5  # at rest: active, as documented
+    # k is a continuous ramp in the strain rate (1/s): a noise-level rate moves it by noise
+    r = ph.EP_RATE
+    assert ph.earth_k(0.0, r, 0.5, 5.0) == 0.5  # at rest: active, as documented
+    assert ph.earth_k(1.0, r, 0.5, 5.0) == 0.5  # extending
+    assert abs(ph.earth_k(-1e-13, r, 0.5, 5.0) - 0.5) < 1e-11
+    assert ph.earth_k(-r, r, 0.5, 5.0) == 5.0 and ph.earth_k(-10 * r, r, 0.5, 5.0) == 5.0
+    assert ph.earth_k(-0.5 * r, r, 0.5, 5.0) == pytest.approx(2.75)
 
 
 def test_resist_projection_never_reverses():

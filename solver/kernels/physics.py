@@ -74,16 +74,45 @@ def desingularise(h, q, h_dry):
     return q / h
 
 
-@njit(**JIT)
-def earth_k(dv, tol, k_a, k_p):
-    """Earth-pressure coefficient from the sign of the velocity difference.
+#: the compressive strain rate (1/s) over which k goes from k_a to k_p.  A
+#: regularisation of eq. (1c)'s switch: measured on the flume (600 cells,
+#: aspect ratio 0.170-0.180), 0.1 1/s left second differences of the peaks of
+#: 0.45 % of their mean (k still flips within a step in the dry head, where
+#: K = k), 0.5 1/s 0.12 %, 2 1/s 0.15 %; 0.5 against 0.1 1/s moves the
+#: arrivals at 2 / 33 / 67 m by +0.03 / +0.05 / +0.03 s (a model choice: the
+#: passive state is mobilised over a finite compression rate)
+EP_RATE = 0.5
 
-    Compressing flow (dv < -tol) takes the passive k_p; extending flow and the
-    indeterminate state at rest (|dv| <= tol) take the active k_a.
+
+@njit(**JIT)
+def earth_k(vx, rate, k_a, k_p):
+    """Earth-pressure coefficient from the longitudinal strain rate vx = dv/dx (1/s).
+
+    Extending flow and the state at rest (vx >= 0) take the active k_a;
+    compressing flow takes the passive k_p once -vx exceeds ``rate``, with a
+    linear ramp between.  The ramp makes k a continuous function of the state:
+    a sign switch made every cell whose neighbours' velocities crossed flip k
+    by a factor of up to 10 in one step, and a run's outputs then jumped between
+    neighbouring inputs (issue 8); a noise-level vx moves k by a noise level.
     """
-    if dv < -tol:
+    w = -vx / rate
+    if w <= 0.0:
+        return k_a
+    if w >= 1.0:
         return k_p
-    return k_a
+    return k_a + (k_p - k_a) * w
+
+
+@njit(**JIT)
+def neighbour_weight(hn, hc, fraction, h_dry):
+    """Weight (0..1) of a neighbour of depth ``hn`` in a gradient of a cell of depth ``hc``.
+
+    0 for a neighbour at most ``fraction`` of the cell's depth (or dry), 1 from
+    twice that, linear between: a nearly dry neighbour does not set a deep
+    cell's gradient, and a neighbour that fills up enters it continuously.
+    """
+    r = hn / max(fraction * hc, h_dry) - 1.0
+    return min(max(r, 0.0), 1.0)
 
 
 @njit(**JIT)
@@ -207,23 +236,40 @@ def flow_frame_profile(h, x, a, b, lo, hi, head, body, head_fraction, ramp_fract
                        extent_fraction, lam):
     """Lay the flow-frame pore-pressure profile over the flow's current extent.
 
-    The extent is where h exceeds ``extent_fraction`` of the largest depth in
-    cells a..b; lam is written for cells lo..hi (Iverson 1997, the flume
-    calculation: head, ramp and body re-applied as the flow elongates).
+    The extent runs from the tail, behind which lies ``extent_fraction`` of
+    the mass in cells a..b, to the front, ahead of which lies as much; lam is
+    written for cells lo..hi (Iverson 1997, the flume calculation: head, ramp
+    and body re-applied as the flow elongates).  Both ends are found inside a
+    cell, with the mass spread evenly over it, so they move continuously with
+    the state.  (Issue 8: the extent taken from whole cells above a depth
+    threshold jumped by a cell, and by many where a thin film left in the
+    hopper crossed the threshold unevenly, and with it lam in every cell; the
+    outputs jumped between neighbouring inputs.)
     """
-    hmax = 0.0
-    for i in range(a, b + 1):
-        hmax = max(hmax, h[i])
-    h_ext = max(extent_fraction * hmax, h_dry)
-    i_tail = b
-    i_front = a
-    for i in range(a, b + 1):
-        if h[i] > h_ext:
-            i_tail = min(i_tail, i)
-            i_front = max(i_front, i)
     dxc = x[3] - x[2]
-    x_front = x[i_front] + 0.5 * dxc
-    inv_length = 1.0 / max(x_front - (x[i_tail] - 0.5 * dxc), dxc)
+    mass = 0.0
+    for i in range(a, b + 1):
+        mass += h[i]
+    if mass <= 0.0:
+        x_tail = x[a] - 0.5 * dxc
+        x_front = x[b] + 0.5 * dxc
+    else:
+        part = extent_fraction * mass
+        acc = 0.0
+        x_tail = x[b] + 0.5 * dxc
+        for i in range(a, b + 1):
+            if acc + h[i] > part:
+                x_tail = x[i] - 0.5 * dxc + dxc * (part - acc) / h[i]
+                break
+            acc += h[i]
+        acc = 0.0
+        x_front = x[a] - 0.5 * dxc
+        for i in range(b, a - 1, -1):
+            if acc + h[i] > part:
+                x_front = x[i] + 0.5 * dxc - dxc * (part - acc) / h[i]
+                break
+            acc += h[i]
+    inv_length = 1.0 / max(x_front - x_tail, dxc)
     for i in range(lo, hi + 1):
         s = (x_front - x[i]) * inv_length
         lam[i] = flow_frame_lambda(min(max(s, 0.0), 1.0), head, body, head_fraction,

@@ -36,11 +36,13 @@ from numba import njit
 from solver.kernels.physics import (  # noqa: F401  (the limiters are picked by name)
     JIT,
     desingularise,
+    EP_RATE,
     earth_k,
     flow_frame_profile,
     hll_face,
     mc,
     minmod,
+    neighbour_weight,
     resist,
     rest_face,
     vanleer,
@@ -87,8 +89,8 @@ ST_STOPPED = 2   # every cell at rest and held by friction: a fixed point
 ST_FAILED = 3    # a non-finite or negative value
 ST_EMPTY = 4     # all material has left the domain
 
-EXTENT_FRACTION = 1.0e-3  # the flow's extent: where h > this fraction of max h
-K_NEIGHBOUR = 1.0e-2      # a neighbour thinner than this fraction does not set k
+EXTENT_FRACTION = 1.0e-3  # the flow's extent: this fraction of the mass lies beyond each end
+K_NEIGHBOUR = 1.0e-2      # a neighbour thinner than this fraction does not set k (ramp to 2x)
 NEG_TOL = 1.0e-14         # negative depths above -NEG_TOL * max h are round-off
 
 
@@ -206,13 +208,15 @@ def coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
             lam[i] = 0.0
     # @end
     cmax = 0.0
+    inv2dx = 0.5 / (x[3] - x[2])
     for i in range(lo + 1, hi):
         # @if earth_pressure
+        # the strain rate from the neighbours, each weighted by its depth
         hc = h[i]
-        hn_ = max(K_NEIGHBOUR * hc, h_dry)
-        vl = v[i - 1] if h[i - 1] > hn_ else v[i]
-        vr = v[i + 1] if h[i + 1] > hn_ else v[i]
-        k = earth_k(vr - vl, 1.0e-8 * (abs(vl) + abs(vr)) + 1.0e-12, k_a, k_p)
+        vc = v[i]
+        dvl = (vc - v[i - 1]) * neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
+        dvr = (v[i + 1] - vc) * neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
+        k = earth_k((dvl + dvr) * inv2dx, EP_RATE, k_a, k_p)
         kk[i] = k
         # @if pore_pressure
         beta[i] = g * cos_t[i] * (k * (1.0 - lam[i]) + lam[i])
@@ -330,10 +334,10 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
         # that the face pressure (with lam fixed per cell) does not carry.
         hc = h[i]
         if hc > h_dry:
-            hn_ = max(K_NEIGHBOUR * hc, h_dry)
-            ll = lam[i - 1] if h[i - 1] > hn_ else lam[i]
-            lr = lam[i + 1] if h[i + 1] > hn_ else lam[i]
-            qs -= dt * g * cos_t[i] * (1.0 - kk[i]) * hc * hc * (lr - ll) * (0.5 / dx)
+            lc = lam[i]
+            dll = (lc - lam[i - 1]) * neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
+            dlr = (lam[i + 1] - lc) * neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
+            qs -= dt * g * cos_t[i] * (1.0 - kk[i]) * hc * hc * (dll + dlr) * (0.5 / dx)
         # @end
         if hi_ > h_dry:
             # @if bed_friction
