@@ -54,8 +54,8 @@ def e2e(tmp_path_factory):
 
 def test_study_outputs(e2e):
     out = e2e["out"]
-    for f in ("report.html", "study.zarr", "sobol.zarr", "samples.csv", "study.json",
-              "figures/indices.png", "logs/simulate.log"):
+    for f in ("report.html", "study.zarr", "sobol.zarr", "noise.zarr", "samples.csv",
+              "study.json", "figures/indices.png", "logs/simulate.log", "logs/noise.log"):
         assert (out / f).exists(), f
     ds = S.open_store(out / "study.zarr").load()
     assert ds.sizes["sample"] == 96 and ds.sizes["gauge"] == 3
@@ -76,6 +76,22 @@ def test_study_outputs(e2e):
     assert "never reached it (arrival censored at t_end = 6 s)" in analyze_log
     sim_log = (out / "logs" / "simulate.log").read_text()
     assert re.search(r"simulate: 96/96 runs \(100%\), [\d.]+ runs/s", sim_log)
+    # the numerical noise (issue 8): 6 samples run twice, its cost in the log, its share
+    # stored beside the indices and shown in the report
+    noise_log = (out / "logs" / "noise.log").read_text()
+    assert re.search(r"noise: 12/12 runs \(100%\), [\d.]+ runs/s, elapsed \w+, ETA", noise_log)
+    assert re.search(r"noise: 12 runs in [\d.]+ s wall", noise_log)
+    nz = S.open_zarr(out / "noise.zarr").load()
+    assert nz.sizes["pair"] == 6 and list(nz["sample"].values) == [12 * i for i in range(6)]
+    assert bool(np.all(nz["base_equal"].values))  # the base reruns equal the study's values
+    assert nz.attrs["study_fingerprint"] == ds.attrs["fingerprint"]
+    assert sob["noise_share"].dims == ("output", "gauge")
+    assert sob["noise_share"].attrs["units"] == "1"
+    assert np.all(np.isfinite(sob["noise_share"].values)) and sob.attrs["noise_samples"] == 6
+    assert "numerical noise share of arrival_time at 2 m" in analyze_log
+    page = (out / "report.html").read_text()
+    assert "Numerical noise" in page and "numerical share of variance" in page
+    assert "Runs outside physical bounds" in page and "is dominated at 2 m by" in page
 
 
 def test_report_is_self_contained(e2e):
