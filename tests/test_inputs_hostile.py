@@ -19,6 +19,7 @@ from solver.cli import main
 from solver.errors import ECHO_LIMIT, InputError, short_repr
 from solver.scene import (MAX_SCENE_BYTES, MAX_YAML_ALIASES, MAX_YAML_NODES, list_scenes,
                           load_scene, load_yaml_text, read_yaml_file)
+from solver.scene import grid_cells
 from solver.simulate import check_memory, run_bytes
 
 MAX_ERR = 1200  # characters: every message here is one line of a few hundred
@@ -311,7 +312,10 @@ def test_memory_estimate():
     """The estimate counts the arrays run() allocates; the shipped scenes need little."""
     d = load_scene("usgs-flume-1995").data
     parts = run_bytes(d)
-    n, nt, ng = 600, 5, 3
+    # the cells the grid really has: numerics.cells = 600 plus the fixed domain behind
+    # the gate that covers the release at the study's lowest aspect ratio (scene.grid_layout)
+    n, nt, ng = grid_cells(d), 5, 3
+    assert n >= 600
     assert parts["hydrographs"] == 8 * (ng + 1) * (20.0 / 0.05 + 1)
     assert parts["snapshots"] == 8 * nt * (3 * (n + 4) + 5 * n)
     assert sum(parts.values()) < 2 ** 20
