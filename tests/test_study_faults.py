@@ -275,10 +275,14 @@ def test_the_runner_ends_itself_and_its_workers_when_its_parent_dies(tmp_path):
         for line in p.stderr:  # progress lines come after chunks are written
             if "runs (" in line and "runs/s" in line:
                 break
+        runner = psutil.Process(p.pid)
+        runner.suspend()  # frozen mid-study: it cannot finish before its parent dies
+        assert S.pending_chunks(work), "the study finished before its parent was killed"
         kids = _descendants(p.pid)
         assert kids, "the runner has no worker processes"
         parent.kill()
         parent.wait()
+        runner.resume()
         rest = p.stderr.read()
         assert p.wait(timeout=120) == 143, rest
     finally:
@@ -465,6 +469,8 @@ def test_study_folder_made_read_only_mid_study(tmp_path):
     folder = tmp_path / "study"
     folder.mkdir()
     out, work = folder / "study.zarr", folder / ".study.zarr.partial"
+    import psutil
+
     p = subprocess.Popen(_runner(specf, csv, out), stderr=subprocess.PIPE, text=True)
     lines = []
     try:
@@ -472,14 +478,16 @@ def test_study_folder_made_read_only_mid_study(tmp_path):
             lines.append(line)
             if "runs (" in line and "runs/s" in line:
                 break
+        runner = psutil.Process(p.pid)
+        runner.suspend()  # frozen mid-study while its folder turns read-only
+        assert S.pending_chunks(work), "the study finished before the folder was read-only"
         with read_only(folder):
+            runner.resume()
             rest = p.stderr.read()
             rc = p.wait(timeout=200)
     finally:
         if p.poll() is None:
             p.kill()
-    if rc == 0:
-        pytest.skip("the study finished before the folder was read-only")
     assert rc == 1, "".join(lines) + rest
     assert "cannot write the study store" in rest and "Traceback" not in rest, rest
     assert S.verify(work) == []

@@ -144,10 +144,43 @@ def test_one_samples_run_dataset_target(e2e):
     np.testing.assert_array_equal(run["peak_depth"].values, ds["peak_depth"].values[3])
 
 
+def _runner_process(pid):
+    """The study runner (a Python process, not the shell that started it) under ``pid``."""
+    import psutil
+
+    for q in psutil.Process(pid).children(recursive=True):
+        with contextlib.suppress(psutil.Error):
+            cmd = q.cmdline()
+            if "-m" in cmd and "solver.study.runner" in cmd and "python" in Path(cmd[0]).name:
+                return q
+    return None
+
+
+def freeze_runner_mid_study(work, pid, total_chunks, chunks_done=3):
+    """Wait until the runner under ``pid`` has written at least ``chunks_done`` chunks but
+    not all, and return it *suspended* (SIGSTOP) in that state.
+
+    The runner is suspended before each look at the store, so the state seen is the state
+    it is frozen in: the test then interrupts a study that is certainly mid-run, however
+    fast or slow the machine (a study can finish in seconds on an idle one)."""
+    deadline = time.monotonic() + 240  # a guard against a hang, not a wait for an instant
+    while time.monotonic() < deadline:
+        runner = _runner_process(pid)
+        if runner is not None and (work / "zarr.json").exists():
+            runner.suspend()
+            done = total_chunks - len(S.pending_chunks(work))
+            if chunks_done <= done < total_chunks:
+                return runner, done
+            runner.resume()
+            assert done < total_chunks, "the study finished between two looks"
+        time.sleep(0.02)
+    raise AssertionError("the runner never wrote its first chunks")
+
+
 def _start_and_wait_for_chunks(tmp_path, name, chunks_done=3):
-    """Start `snakemake -j2` on a 384-run study in its own session; return when at least
-    ``chunks_done`` of its 48 chunks are in the work store (the store appears only once
-    complete: it is created aside and renamed into place)."""
+    """Start `snakemake -j2` on a 384-run study in its own session; return with its runner
+    suspended after at least ``chunks_done`` of its 48 chunks (the work store appears only
+    once complete: it is created aside and renamed into place)."""
     cfg = tiny_config(name=name, N=32, chunk=8)   # 384 runs in 48 chunks
     cf = write_cfg(tmp_path, cfg)
     cmd = [SNAKEMAKE, "-j2", "--snakefile", str(ROOT / "Snakefile"), "--directory",
@@ -155,19 +188,15 @@ def _start_and_wait_for_chunks(tmp_path, name, chunks_done=3):
     work = tmp_path / "results" / name / ".study.zarr.partial"
     log = open(tmp_path / f"{name}.log", "w")
     p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    done = 0
-    deadline = time.monotonic() + 240  # a guard against a hang, not a wait for an instant
-    while time.monotonic() < deadline and p.poll() is None:
-        if (work / "zarr.json").exists():
-            done = 48 - len(S.pending_chunks(work))
-            if done >= chunks_done:
-                break
-        time.sleep(0.05)
+    try:
+        runner, done = freeze_runner_mid_study(work, p.pid, 48, chunks_done)
+    except BaseException:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+        log.close()
+        raise
     log.close()
-    text = (tmp_path / f"{name}.log").read_text()[-3000:]
-    assert p.poll() is None and done >= chunks_done, \
-        f"the study ended before it could be interrupted ({done} chunks):\n{text}"
-    return cfg, cmd, work, p
+    return cfg, cmd, work, p, runner
 
 
 def _same_as_reference(cfg, store):
@@ -179,9 +208,10 @@ def _same_as_reference(cfg, store):
 
 
 def test_killed_study_resumes_to_the_same_numbers(tmp_path):
-    cfg, cmd, work, p = _start_and_wait_for_chunks(tmp_path, "resume")
+    cfg, cmd, work, p, runner = _start_and_wait_for_chunks(tmp_path, "resume")
     try:
         os.killpg(p.pid, signal.SIGINT)  # Ctrl-C: snakemake, the simulate job, its workers
+        runner.resume()  # it meets the pending SIGINT first thing
         p.wait(timeout=120)
     finally:
         if p.poll() is None:
@@ -210,12 +240,13 @@ def test_kill_9_of_snakemake_leaves_no_orphans_and_the_recovery_redoes_nothing(t
     keeps every finished run, and a forced rerun of the job recomputes nothing."""
     import psutil
 
-    cfg, cmd, work, p = _start_and_wait_for_chunks(tmp_path, "kill9")
+    cfg, cmd, work, p, runner = _start_and_wait_for_chunks(tmp_path, "kill9")
     procs = psutil.Process(p.pid).children(recursive=True)
-    assert any("solver.study.runner" in " ".join(q.cmdline()) for q in procs), procs
+    assert runner in procs
     try:
         os.kill(p.pid, signal.SIGKILL)  # Snakemake only, not its process group
         p.wait(timeout=60)
+        runner.resume()  # it finds its parent gone and stops
         gone, alive = psutil.wait_procs(procs, timeout=90)
     finally:
         with contextlib.suppress(ProcessLookupError):
