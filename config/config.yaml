@@ -20,9 +20,10 @@ study:
   bootstrap: 200                 # resamples for the confidence intervals
   conf_level: 0.95
   noise:                         # numerical noise, measured (rule noise; docs/study.md "Noise")
-    samples: 256                 # M study samples rerun with inputs moved: 2 M runs (~8% of the study)
-    relative_step: 1.0e-9        # each input moved by this fraction of its value
-    method: pair                 # pair: 2 M runs; second_difference: 3 M runs, for steps ~5e-3
+    samples: 256                 # M study samples rerun, moved both ways: 3 M runs (12.5% of the study)
+    relative_step: 5.0e-3        # each input moved by this fraction of its value (1/200 of a range:
+                                 # the scale at which grid-alignment noise shows, issue 8)
+    method: second_difference    # var(Y+ - 2Y + Y-) / 6 cancels the smooth change; pair: 2 M runs
   accuracy_in_report: true       # the report shows what accuracy costs in time (docs/accuracy.md)
 dask:
   workers: 2                     # local worker processes (Snakemake threads match)

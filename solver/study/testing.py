@@ -36,7 +36,7 @@ def tiny_config(name="tiny", N=8, chunk=16, seed=7, workers=2, scene_overrides=N
             "conf_level": 0.95, "accuracy_in_report": accuracy_in_report,
             # a small noise set (2 x noise_samples runs), so test studies stay fast; 6, a
             # number no test uses for study.samples (tests edit the dumped text by value)
-            "noise": {"samples": noise_samples, "relative_step": 1e-9},
+            "noise": {"samples": noise_samples, "relative_step": 1e-9, "method": "pair"},
         },
         "dask": {"workers": workers, "threads_per_worker": 1, "scheduler_address": address},
     }

@@ -103,7 +103,7 @@ properties:
           method:
             type: string
             enum: [pair, second_difference]
-            default: pair
+            default: second_difference
             description: >
               pair: each sample run as stored and moved (2 M runs), share = var(Y+ - Y) / 2
               / var(Y); second_difference: moved both ways (3 M runs), share = var(Y+ - 2 Y +
@@ -112,8 +112,8 @@ properties:
           relative_step:
             type: number
             exclusiveMinimum: 0
-            maximum: 0.001
-            default: 1.0e-9
+            maximum: 0.05
+            default: 0.005
             description: >
               each study input moved by this fraction of its value (a seeded random sign,
               inward at a bound; an input of 0 by this fraction of its range)
