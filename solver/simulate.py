@@ -164,9 +164,15 @@ class Problem:
         self.hyd_dt = out["hydrograph_dt"]
         gx = np.asarray(d["gauges"], dtype=float)
         self.gauges = gx
-        j = np.clip(np.floor((gx - grid.x[0]) / dx).astype(np.int64), 0, max(n - 2, 0))
+        # Each gauge reads the cell that contains it, at its offset from the cell's
+        # centre (-0.5..0.5 cells) on the minmod-limited linear reconstruction
+        # (kernel: gauge_depth).  Interpolating between the two nearest centres put
+        # depth at a gauge beyond a wet cell's front face, or across the gate from
+        # the release: a 2 m gauge "reached" 4 cells ahead of the front of a
+        # 1e4 m3 release, and at 1e-6 s for 1e6 m3 (issue 8, the speed bound).
+        j = np.clip(np.floor((gx - grid.x_min) / dx).astype(np.int64), 0, max(n - 1, 0))
         self.gauge_i = j + 2
-        self.gauge_w = np.clip((gx - grid.x[j]) / dx, 0.0, 1.0)
+        self.gauge_w = np.clip((gx - grid.x[j]) / dx, -0.5, 0.5)
         self.times = np.array(sorted(out["times"]), dtype=float)
 
     def initial_state(self):
@@ -233,7 +239,9 @@ def run(scene: Scene, progress=None) -> Result:
     ng = p.gauges.size
     arrival = np.full(ng, np.nan)
     peak = np.zeros(ng)
-    gprev = h[p.gauge_i] * (1 - p.gauge_w) + h[p.gauge_i + 1] * p.gauge_w
+    p.kernel.fill_ghosts(h, q, m, n)
+    gprev = np.array([p.kernel.gauge_depth(h, int(j), float(wk))
+                      for j, wk in zip(p.gauge_i, p.gauge_w)])
     peak[:] = gprev
     for k in range(ng):
         if gprev[k] > p.threshold:

@@ -2,8 +2,8 @@
 
 It follows the discretisation described in :mod:`solver.kernels.template`
 (HLL faces on reconstructed depth and velocity, rest faces between resting
-cells, per-cell pressure coefficient, implicit friction and drag, SSP-RK2 at
-second order) but is written independently with whole-array operations, so a
+cells, per-cell pressure coefficient, implicit friction and drag, the
+signal-speed cap on |v|, SSP-RK2 at second order) but is written independently with whole-array operations, so a
 slip in the numba kernel's index arithmetic or effect blocks shows up as a
 difference.  All arrays are ghosted (n + 4 cells), as the kernel's.
 """
@@ -170,10 +170,13 @@ def stage(h, q, m, dt, x, P, a, b):
     hn = h[i] - r * (FH[i + 1] - FH[i])
     hn = np.where((hn < 0) & (hn >= -1e-14 * h[a:b + 1].max()), 0.0, hn)
     qs = q[i] - r * ((FA[i + 1] - FA[i]) + beta[i] * (PW[i + 1] - PW[i])) + dt * g * P["sin_t"][i] * h[i]
+    acc = g * np.abs(P["sin_t"][i])  # the accelerations that can raise a speed in dt
     if P["earth"] and P["pore"]:
         hc = h[i]
         dlam = (lam[i] - lam[i - 1]) * nwl[i] + (lam[i + 1] - lam[i]) * nwr[i]
-        qs = qs - np.where(hc > hd, dt * g * P["cos_t"][i] * (1 - k[i]) * hc * hc * dlam * (0.5 / P["dx"]), 0.0)
+        src = np.where(hc > hd, g * P["cos_t"][i] * (1 - k[i]) * hc * dlam * (0.5 / P["dx"]), 0.0)
+        qs = qs - dt * src * hc
+        acc = acc + np.abs(src)
     gn = g * P["cos_t"][i]
     if P["curvature"]:
         gn = np.maximum(gn + P["kappa"][i] * v[i] ** 2, 0.0)
@@ -182,6 +185,10 @@ def stage(h, q, m, dt, x, P, a, b):
     with np.errstate(divide="ignore", invalid="ignore"):
         amag = np.abs(qs) - dt * tau * hn
         qq = np.where(amag <= 0, 0.0, np.sign(qs) * amag / (1 + dt * nu / hn ** 2))
+    # the signal-speed cap: |v| <= max over i-1..i+1 of |v| + 2 sqrt(beta h), plus acc dt
+    sig = np.abs(v) + 2 * np.sqrt(beta * np.maximum(h, 0.0))
+    vcap = np.maximum(np.maximum(sig[i - 1], sig[i]), sig[i + 1]) + dt * acc
+    qq = np.clip(qq, -vcap * hn, vcap * hn)
     qq = np.where(hn > hd, qq, 0.0)
     HN, QN, MN = h.copy(), q.copy(), m.copy()
     HN[i], QN[i] = hn, qq
@@ -194,16 +201,19 @@ def step(h, q, m, x, P, a, b):
     """One whole time step (the first of a run); returns (h, q, m, dt).
 
     RK2 always takes two stages (Heun); the one-stage schemes take two only
-    from complete rest (q = 0 everywhere).
+    from complete rest (q = 0 everywhere).  (Assumes a bed that is not flat
+    everywhere, as the tests' scenes.)
     """
+    # gravity may move nothing by more than cfl dx in a step: dt <= sqrt(cfl dx / (g max|sin|))
+    dt_acc = np.sqrt(P["cfl"] * P["dx"] / (P["g"] * np.abs(P["sin_t"][2:-2]).max()))
     if P["hancock"]:
-        dt = P["cfl"] * P["dx"] / stage(h, q, m, None, x, P, a, b)
+        dt = min(P["cfl"] * P["dx"] / stage(h, q, m, None, x, P, a, b), dt_acc)
         _, _, _, smax, _ = stage(h, q, m, dt, x, P, a, b)
         if smax * dt > 1.5 * P["cfl"] * P["dx"]:
-            dt = P["cfl"] * P["dx"] / smax
+            dt = min(P["cfl"] * P["dx"] / smax, dt_acc)
     else:
         _, _, _, smax, _ = stage(h, q, m, 0.0, x, P, a, b)
-        dt = P["cfl"] * P["dx"] / smax
+        dt = min(P["cfl"] * P["dx"] / smax, dt_acc)
     h1, q1, m1, _, _ = stage(h, q, m, dt, x, P, a, b)
     two = (P["order2"] and not P["hancock"]) or not np.any(q[a:b + 1])
     if not two:

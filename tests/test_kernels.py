@@ -175,6 +175,25 @@ def test_rest_face_moves_no_mass():
     assert fh == 0.0 and fa == 0.0 and pw == pytest.approx(0.25 * (0.09 + 0.01))
 
 
+def test_thin_cell_beside_deep_one_from_rest():
+    """Issue 8: a 3.5e-7 m cell beside a 2.7 cm one reached 201 m/s in the first step.
+
+    From rest the pressure of a deep neighbour must not drive a thin cell faster
+    than the deep column's dam-break front (v + 2c); the first step of the
+    0.01 m3 flume release is checked against that, with the reference too.
+    """
+    scene = load_scene("usgs-flume-1995", ["release.volume=0.01", "numerics.scheme=hll1"])
+    p = Problem(scene)
+    h, q, m = p.initial_state()
+    thin = np.nonzero((h[2:-2] > 0) & (h[2:-2] < 1e-5))[0]
+    assert thin.size  # the sliver is there
+    c = 2.0 * math.sqrt(p.g * h.max())
+    dtk, st = one_step(p, h, q, m)
+    wet = h > p.h_dry
+    v = np.abs(q[wet] / h[wet])
+    assert v.max() <= c + p.g * dtk, (v.max(), c)
+
+
 def test_flow_frame_lambda_profile():
     f = lambda s: ph.flow_frame_lambda(s, 0.0, 0.9, 0.05, 0.35)  # noqa: E731
     assert f(0.0) == 0.0 and f(0.05) == 0.0

@@ -111,6 +111,17 @@ def fill_ghosts(h, q, m, n):
     m[n + 3] = m[n + 1]
 
 
+@njit(**JIT)
+def gauge_depth(h, j, w):
+    """Depth (m) at offset ``w`` (cells, -0.5..0.5) from the centre of cell j.
+
+    The minmod-limited linear reconstruction of the cell that holds the
+    gauge: between the cell's neighbours' depths, never negative, zero in a
+    dry cell, and continuous in the state.
+    """
+    return h[j] + w * minmod(h[j] - h[j - 1], h[j + 1] - h[j])
+
+
 # @if rk2
 @njit(**JIT)
 def reconstruct(h, v, i, h_dry):
@@ -329,6 +340,7 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
             hi_ = 0.0
         qs = (q[i] - r * ((fad[i + 1] - fad[i]) + beta[i] * (pws[i + 1] - pws[i]))
               + dt * g * sin_t[i] * h[i])
+        acc_i = g * abs(sin_t[i])
         # @if earth_pressure and pore_pressure
         # The part of the longitudinal stress from the pore-pressure gradient
         # that the face pressure (with lam fixed per cell) does not carry.
@@ -337,7 +349,9 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
             lc = lam[i]
             dll = (lc - lam[i - 1]) * neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
             dlr = (lam[i + 1] - lc) * neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
-            qs -= dt * g * cos_t[i] * (1.0 - kk[i]) * hc * hc * (dll + dlr) * (0.5 / dx)
+            src = g * cos_t[i] * (1.0 - kk[i]) * hc * (dll + dlr) * (0.5 / dx)
+            qs -= dt * src * hc
+            acc_i += abs(src)
         # @end
         if hi_ > h_dry:
             # @if bed_friction
@@ -365,6 +379,23 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
             # @else
             qq = qs
             # @end
+            # No cell may move faster than the fastest signal that can reach it:
+            # |v| <= max over i-1..i+1 of (|v_j| + 2 sqrt(beta_j h_j)) at the stage's
+            # start, plus what gravity and the pore-pressure source add in dt
+            # (the dam-break front speed v + 2c: Ritter 1892; the bound of the
+            # region {u + 2c <= M} that the shallow-water equations keep).  It
+            # acts only where a cell's depth comes from a tiny difference of mass
+            # fluxes while its momentum gets a full update (a draining tail
+            # or a film at a front: issue 8 measured 2.3 m/s beyond free fall
+            # in a 1.6e-9 m cell): a cap on q = h v, mass untouched, kinetic
+            # energy only lowered, continuous in the state.
+            vcap = dt * acc_i
+            cj = 0.0
+            for j in range(i - 1, i + 2):
+                cj = max(cj, abs(v[j]) + 2.0 * math.sqrt(beta[j] * max(h[j], 0.0)))
+            vcap += cj
+            if abs(qq) > vcap * hi_:
+                qq = vcap * hi_ if qq > 0.0 else -vcap * hi_
         else:
             qq = 0.0
         if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
@@ -405,7 +436,8 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
     max_steps, early_stop : int
         Step budget of this call; 1 to end when the flow is at rest for good.
     gauge_i, gauge_w : ndarray
-        Gauge cell (ghosted, the left of the two interpolated) and weight.
+        Gauge cell (ghosted, the cell that holds the gauge) and the gauge's
+        offset from its centre in cells (:func:`gauge_depth`).
     threshold : float
         Arrival depth (m).
     arrival, peak, gprev, gnew : ndarray (n_gauges,)
@@ -444,6 +476,17 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         if q[i] != 0.0:
             at_rest = False
         h_scale = max(h_scale, h[i])
+    # Gravity alone moves material by (g sin th) dt^2 / 2 in a step, whatever
+    # the wave speeds: a layer micrometres deep has c ~ 4 mm/s, so the wave
+    # CFL allowed dt ~ 15 s from rest, gravity made 70 m/s in one stage and the
+    # step fell to negative depths and halvings (issue 8, micrometre-layer-flume).
+    # So dt is also at most sqrt(cfl dx / a_max), a_max = g max |sin th|: then a
+    # step moves nothing by more than cfl dx through gravity.  Inactive in
+    # ordinary runs (the flume: 0.13 s against ~0.008 s from the waves).
+    acc = 0.0
+    for i in range(2, n + 2):
+        acc = max(acc, g * abs(sin_t[i]))
+    dt_acc = math.sqrt(cfl * dx / acc) if acc > 0.0 else math.inf
     # @if rk2
     always_two = True
     # @else
@@ -463,10 +506,10 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         cmax = coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
                             lam_head, lam_body, head_frac, ramp_frac, h_dry)
         sest = max(cmax, s_prev)
-        dt = t_stop - t if sest <= 0.0 else min(cfl * dx / sest, t_stop - t)
+        dt = t_stop - t if sest <= 0.0 else min(cfl * dx / sest, dt_acc, t_stop - t)
         smax = fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c)
         if smax * dt > 1.5 * cfl * dx:
-            dt = cfl * dx / smax
+            dt = min(cfl * dx / smax, dt_acc)
             smax = fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c)
         s_prev = smax
         if not (smax < 1.0e300):
@@ -483,7 +526,7 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         if smax <= 0.0:
             dt = t_stop - t
         else:
-            dt = min(cfl * dx / smax, t_stop - t)
+            dt = min(cfl * dx / smax, dt_acc, t_stop - t)
         # @end
         if smax <= 0.0 and early_stop:
             # Every face has both sides at or below h_dry: no wave can move
@@ -591,8 +634,7 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
         st_i[I_SNAP] = ks1
         # Gauges: arrival interpolated within the step; peak over every step.
         for k in range(ng):
-            j = gauge_i[k]
-            d = h[j] * (1.0 - gauge_w[k]) + h[j + 1] * gauge_w[k]
+            d = gauge_depth(h, gauge_i[k], gauge_w[k])
             gnew[k] = d
             if d > threshold and math.isnan(arrival[k]):
                 arrival[k] = t + dt * (threshold - gprev[k]) / (d - gprev[k])
