@@ -187,7 +187,10 @@ def _start_and_wait_for_chunks(tmp_path, name, chunks_done=3):
            str(tmp_path), "--configfile", str(cf)]
     work = tmp_path / "results" / name / ".study.zarr.partial"
     log = open(tmp_path / f"{name}.log", "w")
-    p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    # Ctrl-C must mean Ctrl-C even where this test runs with SIGINT ignored (a CI started
+    # with nohup or `&` inherits SIG_IGN, and Python then never raises KeyboardInterrupt)
+    p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         runner, done = freeze_runner_mid_study(work, p.pid, 48, chunks_done)
     except BaseException:
