@@ -117,6 +117,10 @@ def stage(h, q, m, dt, x, P, a, b):
             hdx = 0.5 * dt / P["dx"]
             hs = h - hdx * (v * sh + h * sv)
             vs = v - hdx * (v * sv + beta * sh) + 0.5 * dt * g * P["sin_t"]
+            if P["earth"] and P["pore"]:
+                # half a step of the source -g cos th (1 - k) h dlam/dx (per unit mass)
+                lam_x = ((lam - np.roll(lam, 1)) * nwl + (np.roll(lam, -1) - lam) * nwr) / (2 * P["dx"])
+                vs = vs - 0.5 * dt * g * P["cos_t"] * (1 - k) * h * lam_x
             gn = g * P["cos_t"]
             if P["curvature"]:
                 gn = np.maximum(gn + P["kappa"] * v ** 2, 0.0)
@@ -158,7 +162,17 @@ def stage(h, q, m, dt, x, P, a, b):
     fa = np.where(dry | rest, 0.0, fa)
     pw = np.where(dry, 0.0, np.where(rest, 0.25 * (hl ** 2 + hr ** 2), pw))
     spd = np.where(dry, 0.0, np.where(rest, 2 * np.maximum(cl, cr), spd))
-    fm = fh * np.where(fh > 0, lam[f - 1], lam[f])
+    # the tracer: lam reconstructed as the depth (limited, dry neighbours give no
+    # slope), moved half a step by lam_t = -v lam_x in the Hancock step
+    if P["order2"] or P["hancock"]:
+        dl_m = np.where(np.roll(h, 1) > hd, lam - np.roll(lam, 1), 0.0)
+        dl_p = np.where(np.roll(h, -1) > hd, np.roll(lam, -1) - lam, 0.0)
+        sl = np.where(h > hd, limiter(P["limiter"], dl_m, dl_p), 0.0)
+        c = 0.5 * dt / P["dx"] if P["hancock"] else 0.0
+        lam_e, lam_w = lam + sl * (0.5 - c * v), lam - sl * (0.5 + c * v)
+    else:
+        lam_e = lam_w = lam
+    fm = fh * np.where(fh > 0, lam_e[f - 1], lam_w[f])
     if a == 2:
         fh[0] = 0.0
         fm[0] = 0.0

@@ -142,11 +142,13 @@ def reconstruct(h, v, i, h_dry):
 
 # @if hancock
 @njit(**JIT)
-def predict(h, v, beta, lam, sin_t, cos_t, kappa, i, h_dry, hdt, hdx, g, tan_phi, nu_c):
+def predict(h, v, beta, lam, kk, sin_t, cos_t, kappa, i, h_dry, hdt, hdx, g, tan_phi, nu_c):
     """MUSCL-Hancock: face values of cell i advanced by half a step.
 
     The primitive equations h_t = -(v h_x + h v_x), v_t = -(v v_x + beta h_x)
-    + g sin(th) move the limited-linear face values by hdt = dt / 2; friction
+    - g cos(th) (1 - k) h lam_x + g sin(th) move the limited-linear face
+    values by hdt = dt / 2 (the lam_x term, with earth and pore pressure, is
+    the update's cell source divided by h, with the same gradient); friction
     and drag act on the predicted velocity as in the update (a projection),
     so a cell that friction holds predicts no motion.  If a predicted face
     depth would be negative the cell falls back to first order.
@@ -161,6 +163,12 @@ def predict(h, v, beta, lam, sin_t, cos_t, kappa, i, h_dry, hdt, hdx, g, tan_phi
     sv = LIMITER(dl, dr)
     hs = hc - hdx * (vc * sh + hc * sv)
     vs = vc - hdx * (vc * sv + beta[i] * sh) + hdt * g * sin_t[i]
+    # @if earth_pressure and pore_pressure
+    lc = lam[i]
+    dll = (lc - lam[i - 1]) * neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
+    dlr = (lam[i + 1] - lc) * neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
+    vs -= hdx * g * cos_t[i] * (1.0 - kk[i]) * hc * 0.5 * (dll + dlr)
+    # @end
     # @if bed_friction
     gn = g * cos_t[i]
     # @if curvature
@@ -187,6 +195,27 @@ def predict(h, v, beta, lam, sin_t, cos_t, kappa, i, h_dry, hdt, hdx, g, tan_phi
     if hw < 0.0 or he < 0.0:
         return hc, vc, hc, vc
     return hw, vs - 0.5 * sv, he, vs + 0.5 * sv
+# @end
+
+
+# @if frame_material
+@njit(**JIT)
+def lam_face(h, v, lam, i, side, h_dry, hdx):
+    """The tracer's ratio lam at the east (side 1) or west (side -1) face of cell i.
+
+    The same limited-linear reconstruction as the depth (dry neighbours give
+    no slope, as for the velocity), moved half a step by lam_t = -v lam_x
+    in the Hancock step (hdx = dt / (2 dx); 0 for SSP-RK2): with |v| dt <= dx
+    the value lies between the cell's and its neighbour's, so in [0, 1], and
+    a dry head stays dry as long as its own cells are dry.
+    """
+    if h[i] <= h_dry:
+        return lam[i]
+    lc = lam[i]
+    dl = lc - lam[i - 1] if h[i - 1] > h_dry else 0.0
+    dr = lam[i + 1] - lc if h[i + 1] > h_dry else 0.0
+    sl = LIMITER(dl, dr)
+    return lc + sl * (0.5 * side - hdx * v[i])
 # @end
 
 
@@ -254,19 +283,22 @@ def fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c):
     pws = w[W_PW]
     spd = w[W_S]
     fms = w[W_FM]
+    kk = w[W_K]
     # @if hancock
     hdt = 0.5 * dt
     hdx = 0.5 * dt / dx
-    hw_, vw_, hl_next, vl_next = predict(h, v, beta, lam, sin_t, cos_t, kappa, a - 1, h_dry,
+    lhdx = hdx
+    hw_, vw_, hl_next, vl_next = predict(h, v, beta, lam, kk, sin_t, cos_t, kappa, a - 1, h_dry,
                                          hdt, hdx, g, tan_phi, nu_c)
     # @elif order2
+    lhdx = 0.0
     hw_, vw_, hl_next, vl_next = reconstruct(h, v, a - 1, h_dry)
     # @end
     for f in range(a, b + 2):
         # @if hancock
         hl = hl_next
         vl = vl_next
-        hr, vr, hl_next, vl_next = predict(h, v, beta, lam, sin_t, cos_t, kappa, f, h_dry,
+        hr, vr, hl_next, vl_next = predict(h, v, beta, lam, kk, sin_t, cos_t, kappa, f, h_dry,
                                            hdt, hdx, g, tan_phi, nu_c)
         # @elif order2
         hl = hl_next
@@ -288,7 +320,10 @@ def fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c):
         pws[f] = pw
         spd[f] = s
         # @if frame_material
-        fms[f] = fh * (lam[f - 1] if fh > 0.0 else lam[f])
+        if fh > 0.0:
+            fms[f] = fh * lam_face(h, v, lam, f - 1, 1.0, h_dry, lhdx)
+        else:
+            fms[f] = fh * lam_face(h, v, lam, f, -1.0, h_dry, lhdx)
         # @end
     if a == 2:
         # The upslope wall: nothing crosses it.
