@@ -183,13 +183,15 @@ def stage(h, q, m, dt, x, P, a, b):
     r = dt / P["dx"]
     hn = h[i] - r * (FH[i + 1] - FH[i])
     hn = np.where((hn < 0) & (hn >= -1e-14 * h[a:b + 1].max()), 0.0, hn)
-    qs = q[i] - r * ((FA[i + 1] - FA[i]) + beta[i] * (PW[i + 1] - PW[i])) + dt * g * P["sin_t"][i] * h[i]
+    # MUSCL-Hancock (one stage, second order): the sources see the mid-step depth
+    hm = 0.5 * (h[i] + hn) if (P["hancock"] and P["order2"]) else h[i]
+    qs = q[i] - r * ((FA[i + 1] - FA[i]) + beta[i] * (PW[i + 1] - PW[i])) + dt * g * P["sin_t"][i] * hm
     acc = g * np.abs(P["sin_t"][i])  # the accelerations that can raise a speed in dt
     if P["earth"] and P["pore"]:
         hc = h[i]
         dlam = (lam[i] - lam[i - 1]) * nwl[i] + (lam[i + 1] - lam[i]) * nwr[i]
-        src = np.where(hc > hd, g * P["cos_t"][i] * (1 - k[i]) * hc * dlam * (0.5 / P["dx"]), 0.0)
-        qs = qs - dt * src * hc
+        src = np.where(hc > hd, g * P["cos_t"][i] * (1 - k[i]) * hm * dlam * (0.5 / P["dx"]), 0.0)
+        qs = qs - dt * src * hm
         acc = acc + np.abs(src)
     gn = g * P["cos_t"][i]
     if P["curvature"]:

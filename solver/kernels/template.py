@@ -373,8 +373,17 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
                 return -1 - i
             clipped -= hi_
             hi_ = 0.0
+        # @if hancock and order2
+        # The one-stage MUSCL-Hancock step takes the sources' depth at mid-step,
+        # (h^n + h^(n+1)) / 2 (the trapezoid; h^(n+1) needs no source): with
+        # h^n, gravity's g sin th h was first order in time (measured on a
+        # smooth hump on 20 deg, tests/test_order.py).
+        hm = 0.5 * (h[i] + hi_)
+        # @else
+        hm = h[i]
+        # @end
         qs = (q[i] - r * ((fad[i + 1] - fad[i]) + beta[i] * (pws[i + 1] - pws[i]))
-              + dt * g * sin_t[i] * h[i])
+              + dt * g * sin_t[i] * hm)
         acc_i = g * abs(sin_t[i])
         # @if earth_pressure and pore_pressure
         # The part of the longitudinal stress from the pore-pressure gradient
@@ -384,8 +393,8 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
             lc = lam[i]
             dll = (lc - lam[i - 1]) * neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
             dlr = (lam[i + 1] - lc) * neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
-            src = g * cos_t[i] * (1.0 - kk[i]) * hc * (dll + dlr) * (0.5 / dx)
-            qs -= dt * src * hc
+            src = g * cos_t[i] * (1.0 - kk[i]) * hm * (dll + dlr) * (0.5 / dx)
+            qs -= dt * src * hm
             acc_i += abs(src)
         # @end
         if hi_ > h_dry:

@@ -1,0 +1,121 @@
+"""Observed order of accuracy on smooth problems (no dry front, no shock).
+
+A hump on a layer that covers the whole bed, flat, with earth pressure
+(phi_int = phi_bed, so k = k_a = k_p = 1.67 everywhere: k != 1 and smooth)
+and pore pressure whose ratio varies along x: the longitudinal stress's
+cell source -g cos th (1 - k) h dlam/dx then acts everywhere.  Errors are
+L1 against the same scheme at 16x the finest resolution, the fine solution
+averaged onto each coarse grid; the time is short, so the waves stay smooth
+and far from the ends.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from solver.kernels import template as T
+from solver.scene import load_scene
+from solver.simulate import Problem
+
+T_END = 1.0
+PHI = 30.0  # phi_int = phi_bed: k_a = k_p = 1.67
+X_C, WIDTH, H0, AMP = 40.0, 6.0, 0.5, 0.4
+
+
+def smooth_problem(scheme, cells, frame="flow", slope=0.0):
+    # flow frame with head_fraction 0 and ramp_fraction 1: lam rises linearly
+    # from 0.2 at the front to 0.8 at the tail of the (whole-bed) extent
+    s = load_scene("dambreak", [f"numerics.scheme={scheme}", f"numerics.cells={cells}",
+                                f"bed.slope_deg={slope}", "bed.length=80",
+                                "effects=[pore_pressure, earth_pressure]",
+                                f"material.phi_int_deg={PHI}", f"material.phi_bed_deg={PHI}",
+                                f"pore_pressure.frame={frame}", "pore_pressure.head=0.2",
+                                "pore_pressure.body=0.8", "pore_pressure.head_fraction=0",
+                                "pore_pressure.ramp_fraction=1", "gauges=[]",
+                                f"numerics.t_end={T_END}", "output.times=[]"])
+    return Problem(s)
+
+
+def hump(x):
+    return H0 + AMP * np.exp(-((x - X_C) / WIDTH) ** 2)
+
+
+def cell_average(f, x, dx):
+    """Three-point Gauss average of f over the cells centred at x."""
+    r = math.sqrt(0.6) * 0.5 * dx
+    return (5 * f(x - r) + 8 * f(x) + 5 * f(x + r)) / 18.0
+
+
+def evolve(p, lam0=None):
+    """Depth on the real cells at T_END, from the hump at rest."""
+    n = p.n
+    dx = p.grid.dx
+    h = np.zeros(n + 4)
+    q = np.zeros(n + 4)
+    m = np.zeros(n + 4)
+    x0 = p.x[2] - 0.5 * dx  # the bed's upslope end
+    xs = x0 + dx * (np.arange(n) + 0.5)
+    h[2:-2] = cell_average(hump, xs, dx)
+    if lam0 is not None:
+        m[2:-2] = cell_average(lambda x: hump(x) * lam0(x), xs, dx)
+    w = p.new_work()
+    st_i = np.zeros(T.NI, dtype=np.int64)
+    st_f = np.zeros(T.NF)
+    st_i[T.I_LO], st_i[T.I_HI] = 2, n + 1
+    hyd = np.zeros((1, 1))
+    st_i[T.I_HYD] = 1
+    p.kernel.advance(h, q, m, w, p.x, p.sin_t, p.cos_t, p.kappa, dx, p.g, p.tan_phi,
+                     p.k_a, p.k_p, p.nu, *p.lam, p.h_dry, p.cfl, T_END, 10 ** 7, 0,
+                     np.array([10], dtype=np.int64), np.zeros(1), 0.01, np.full(1, np.nan),
+                     np.zeros(1), np.zeros(1), np.zeros(1), 1.0, hyd, np.zeros(0),
+                     np.zeros((0, n + 4)), np.zeros((0, n + 4)), np.zeros((0, n + 4)),
+                     st_i, st_f)
+    assert st_i[T.I_STATUS] == T.ST_TIME and st_f[T.F_T] == pytest.approx(T_END)
+    return x0, dx, h[2:-2].copy(), m[2:-2].copy()
+
+
+def errors(scheme, cells, ratio=16, frame="flow", lam0=None, field="h", slope=0.0):
+    """L1 errors (m2) of the depth (or the tracer lam h) in the middle of the bed."""
+    fine = evolve(smooth_problem(scheme, cells[-1] * ratio, frame, slope), lam0)
+    out = []
+    for c in cells:
+        x0, dx, h, m = evolve(smooth_problem(scheme, c, frame, slope), lam0)
+        assert x0 == pytest.approx(fine[0], abs=1e-12)
+        r = fine[2].size // c
+        k = 2 if field == "h" else 3
+        ref = fine[k].reshape(c, r).mean(axis=1)
+        got = h if field == "h" else m
+        xs = x0 + dx * (np.arange(c) + 0.5)
+        sel = np.abs(xs - X_C) < 25.0  # the ends (a wall, an outflow) stay out
+        out.append(float(np.sum(np.abs(got - ref)[sel]) * dx))
+    return out
+
+
+def lam_step(x):
+    """A smooth rise of the material's lam across the hump: 0.1 ahead, 0.9 behind."""
+    return 0.5 - 0.4 * np.tanh((x - X_C) / WIDTH)
+
+
+# (scheme, frame, slope): observed L1 orders at 100/200/400/800 cells against
+# 8x 800, measured (issue 8 item 4), depth h / tracer lam h:
+#   hll2 material 0 deg: 1.85 1.96 1.94 / 1.97 1.98 1.88; without the
+#     predictor's dlam/dx source: 1.21 1.11 1.11 (h)
+#   hll2-rk2 material 0 deg: 1.71 1.89 1.92 / 1.85 1.93 1.92
+#   hll2 flow 20 deg: 1.84 1.81 1.93; with gravity at h^n in the update
+#     (before this test): 0.94 0.99 1.02
+ORDER_CASES = [("hll2", "material", 0.0), ("hll2-rk2", "material", 0.0), ("hll2", "flow", 20.0)]
+
+
+@pytest.mark.parametrize("scheme,frame,slope", ORDER_CASES)
+def test_second_order_with_pore_pressure_gradient(scheme, frame, slope):
+    """Observed order near 2 where the source -g cos th (1 - k) h dlam/dx acts."""
+    lam0 = lam_step if frame == "material" else None
+    errs = errors(scheme, (100, 200, 400), ratio=16, frame=frame, lam0=lam0, slope=slope)
+    orders = [math.log2(errs[i] / errs[i + 1]) for i in range(len(errs) - 1)]
+    assert min(orders) > 1.7 and orders[-1] > 1.8, (errs, orders)
+    if frame == "material":
+        # the tracer lam h: second order too (the limited reconstruction of lam)
+        em = errors(scheme, (100, 200, 400), ratio=16, frame=frame, lam0=lam0, field="m")
+        om = [math.log2(em[i] / em[i + 1]) for i in range(len(em) - 1)]
+        assert min(om) > 1.7, (em, om)
