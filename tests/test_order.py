@@ -119,3 +119,36 @@ def test_second_order_with_pore_pressure_gradient(scheme, frame, slope):
         em = errors(scheme, (100, 200, 400), ratio=16, frame=frame, lam0=lam0, field="m")
         om = [math.log2(em[i] / em[i + 1]) for i in range(len(em) - 1)]
         assert min(om) > 1.7, (em, om)
+
+
+@pytest.mark.parametrize("scheme", ["hll2", "hll2-rk2"])
+def test_material_frame_keeps_its_dry_head(scheme):
+    """The flume surge with lam carried by the mass keeps its dry head over 60 m.
+
+    The leading 5% of the mass (counted from the front) keeps lam < 0.05 once
+    the front (0.1% of the mass ahead of it) has passed 60 m below the gate.
+    Measured at 600 cells, front at 61-62 m: max lam 0.024 (hll2) and 0.028
+    (hll2-rk2) over the leading 5% by mass, 0.006-0.008 over the leading 5% of the
+    length; the first-order upwind tracer gave 0.28 and 0.34 (hll1, first order
+    by design, 0.21).
+    """
+    times = [round(0.1 * i, 1) for i in range(40, 81)]
+    s = load_scene("usgs-flume-1995", ["pore_pressure.frame=material", "pore_pressure.head=0",
+                                       f"numerics.scheme={scheme}", "numerics.t_end=8",
+                                       f"output.times={times}"])
+    from solver.simulate import run
+    r = run(s, progress=lambda m: None)
+    done = False
+    for k in range(r.times.size):
+        h, lam = r.depth[k], r.pore_ratio[k]
+        assert np.all((lam >= 0.0) & (lam <= 1.0))
+        ahead = np.cumsum(h[::-1])[::-1]  # mass at and ahead of each cell
+        front = r.x[np.nonzero(ahead > 1e-3 * h.sum())[0][-1]]
+        if front < 60.0:
+            continue
+        lead = (ahead <= 0.05 * h.sum()) & (h > 0.0)
+        assert lead.sum() >= 10
+        assert lam[lead].max() < 0.05, (r.times[k], front, lam[lead].max())
+        done = True
+        break
+    assert done, "the front did not reach 60 m"
