@@ -432,24 +432,20 @@ def test_hard_case(case_id, scheme):
 # 67 m/s in one stage (template.advance: dt_acc), draining and film cells
 # exceeded free fall (template.update: the signal-speed cap caught all three), and gauges read
 # depth beyond a wet cell's front (volume-10000m3: 2 m reached at 0.016 s,
-# bound 0.0218 s; template.gauge_depth).  Left:
-# * hll2 films at h ~ 1e-9..1e-8 m: the cap max(|v_j| + 2 c_j) + a dt grows by
-#   2 c_film each step the film sits at it (eps-0.001-flume 42.51 against
-#   42.36 m/s at 7.62 s, micrometre-layer-flume 13.67 against 13.61 m/s,
-#   volume-0.01m3 35.46 against 34.16 m/s at 6.19 s);
+# bound 0.0218 s; template.gauge_depth), hll2 films at h ~ 1e-9..1e-8 m that
+# sat at the signal-speed cap as it grew by 2 c_film a step (eps-0.001-flume
+# 42.51 against 42.36 m/s at 7.62 s, micrometre-layer-flume, volume-0.01m3;
+# gone with the update's gravity at the mid-step depth, (h^n + h^(n+1)) / 2,
+# issue 8 item 4; the cause in the films not analysed).  Left:
 # * volume-1e+06m3: dx = 3.2 m on the 600-cell flume, the 2 m gauge lies in the
 #   first cell past the gate, which fills in the first step (dt 0.013 s); the
 #   arrival interpolated in that step is 1.4e-6 s against 0.0069 s;
 # * volume-10000m3 (hll2-rk2): the front's foot advances a cell per step (2.2 x
 #   the wave speed at CFL 0.45); the 2 m gauge's own cell holds 1 cm at 0.0198 s
 #   against the bound's 0.0218 s (hll1, hll2 now pass).
-_FILM = "hll2: a film near h_dry sits at the signal-speed cap, which grows by 2 c_film a step"
 _FOOT = "the numerical front runs a cell a step: the 2 m gauge's cell holds 1 cm at 0.0198 s"
 _COARSE = "dx = 3.2 m: the 2 m gauge is in the first cell past the gate, filled in step 1"
 KNOWN_SPEED: dict = {
-    ("eps-0.001-flume", "hll2"): _FILM,
-    ("micrometre-layer-flume", "hll2"): _FILM,
-    ("volume-0.01m3-flume", "hll2"): _FILM,
     ("volume-10000m3-flume", "hll2-rk2"): _FOOT,
     ("volume-1e+06m3-flume", "hll1"): _COARSE,
     ("volume-1e+06m3-flume", "hll2"): _COARSE,
