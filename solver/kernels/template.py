@@ -19,7 +19,11 @@ cells at each end; index i = 2 .. n+1 are the real cells):
 * The longitudinal stress -g cos(th) h [k d/dx((1 - lam) h) + d/dx(lam h)]
   with k multiplying the gradient: each cell multiplies the difference of its
   two faces' pressure weights by its own beta = g cos(th) (k (1 - lam) + lam);
-  the rest of the term, -g cos(th) (1 - k) h^2 dlam/dx, is a cell source.
+  the rest of the term, -g cos(th) (1 - k) h^2 dlam/dx, is a cell source
+  (lam_x from :func:`coefficients`, row W_DLAM), in the Hancock predictor too;
+  the one-stage MUSCL-Hancock update takes the sources' depth at mid-step.
+* The material-frame tracer lam h moves with the mass flux, lam at each face
+  from the same limited reconstruction as the depth (:func:`lam_face`).
 * Faces between two cells at rest (q = 0 exactly on both sides) carry no mass
   and no numerical diffusion (:func:`rest_face`), so a heap that friction
   holds stays exactly at rest.
@@ -65,7 +69,8 @@ W_M1 = 11
 W_H2 = 12
 W_Q2 = 13
 W_M2 = 14
-NWORK = 15
+W_DLAM = 15  # the neighbour-weighted lam differences of cell i, (lam_x) 2 dx (-)
+NWORK = 16
 
 # Slots of the integer and float status arrays.
 I_STEPS = 0      # steps taken in this call
@@ -142,7 +147,7 @@ def reconstruct(h, v, i, h_dry):
 
 # @if hancock
 @njit(**JIT)
-def predict(h, v, beta, lam, kk, sin_t, cos_t, kappa, i, h_dry, hdt, hdx, g, tan_phi, nu_c):
+def predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, i, h_dry, hdt, hdx, g, tan_phi, nu_c):
     """MUSCL-Hancock: face values of cell i advanced by half a step.
 
     The primitive equations h_t = -(v h_x + h v_x), v_t = -(v v_x + beta h_x)
@@ -164,10 +169,7 @@ def predict(h, v, beta, lam, kk, sin_t, cos_t, kappa, i, h_dry, hdt, hdx, g, tan
     hs = hc - hdx * (vc * sh + hc * sv)
     vs = vc - hdx * (vc * sv + beta[i] * sh) + hdt * g * sin_t[i]
     # @if earth_pressure and pore_pressure
-    lc = lam[i]
-    dll = (lc - lam[i - 1]) * neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
-    dlr = (lam[i + 1] - lc) * neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
-    vs -= hdx * g * cos_t[i] * (1.0 - kk[i]) * hc * 0.5 * (dll + dlr)
+    vs -= hdx * g * cos_t[i] * (1.0 - kk[i]) * hc * 0.5 * dlam[i]
     # @end
     # @if bed_friction
     gn = g * cos_t[i]
@@ -230,6 +232,7 @@ def coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
     lam = w[W_LAM]
     beta = w[W_BETA]
     kk = w[W_K]
+    dlam = w[W_DLAM]
     lo = a - 2
     hi = b + 2
     for i in range(lo, hi + 1):
@@ -254,8 +257,19 @@ def coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
         # the strain rate from the neighbours, each weighted by its depth
         hc = h[i]
         vc = v[i]
-        dvl = (vc - v[i - 1]) * neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
-        dvr = (v[i + 1] - vc) * neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
+        wl = neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
+        wr = neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
+        dvl = (vc - v[i - 1]) * wl
+        dvr = (v[i + 1] - vc) * wr
+        # @if pore_pressure
+        # lam_x 2 dx for the pore-pressure source (predictor and update), with
+        # the same weights
+        if hc > h_dry:
+            lc = lam[i]
+            dlam[i] = (lc - lam[i - 1]) * wl + (lam[i + 1] - lc) * wr
+        else:
+            dlam[i] = 0.0
+        # @end
         k = earth_k((dvl + dvr) * inv2dx, EP_RATE, k_a, k_p)
         kk[i] = k
         # @if pore_pressure
@@ -284,11 +298,12 @@ def fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c):
     spd = w[W_S]
     fms = w[W_FM]
     kk = w[W_K]
+    dlam = w[W_DLAM]
     # @if hancock
     hdt = 0.5 * dt
     hdx = 0.5 * dt / dx
     lhdx = hdx
-    hw_, vw_, hl_next, vl_next = predict(h, v, beta, lam, kk, sin_t, cos_t, kappa, a - 1, h_dry,
+    hw_, vw_, hl_next, vl_next = predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, a - 1, h_dry,
                                          hdt, hdx, g, tan_phi, nu_c)
     # @elif order2
     lhdx = 0.0
@@ -298,7 +313,7 @@ def fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c):
         # @if hancock
         hl = hl_next
         vl = vl_next
-        hr, vr, hl_next, vl_next = predict(h, v, beta, lam, kk, sin_t, cos_t, kappa, f, h_dry,
+        hr, vr, hl_next, vl_next = predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, f, h_dry,
                                            hdt, hdx, g, tan_phi, nu_c)
         # @elif order2
         hl = hl_next
@@ -361,6 +376,7 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
     fad = w[W_FADV]
     pws = w[W_PW]
     kk = w[W_K]
+    dlam = w[W_DLAM]
     fms = w[W_FM]
     r = dt / dx
     n4 = h.shape[0]
@@ -390,10 +406,7 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
         # that the face pressure (with lam fixed per cell) does not carry.
         hc = h[i]
         if hc > h_dry:
-            lc = lam[i]
-            dll = (lc - lam[i - 1]) * neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
-            dlr = (lam[i + 1] - lc) * neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
-            src = g * cos_t[i] * (1.0 - kk[i]) * hm * (dll + dlr) * (0.5 / dx)
+            src = g * cos_t[i] * (1.0 - kk[i]) * hm * dlam[i] * (0.5 / dx)
             qs -= dt * src * hm
             acc_i += abs(src)
         # @end
