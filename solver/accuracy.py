@@ -20,7 +20,10 @@ scheme at every resolution and measures two things per run:
     s) and the peak depth at each gauge (relative to the reference's).
 
 The observed order of convergence between successive resolutions N1 < N2 is
-``p = log(e1 / e2) / log(N2 / N1)``.  Results go to ``accuracy.csv`` (one row
+``p = log(e1 / e2) / log(N2 / N1)``.  Whether each output converges at all,
+i.e. its error falls at every refinement from :data:`CONVERGENCE_FROM` cells
+on, is :func:`convergence`; the table names every output that does not, and a
+study's report repeats it beside that output's indices.  Results go to ``accuracy.csv`` (one row
 per scheme and resolution), ``accuracy.json`` (units, the reference and its
 own estimated error, the settings) and ``accuracy.png`` (a log-log
 work-precision plot: error against wall time, one line per scheme, points
@@ -57,6 +60,15 @@ DEFAULT_CELLS = (100, 200, 400, 800, 1600)
 #: reference scheme at half the reference resolution and reports the
 #: difference, which estimates the reference's error (see ``reference_check``).
 REFERENCE_FACTOR = 8
+#: the time-step check (reference mode): the reference scheme at the finest
+#: resolution asked for, rerun with the Courant number divided by this.  The
+#: references above refine dx and dt together; a term whose error does not
+#: fall with them (issue 8, item 7: the earth-pressure ramp, an effective
+#: diffusion stiffer than the Courant limit) shows only here.
+TIME_STEP_FACTOR = 8
+#: an output whose time-step error exceeds this (relative to the output) is
+#: named in the table and in a study's report
+TIME_STEP_WARN = 0.01
 #: timed repeats of each run, as rounds over all (scheme, cells) so that a burst
 #: of load from another job on the shared machine spreads over all of them
 #: instead of spoiling one: at least MIN_REPEATS rounds, more (up to
@@ -68,6 +80,10 @@ TIME_BUDGET = 30.0
 #: the largest cell count the schema allows (solver.schema numerics.cells)
 MAX_CELLS = 2_000_000
 MIN_CELLS = 10
+#: errors must fall with resolution from this many cells on (issue 8, item 7):
+#: coarser grids under-resolve the release (the flume's 5.6 m wedge gets 19
+#: cells at 400 over its 115 m)
+CONVERGENCE_FROM = 400
 
 
 # --------------------------------------------------------------------------- exact solutions
@@ -252,6 +268,105 @@ def observed_orders(cells, errors):
     return out
 
 
+def convergence(study: "AccuracyStudy", from_cells: int = CONVERGENCE_FROM) -> dict:
+    """Whether each output's error falls with resolution, per scheme.
+
+    An output *converges* here when its error falls at every refinement from
+    ``from_cells`` on (at least two resolutions there).  For a scene without an
+    exact solution the errors are against the reference run, whose own error
+    (``reference_check``) bounds what they can show: an error below it is not
+    resolved.  The verdict is used by the study's report, which names every
+    output of its scheme that does not converge rather than showing its
+    indices as if it did.
+
+    Returns
+    -------
+    dict
+        ``{scheme: {column: {"cells": [...], "errors": [...], "falls": bool or None,
+        "reference_error": float or None}}}`` (and, for the reference scheme,
+        ``"time_step_error"`` from ``time_step_check``); ``falls`` is None with fewer than
+        two resolutions at or above ``from_cells``.  Columns: ``l1_error``, or
+        ``arrival_error_<gauge>`` (s) and ``peak_error_<gauge>`` (relative).
+    """
+    out = {}
+    if study.mode == "exact":
+        cols = ["l1_error"]
+        ref_err = {"l1_error": None}
+    else:
+        labels = [gauge_label(g) for g in study.gauges]
+        chk = study.meta["reference_check"]
+        tsc = study.meta.get("time_step_check")
+        cols, ref_err, dt_err = [], {}, {}
+        for g, (lab, a, p) in enumerate(zip(labels, chk["arrival_error"], chk["peak_error"])):
+            cols += [f"arrival_error_{lab}", f"peak_error_{lab}"]
+            ref_err[f"arrival_error_{lab}"], ref_err[f"peak_error_{lab}"] = a, p
+            if tsc:
+                dt_err[f"arrival_error_{lab}"] = tsc["arrival_error"][g]
+                dt_err[f"peak_error_{lab}"] = tsc["peak_error"][g]
+    for s in study.schemes:
+        rows = sorted((r for r in study.rows if r.scheme == s and r.cells >= from_cells),
+                      key=lambda r: r.cells)
+        per = {}
+        for c in cols:
+            errs = [float(r.errors[c]) for r in rows]
+            known = [e for e in errs if math.isfinite(e)]
+            falls = None
+            if len(errs) >= 2:
+                # a NaN error (neither run reaches the gauge) has nothing to converge;
+                # an infinite one (a missed or invented arrival) does not converge
+                falls = (None if len(known) < len(errs) and not any(map(math.isinf, errs))
+                         else all(b < a for a, b in zip(errs, errs[1:])))
+            per[c] = {"cells": [r.cells for r in rows], "errors": errs, "falls": falls,
+                      "reference_error": ref_err[c]}
+            if study.mode != "exact" and s == study.meta["reference"]["scheme"] and dt_err:
+                per[c]["time_step_error"] = dt_err[c]
+        out[s] = per
+    return out
+
+
+def time_step_limited(study_meta: dict) -> list:
+    """``(column, error)`` of every output whose time-step error exceeds TIME_STEP_WARN.
+
+    Arrival errors are taken relative to the arrival time (of the run at the
+    finer time step), peak errors are relative already.
+    """
+    tsc = study_meta.get("time_step_check")
+    if not tsc:
+        return []
+    out = []
+    for g, x in enumerate(study_meta.get("gauges") or []):
+        lab = gauge_label(float(x))
+        a, t = tsc["arrival_error"][g], tsc["arrival_time_fine"][g]
+        if a is not None and t and math.isfinite(float(a)) and float(a) > TIME_STEP_WARN * t:
+            out.append((f"arrival_error_{lab}", float(a)))
+        p = tsc["peak_error"][g]
+        if p is not None and math.isfinite(float(p)) and float(p) > TIME_STEP_WARN:
+            out.append((f"peak_error_{lab}", float(p)))
+    return out
+
+
+def not_converging(conv: dict, scheme: str) -> list:
+    """``(column, entry)`` of every output of ``scheme`` whose error does not fall."""
+    return [(c, e) for c, e in conv.get(scheme, {}).items() if e["falls"] is False]
+
+
+def describe_column(column: str) -> str:
+    """``peak_error_33m`` -> ``peak depth at 33 m``; ``l1_error`` -> ``L1 depth error``."""
+    m = re.fullmatch(r"(arrival|peak)_error_(.+)m", column)
+    if not m:
+        return "L1 depth error"
+    return f"{'arrival time' if m.group(1) == 'arrival' else 'peak depth'} at {m.group(2)} m"
+
+
+def format_errors(column: str, errors) -> str:
+    """Errors with their unit: seconds for arrivals, percent for peaks and L1 as is."""
+    if column.startswith("arrival"):
+        return " / ".join(_fmt(e, spec=".3g") for e in errors) + " s"
+    if column.startswith("peak"):
+        return " / ".join(_fmt(e, 100, ".2g") for e in errors) + " %"
+    return " / ".join(_fmt(e) for e in errors)
+
+
 # --------------------------------------------------------------------------- parsing
 
 def parse_cells(text) -> list:
@@ -417,6 +532,16 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
         progress(f"[{name}] reference check: {scheme0} at {half_cells} cells ...")
         half = run(half_scene, progress=progress)
         ca, cp = gauge_errors(half.arrival, half.peak, ref.arrival, ref.peak)
+        cfl0 = float(base.data["numerics"]["cfl"])
+        cfl_fine = cfl0 / TIME_STEP_FACTOR
+        progress(f"[{name}] time-step check: {scheme0} at {cells[-1]} cells, cfl {cfl0:g} and "
+                 f"{cfl_fine:g} ...")
+        coarse_dt = run(load_scene(scene, overrides + [("numerics.cells", cells[-1])]),
+                        progress=quiet)
+        fine_dt = run(load_scene(scene, overrides + [("numerics.cells", cells[-1]),
+                                                     ("numerics.cfl", cfl_fine)]),
+                      progress=quiet)
+        ta, tp = gauge_errors(coarse_dt.arrival, coarse_dt.peak, fine_dt.arrival, fine_dt.peak)
         meta.update(mode="reference", reference={
             "scheme": scheme0, "cells": ref_cells, "factor": reference_factor,
             "arrival_time": [None if math.isnan(a) else float(a) for a in ref.arrival],
@@ -428,7 +553,17 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
                 "note": "difference of a run at half the reference resolution from the "
                         "reference: an estimate of the reference's own error",
                 "arrival_error": [None if not math.isfinite(e) else float(e) for e in ca],
-                "peak_error": [None if not math.isfinite(e) else float(e) for e in cp]})
+                "peak_error": [None if not math.isfinite(e) else float(e) for e in cp]},
+            time_step_check={
+                "cells": cells[-1], "cfl": cfl0, "cfl_fine": cfl_fine,
+                "note": f"difference of {scheme0} at cfl {cfl0:g} from the same run at cfl "
+                        f"{cfl_fine:g}: the time-step error at that resolution, which the "
+                        "references (dx and dt refined together) do not show",
+                "arrival_time_fine": [None if math.isnan(a) else float(a)
+                                      for a in fine_dt.arrival],
+                "peak_depth_fine": [float(p) for p in fine_dt.peak],
+                "arrival_error": [None if not math.isfinite(e) else float(e) for e in ta],
+                "peak_error": [None if not math.isfinite(e) else float(e) for e in tp]})
         for lab in labels:
             meta["units"][f"arrival_error_{lab}"] = "s"
             meta["units"][f"peak_error_{lab}"] = "- (relative to the reference peak)"
@@ -496,8 +631,11 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
                       "resolutions), the solver's summary wall_time, kernels loaded and "
                       "warmed first")
     meta["total_time"] = time.perf_counter() - t_start
-    return AccuracyStudy(scene=name, mode=meta["mode"], reference=reference, gauges=gauges,
-                         schemes=schemes, cells=cells, rows=rows, error_kinds=kinds, meta=meta)
+    study = AccuracyStudy(scene=name, mode=meta["mode"], reference=reference, gauges=gauges,
+                          schemes=schemes, cells=cells, rows=rows, error_kinds=kinds, meta=meta)
+    meta["convergence_from"] = CONVERGENCE_FROM
+    meta["convergence"] = convergence(study)
+    return study
 
 
 # --------------------------------------------------------------------------- outputs
@@ -596,8 +734,31 @@ def format_table(study: AccuracyStudy) -> str:
                      + "; peak " + ", ".join(
                          f"{lab} {_fmt(p if p is not None else math.inf, 100)} %"
                          for lab, p in zip(labels, chk["peak_error"])))
+        tsc = study.meta.get("time_step_check")
+        if tsc:
+            lines.append(f"  time-step error of {ref['scheme']} at {tsc['cells']} cells (cfl "
+                         f"{tsc['cfl']:g} against {tsc['cfl_fine']:g}): arrival " + ", ".join(
+                             f"{lab} {_fmt(a if a is not None else math.inf)} s"
+                             for lab, a in zip(labels, tsc["arrival_error"]))
+                         + "; peak " + ", ".join(
+                             f"{lab} {_fmt(p if p is not None else math.inf, 100)} %"
+                             for lab, p in zip(labels, tsc["peak_error"])))
     lines.append("  order: observed order of convergence from the previous resolution, "
                  "log(e1/e2)/log(N2/N1)")
+    conv = study.meta.get("convergence") or convergence(study)
+    for s in study.schemes:
+        bad = not_converging(conv, s)
+        if bad:
+            cells = " / ".join(map(str, bad[0][1]["cells"]))
+            lines.append(f"  {s}: error does not fall at every refinement from "
+                         f"{CONVERGENCE_FROM} cells on ({cells} cells): " + "; ".join(
+                             f"{describe_column(c)} {format_errors(c, e['errors'])}"
+                             for c, e in bad))
+    limited = time_step_limited(dict(study.meta, gauges=study.gauges))
+    if limited:
+        lines.append(f"  time-step error above {100 * TIME_STEP_WARN:g}% (refining dx at a fixed "
+                     "cfl does not remove it): " + "; ".join(
+                         f"{describe_column(c)} {format_errors(c, [e])}" for c, e in limited))
     return "\n".join(lines)
 
 

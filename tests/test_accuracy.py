@@ -81,6 +81,16 @@ def test_cli_reference_scene_per_gauge_columns(tmp_path, capsys):
     meta = json.loads((out / "accuracy.json").read_text())
     assert meta["mode"] == "reference" and meta["reference"]["cells"] == 320
     assert meta["reference_check"]["cells"] == 160
+    # the time-step check: the finest run at cfl / 8 (dx refined alone shows no dt error)
+    tsc = meta["time_step_check"]
+    assert tsc["cells"] == 40 and tsc["cfl"] == 0.45 and tsc["cfl_fine"] == 0.45 / 8
+    assert len(tsc["arrival_error"]) == len(tsc["peak_error"]) == 3
+    assert "time-step error of hll2 at 40 cells" in cap.out
+    # convergence verdicts: fewer than two resolutions from 400 cells on: undecided
+    assert meta["convergence_from"] == 400
+    assert all(e["falls"] is None for e in meta["convergence"]["hll2"].values())
+    assert set(meta["convergence"]["hll2"]) == {f"{k}_error_{g}" for k in ("arrival", "peak")
+                                                for g in gauges}
     assert meta["units"]["arrival_error_max"] == "s"
     assert (out / "accuracy.png").read_bytes()[:8] == PNG_MAGIC
     assert "reference run" in cap.err and "arr max (s)" in cap.out and "peak max (%)" in cap.out
@@ -214,3 +224,110 @@ def test_gauge_errors_and_orders():
     assert acc.parse_cells(None) == list(acc.DEFAULT_CELLS)
     assert acc.parse_schemes(None) == list(SCHEMES)
     assert acc.parse_schemes("hll2,hll1,hll2") == ["hll2", "hll1"]
+
+
+def _synthetic_study(errors, cells=(400, 800, 1600), scheme="hll2", dt_peak=0.002):
+    """An AccuracyStudy of one gauge at 10 m with the given peak errors (arrivals fall)."""
+    rows = [acc.Row(scheme=scheme, cells=c, dx=100.0 / c, steps=c, wall_time=1e-3 * c,
+                    wall_times=[1e-3 * c], arrival=[1.0], peak=[0.5],
+                    errors={"arrival_error_10m": 0.1 / c, "peak_error_10m": e,
+                            "arrival_error_max": 0.1 / c, "peak_error_max": e},
+                    orders={"order_arrival": math.nan, "order_peak": math.nan})
+            for c, e in zip(cells, errors)]
+    meta = {"mode": "reference", "reference": {"scheme": scheme, "cells": 8 * cells[-1],
+                                               "wall_time": 1.0, "arrival_time": [1.0],
+                                               "peak_depth": [0.5]},
+            "reference_check": {"cells": 4 * cells[-1], "arrival_error": [1e-5],
+                                "peak_error": [1e-4]},
+            "time_step_check": {"cells": cells[-1], "cfl": 0.45, "cfl_fine": 0.45 / 8,
+                                "arrival_time_fine": [1.0], "peak_depth_fine": [0.5],
+                                "arrival_error": [0.03], "peak_error": [dt_peak]},
+            "reference_short": "synthetic", "timing": "synthetic",
+            "units": {}}
+    st = acc.AccuracyStudy(scene="flumelike", mode="reference", reference="synthetic",
+                           gauges=[10.0], schemes=[scheme], cells=list(cells), rows=rows,
+                           error_kinds=[("peak_error_max", "order_peak", "peak (relative)")],
+                           meta=meta)
+    meta["convergence"] = acc.convergence(st)
+    return st
+
+
+@pytest.mark.parametrize("errors,falls", [
+    ([0.04, 0.02, 0.01], True),
+    ([0.055, 0.009, 0.022], False),           # the flume's hll2 peak at 33 m (issue 8)
+    ([0.02, 0.02, 0.01], False),              # not falling is not converging
+    ([0.04, math.inf, 0.01], False),          # a missed arrival at 800 cells
+    ([math.nan, math.nan, math.nan], None),   # no gauge reached: nothing to converge
+])
+def test_convergence_verdict(errors, falls):
+    st = _synthetic_study(errors)
+    e = st.meta["convergence"]["hll2"]["peak_error_10m"]
+    assert e["falls"] is falls and e["cells"] == [400, 800, 1600]
+    assert e["reference_error"] == 1e-4 and e["time_step_error"] == 0.002
+    assert st.meta["convergence"]["hll2"]["arrival_error_10m"]["falls"] is True
+    bad = acc.not_converging(st.meta["convergence"], "hll2")
+    assert [c for c, _ in bad] == (["peak_error_10m"] if falls is False else [])
+    # resolutions below CONVERGENCE_FROM do not count
+    low = _synthetic_study(errors, cells=(100, 200, 400))
+    assert low.meta["convergence"]["hll2"]["peak_error_10m"]["falls"] is None
+
+
+def test_time_step_limited_names_outputs_above_one_percent():
+    st = _synthetic_study([0.04, 0.02, 0.01], dt_peak=0.02)
+    doc = dict(st.meta, gauges=st.gauges)
+    # arrival 0.03 s of 1.0 s (3%) and peak 2%: both named; 0.2% is not
+    assert acc.time_step_limited(doc) == [("arrival_error_10m", 0.03), ("peak_error_10m", 0.02)]
+    doc["time_step_check"] = dict(doc["time_step_check"], arrival_error=[0.005],
+                                  peak_error=[0.002])
+    assert acc.time_step_limited(doc) == []
+    assert "time-step error above 1%" in acc.format_table(st)
+
+
+def test_report_names_outputs_that_do_not_converge(tmp_path):
+    """The study's report says which of its outputs does not converge, for its own scene
+    and scheme only (issue 8, item 7)."""
+    from solver.study.report import convergence_warnings, resolution_notes
+
+    st = _synthetic_study([0.055, 0.009, 0.022], dt_peak=0.02)
+    out = tmp_path / "flumelike"
+    acc.write_outputs(st, out)
+    w = convergence_warnings(out, "hll2")
+    assert any("peak depth at 10 m (hll2) does not converge monotonically" in t
+               and "5.5 / 0.9 / 2.2 %" in t and "400 / 800 / 1600 cells" in t for t in w), w
+    assert any("time-step error of 2 %" in t for t in w), w
+    assert convergence_warnings(out, "hll1") == []
+    ds = SimpleNamespace(attrs={"scene": "name: flumelike\nnumerics: {scheme: hll2, "
+                                         "cells: 600}\n"})
+    notes = resolution_notes(ds, [out])
+    assert len(notes) == len(w) and all("at 600 cells" in n for n in notes)
+    other = SimpleNamespace(attrs={"scene": "name: other\nnumerics: {scheme: hll2}\n"})
+    assert resolution_notes(other, [out]) == []
+    from solver.study.report import accuracy_section
+    assert "does not converge monotonically" in accuracy_section(out)
+
+
+def _flume(scheme, cfl, cells=800):
+    return acc.run(load_scene("usgs-flume-1995", [("numerics.scheme", scheme),
+                                                  ("numerics.cells", cells),
+                                                  ("numerics.cfl", cfl)]),
+                   progress=lambda m: None)
+
+
+def _largest_difference(a, b):
+    arr = max(abs(x - y) / y for x, y in zip(a.arrival, b.arrival))
+    peak = max(abs(x - y) / y for x, y in zip(a.peak, b.peak))
+    return max(arr, peak)
+
+
+def test_second_order_schemes_agree_at_a_small_time_step():
+    """hll2 and hll2-rk2 approximate one model: at cfl 0.03 on the flume (800 cells) their
+    arrivals and peaks agree within 0.5% (measured 0.1%)."""
+    assert _largest_difference(_flume("hll2", 0.03), _flume("hll2-rk2", 0.03)) < 0.005
+
+
+@pytest.mark.xfail(strict=True, reason="issue 8 item 7, measured: the earth-pressure ramp "
+                   "(EP_RATE) is an effective diffusion of v that the explicit step takes "
+                   "beyond its stability limit; at cfl 0.45 hll2 and hll2-rk2 differ by 7% "
+                   "(the 2 m arrival) and the difference does not fall with dx")
+def test_second_order_schemes_agree_at_the_default_time_step():
+    assert _largest_difference(_flume("hll2", 0.45), _flume("hll2-rk2", 0.45)) < 0.01

@@ -17,6 +17,7 @@ import base64
 import html
 import io
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -328,10 +329,68 @@ def accuracy_section(acc_dir) -> str:
     tab = _table(head, [[r["scheme"], r["cells"], f"{1e3 * float(r['wall_time']):.2f}"]
                         + [f"{float(r[c]):.3g}" for c in err_cols] for r in rows], left=1)
     ref = html.escape(rows[0].get("reference", ""))
+    warn = "".join(f"<p class='warn'>{html.escape(t)}</p>"
+                   for t in convergence_warnings(acc_dir))
     return (f"<img src='{uri}' alt='accuracy {html.escape(acc_dir.name)}'>"
             f"<p class='note'>Scene <code>{html.escape(acc_dir.name)}</code>; error against: "
             f"{ref}. Reproduce: <code>debrisflow accuracy {html.escape(acc_dir.name)}</code>."
-            f"</p>{tab}")
+            f"</p>{tab}{warn}")
+
+
+def _accuracy_doc(acc_dir):
+    path = Path(acc_dir) / "accuracy.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def convergence_warnings(acc_dir, scheme=None) -> list:
+    """One sentence per output (of ``scheme``, or of every scheme) whose error does
+    not fall at every refinement in a ``debrisflow accuracy`` result."""
+    from solver.accuracy import describe_column, format_errors, time_step_limited
+
+    doc = _accuracy_doc(acc_dir)
+    conv, out = doc.get("convergence") or {}, []
+    tsc = doc.get("time_step_check")
+    if tsc and (scheme is None or scheme == doc.get("reference", {}).get("scheme")):
+        for col, err in time_step_limited(doc):
+            out.append(f"{describe_column(col)} ({doc['reference']['scheme']}) has a time-step "
+                       f"error of {format_errors(col, [err])} at {tsc['cells']} cells (cfl "
+                       f"{tsc['cfl']:g} against {tsc['cfl_fine']:g}), which refining the grid "
+                       "at a fixed cfl does not remove; a smaller numerics.cfl does.")
+    for s, per in conv.items():
+        if scheme is not None and s != scheme:
+            continue
+        for col, e in per.items():
+            if e.get("falls") is not False:
+                continue
+            errs = [math.inf if v == "inf" else (math.nan if v is None else float(v))
+                    for v in e["errors"]]
+            ref = e.get("reference_error")
+            rtxt = "" if ref is None else (
+                f"; the reference's own error is about {format_errors(col, [float(ref)])}")
+            out.append(f"{describe_column(col)} ({s}) does not converge monotonically: its "
+                       f"error is {format_errors(col, errs)} at "
+                       f"{' / '.join(map(str, e['cells']))} cells{rtxt}.")
+    return out
+
+
+def resolution_notes(ds, accuracy_dirs) -> list:
+    """Sentences for the study's outputs that the accuracy study of its own scene and
+    scheme shows not converging with resolution (issue 8, item 7)."""
+    import yaml
+
+    scene = yaml.safe_load(ds.attrs["scene"]) if "scene" in ds.attrs else {}
+    name = scene.get("name")
+    num = scene.get("numerics", {})
+    notes = []
+    for d in accuracy_dirs:
+        if Path(d).name != name:
+            continue
+        for t in convergence_warnings(d, num.get("scheme")):
+            notes.append(t + f" The study runs it at {num.get('cells')} cells: its indices "
+                         "describe the model at that resolution, and a change of resolution "
+                         "moves this output by about the errors above, for every sample alike "
+                         "or not (docs/accuracy.md).")
+    return notes
 
 
 def noise_section(sob, noise=None) -> str:
@@ -599,6 +658,8 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
                if accuracy_dirs else "") + "</ul>"]
     body.append("<h2 id='dominant'>What dominates each output</h2>"
                 + "".join(f"<p>{html.escape(t)}</p>" for t in dominant_sentences(sob))
+                + "".join(f"<p class='warn'>Resolution: {html.escape(t)}</p>"
+                          for t in resolution_notes(ds, accuracy_dirs))
                 + estimator_note(sob))
     body.append("<h2 id='noise'>Numerical noise</h2>" + noise_section(sob, noise))
     body.append("<h2 id='bounds'>Runs outside physical bounds</h2>"
