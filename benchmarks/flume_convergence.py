@@ -101,7 +101,7 @@ def main(argv=None):
     print(f"\nerror of each Courant number against cfl {ref[0]:g} at 600 cells: "
           + "; ".join(f"cfl {cfl:g}: arrival {max(abs(x - y) for x, y in zip(arr, ref[1])):.3f}"
                       f" s, peak {100 * max(abs(x - y) / y for x, y in zip(pk, ref[2])):.1f} %"
-                      f" ({steps / ref[4]:.2f}x the steps)"
+                      f" ({steps} steps against {ref[4]})"
                       for cfl, arr, pk, _, steps in sweep[:-1]))
     if a.plot:
         import matplotlib
@@ -109,14 +109,15 @@ def main(argv=None):
         import matplotlib.pyplot as plt
 
         fig, axes = plt.subplots(2, len(gauges), figsize=(4.2 * len(gauges), 7.2))
-        styles = {0: "-", 1: "--"}
-        for i, (key, rows) in enumerate(series.items()):
+        for key, rows in series.items():
+            style = ":" if "k = 1" in key else ("-" if f"cfl {cfl0:g}" in key else "--")
             cs = [r[0] for r in rows]
             for g in range(len(gauges)):
                 for row, (what, idx) in enumerate((("arrival time (s)", 1), ("peak depth (m)", 2))):
                     ax = axes[row, g]
-                    ax.semilogx(cs, [r[idx][g] for r in rows], "o" + styles.get(i % 2, "-"),
-                                label=key, ms=4)
+                    ax.semilogx(cs, [r[idx][g] for r in rows], "o" + style, label=key, ms=4)
+                    ax.set_xticks(cs, [str(c) for c in cs], minor=False)
+                    ax.set_xticks([], minor=True)
                     ax.set_title(f"{what.split(' (')[0]} at {labels[g]}", fontsize=9)
                     ax.set_ylabel(what)
                     ax.set_xlabel("cells")
