@@ -34,6 +34,7 @@ sample's scene, a non-finite output of a run that succeeded, a negative depth.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -229,39 +230,24 @@ def _tasks(n: int, workers: int, size: int = 16):
 
 def run_set(client, model, scene_yaml, names, X, G, log=_stderr, label="noise") -> dict:
     """Run the rows of ``X`` on dask (``run_chunk``), with progress lines; gather them."""
-    from distributed import as_completed
-
-    from solver.study.evaluate import run_chunk
-    from solver.study.runner import Progress
+    from solver.study.evaluate import _empty
+    from solver.study.runner import Progress, each_result
 
     n = X.shape[0]
     parts = {}
-    futs = {}
     nw = max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
-    for a, b in _tasks(n, nw):
-        f = client.submit(run_chunk, model, scene_yaml, list(names), X[a:b], pure=False,
-                          key=f"{label}-{a:06d}-{b:06d}-{time.time_ns()}")
-        futs[f] = (a, b)
     prog = Progress(n, 0, log=log, label=label)
-    try:
-        for fut in as_completed(list(futs)):
-            a, b = futs[fut]
-            try:
-                parts[a] = fut.result()
-            except Exception as e:  # a lost worker after retries: every run of it recorded
-                from solver.study.evaluate import _empty
-
+    tasks = [(a, a, b) for a, b in _tasks(n, nw)]
+    with contextlib.closing(each_result(client, tasks, model, scene_yaml, names, X,
+                                        label)) as results:
+        for _, a, b, res in results:
+            if isinstance(res, BaseException):  # a lost worker: every run of it recorded
                 parts[a] = _empty(b - a, G, 1)
-                parts[a]["status"] = [f"failed: {type(e).__name__}: {e}"] * (b - a)
-                log(f"{label}: runs {a}-{b - 1} did not finish: {type(e).__name__}: {e}")
-            fut.release()
+                parts[a]["status"] = [f"failed: {type(res).__name__}: {res}"] * (b - a)
+                log(f"{label}: runs {a}-{b - 1} did not finish: {type(res).__name__}: {res}")
+            else:
+                parts[a] = res
             prog.update(b - a)
-    except BaseException:
-        try:
-            client.cancel(list(futs), force=True)
-        except Exception:  # noqa: BLE001
-            pass
-        raise
     keys = ("arrival_time", "peak_depth", "reached", "wall_time")
     res = {"arrival_time": np.full((n, G), np.nan), "peak_depth": np.full((n, G), np.nan),
            "reached": np.zeros((n, G), dtype=bool), "wall_time": np.full(n, np.nan),

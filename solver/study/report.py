@@ -378,7 +378,11 @@ def resolution_notes(ds, accuracy_dirs) -> list:
     scheme shows not converging with resolution (issue 8, item 7)."""
     import yaml
 
-    scene = yaml.safe_load(ds.attrs["scene"]) if "scene" in ds.attrs else {}
+    if not accuracy_dirs:
+        return []
+    scene = yaml.safe_load(ds.attrs.get("scene") or "{}")
+    if not isinstance(scene, dict):  # a study of another model (tests): no scene
+        return []
     name = scene.get("name")
     num = scene.get("numerics", {})
     notes = []

@@ -44,6 +44,7 @@ scheduler`` + ``dask worker``, dask-jobqueue, ...).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import os
@@ -148,6 +149,39 @@ def task_groups(pending, workers: int, chunk: int, max_runs: int = MAX_TASK_RUNS
     return groups
 
 
+def each_result(client, tasks, model, scene_yaml, names, X, label):
+    """Submit one ``run_chunk`` per ``(tag, a, b)`` in ``tasks`` (rows ``X[a:b]``); yield
+    ``(tag, a, b, result)`` in the order they finish, ``result`` being the exception
+    where a task failed (a worker lost after its retries): the caller records it.
+
+    Stopping early (Ctrl-C, a write error, the parent gone, the caller's own
+    exception) cancels every task left, so that closing the cluster leaves no
+    task to report on (no scheduler tracebacks).
+    """
+    from distributed import as_completed
+
+    futures = {}
+    for tag, a, b in tasks:
+        f = client.submit(run_chunk, model, scene_yaml, list(names), X[a:b], pure=False,
+                          key=f"{label}-{a:06d}-{b:06d}-{time.time_ns()}")
+        futures[f] = (tag, a, b)
+    try:
+        for fut in as_completed(list(futures)):
+            tag, a, b = futures[fut]
+            try:
+                res = fut.result()
+            except Exception as e:  # noqa: BLE001  (recorded by the caller)
+                res = e
+            fut.release()
+            yield tag, a, b, res
+    except BaseException:
+        try:
+            client.cancel(list(futures), force=True)
+        except Exception:  # noqa: BLE001  (a cluster already gone)
+            pass
+        raise
+
+
 def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr,
                 on_task=None) -> dict:
     """Run the pending chunks of the store at ``path``; write each as it finishes.
@@ -155,7 +189,6 @@ def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr
     ``on_task(chunks)`` is called after each task's chunks are written (tests
     use it to interrupt).  Returns run statistics of this session.
     """
-    from distributed import as_completed
 
     n = X.shape[0]
     bounds = S.chunk_bounds(n, chunk)
@@ -190,42 +223,30 @@ def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr
         f"(kernel loaded in each)")
     prog = Progress(n, done_runs, log=log)
     t0 = time.perf_counter()
-    futures = {}
+    tasks = []
     for g in task_groups(pending, nworkers, chunk):
-        a, b = bounds[g[0]][0], bounds[g[-1]][1]
-        f = client.submit(run_chunk, model, scene_yaml, list(names), X[a:b], pure=False,
-                          key=f"runs-{a:06d}-{b:06d}-{time.time_ns()}")
-        futures[f] = g
+        tasks.append((g, bounds[g[0]][0], bounds[g[-1]][1]))
     writer = S.Writer(path)
     solver_time = 0.0
     errors = []
     write_time = 0.0
-    try:
-        for fut in as_completed(list(futures)):
-            g = futures[fut]
-            a, b = bounds[g[0]][0], bounds[g[-1]][1]
-            try:
-                res = fut.result()
-            except Exception as e:  # KilledWorker after repeated deaths, lost cluster, ...
-                errors.append((g, b - a, f"{type(e).__name__}: {e}"))
-                log(f"simulate: samples {a}-{b - 1} did not finish: {type(e).__name__}: {e}")
+    # closing(): an exception here (a write error, Ctrl-C, on_task) closes the
+    # generator at once, which cancels the tasks left
+    with contextlib.closing(each_result(client, tasks, model, scene_yaml, names, X,
+                                        "runs")) as results:
+        for g, a, b, res in results:
+            if isinstance(res, BaseException):  # KilledWorker after repeated deaths, ...
+                errors.append((g, b - a, f"{type(res).__name__}: {res}"))
+                log(f"simulate: samples {a}-{b - 1} did not finish: "
+                    f"{type(res).__name__}: {res}")
                 continue
             tw = time.perf_counter()
             writer.write(a, b, res)
             write_time += time.perf_counter() - tw
             solver_time += float(np.nansum(res["wall_time"]))
-            fut.release()
             prog.update(b - a)
             if on_task is not None:
                 on_task(list(g))
-    except BaseException:
-        # stopping early (Ctrl-C, a write error, the parent gone): cancel what is left, so
-        # that closing the cluster leaves no task to report on (no scheduler tracebacks)
-        try:
-            client.cancel(list(futures), force=True)
-        except Exception:  # noqa: BLE001  (a cluster already gone)
-            pass
-        raise
     wall = time.perf_counter() - t0
     ran = sum(bounds[i][1] - bounds[i][0] for i in pending) - sum(e[1] for e in errors)
     if errors:
