@@ -70,7 +70,12 @@ W_H2 = 12
 W_Q2 = 13
 W_M2 = 14
 W_DLAM = 15  # the neighbour-weighted lam differences of cell i, (lam_x) 2 dx (-)
-NWORK = 16
+W_EPA = 16   # the earth-pressure ramp's stress per unit strain rate, d(sigma)/d(-v_x) (m4/s)
+W_TA = 17    # the implicit ramp step's tridiagonal system: sub-diagonal,
+W_TB = 18    # diagonal,
+W_TC = 19    # super-diagonal
+W_TR = 20    # right-hand side, then solution
+NWORK = 21
 
 # Slots of the integer and float status arrays.
 I_STEPS = 0      # steps taken in this call
@@ -233,6 +238,7 @@ def coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
     beta = w[W_BETA]
     kk = w[W_K]
     dlam = w[W_DLAM]
+    epa = w[W_EPA]
     lo = a - 2
     hi = b + 2
     for i in range(lo, hi + 1):
@@ -274,9 +280,18 @@ def coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
         kk[i] = k
         # @if pore_pressure
         beta[i] = g * cos_t[i] * (k * (1.0 - lam[i]) + lam[i])
+        solid = 1.0 - lam[i]
         # @else
         beta[i] = g * cos_t[i] * k
+        solid = 1.0
         # @end
+        # Inside the ramp the stress g cos(th) (1 - lam) k h^2 / 2 grows with the
+        # compression rate -v_x: a diffusion of v that the explicit step cannot
+        # take at the Courant step (earth_pressure_implicit).
+        if k > k_a and k < k_p:
+            epa[i] = 0.5 * g * cos_t[i] * solid * hc * hc * (k_p - k_a) / EP_RATE
+        else:
+            epa[i] = 0.0
         # @else
         beta[i] = g * cos_t[i]
         # @end
@@ -359,6 +374,75 @@ def faces(h, q, m, w, a, b, n, x, sin_t, cos_t, kappa, g, k_a, k_p,
     coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
                  lam_head, lam_body, head_frac, ramp_frac, h_dry)
     return fluxes(h, q, w, a, b, sin_t, cos_t, kappa, h_dry, dt, dx, g, tan_phi, nu_c)
+
+
+@njit(**JIT)
+def earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry):
+    """The earth-pressure ramp's stress, taken implicitly over a stage (hn, qn).
+
+    Inside the ramp (k_a < k < k_p, solver.kernels.physics.earth_k) the
+    longitudinal stress depends on the strain rate, d(sigma)/d(-v_x) = A =
+    g cos(th) (1 - lam) h^2 (k_p - k_a) / (2 EP_RATE): a diffusion of v with
+    coefficient A / h, 10-20 m2/s in the flume's deep part, far beyond what the
+    explicit stage can take at the Courant step (issue 8, item 7: outputs then
+    depended on the time step, and the two second-order schemes converged to
+    different values).  The stage took the stress at k(v_x^n); this adds the
+    change of k over the stage by backward Euler, linearised:
+
+        hn u - dt / dx^2 [A_+ (u_+ - u) - A_- (u - u_-)] = hn u*,
+
+    u = v^new - v^n, u* = v^stage - v^n, A at faces the mean of the two cells'.
+    The compact stencil damps every mode at least as strongly as the wide one
+    by which the explicit stress responds to v, so the step is stable at any
+    dt; it is in flux form, so momentum is conserved; a cell the stage left at
+    rest (friction holding it) or dry is not coupled, so rest stays exact.
+    Solved by the Thomas algorithm over a..b; writes qn.
+    """
+    epa = w[W_EPA]
+    ta = w[W_TA]
+    tb = w[W_TB]
+    tc = w[W_TC]
+    tr = w[W_TR]
+    r2 = dt / (dx * dx)
+    any_ramp = False
+    for i in range(a, b + 1):
+        if epa[i] > 0.0:
+            any_ramp = True
+            break
+    if not any_ramp:
+        return
+    for i in range(a, b + 1):
+        hi_ = hn[i]
+        live = hi_ > h_dry and qn[i] != 0.0
+        vn = q[i] / h[i] if h[i] > h_dry else 0.0
+        if live:
+            tr[i] = qn[i] - hi_ * vn
+        else:
+            tr[i] = 0.0
+        # face i+1/2 (between i and i+1)
+        live_r = live and i < b and hn[i + 1] > h_dry and qn[i + 1] != 0.0
+        af = r2 * 0.5 * (epa[i] + epa[i + 1]) if live_r else 0.0
+        tc[i] = -af
+        tb[i] = hi_ if live else 1.0
+        if i > a:
+            ta[i] = tc[i - 1]
+            tb[i] -= tc[i - 1]
+        else:
+            ta[i] = 0.0
+        tb[i] += af
+    # Thomas: forward sweep, back substitution (the system is diagonally dominant)
+    for i in range(a + 1, b + 1):
+        f = ta[i] / tb[i - 1]
+        tb[i] -= f * tc[i - 1]
+        tr[i] -= f * tr[i - 1]
+    tr[b] /= tb[b]
+    for i in range(b - 1, a - 1, -1):
+        tr[i] = (tr[i] - tc[i] * tr[i + 1]) / tb[i]
+    for i in range(a, b + 1):
+        hi_ = hn[i]
+        if hi_ > h_dry and qn[i] != 0.0:
+            vn = q[i] / h[i] if h[i] > h_dry else 0.0
+            qn[i] = hi_ * (vn + tr[i])
 
 
 @njit(**JIT)
@@ -604,6 +688,10 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
             # @end
             bad = update(h, q, m, h2, q2, m2, w, a, b, dt, dx, sin_t, cos_t, kappa,
                          g, tan_phi, nu_c, h_dry, h_scale)
+            # @if earth_pressure
+            if bad == 0:
+                earth_pressure_implicit(h, q, h2, q2, w, a, b, dt, dx, h_dry)
+            # @end
             clip = w[W_S, 0]
             out = w[W_FH, n + 2] if b == n + 1 else 0.0
             if bad == 0 and two:
@@ -618,6 +706,10 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
                       lam_head, lam_body, head_frac, ramp_frac, h_dry, dt, dx, tan_phi, nu_c)
                 bad = update(h2, q2, m2, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t,
                              kappa, g, tan_phi, nu_c, h_dry, h_scale)
+                # @if earth_pressure
+                if bad == 0:
+                    earth_pressure_implicit(h2, q2, hn, qn, w, a, b, dt, dx, h_dry)
+                # @end
                 clip = 0.5 * (clip + w[W_S, 0])
                 if b == n + 1:
                     out = 0.5 * (out + w[W_FH, n + 2])
