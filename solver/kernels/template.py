@@ -421,7 +421,7 @@ def earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry):
             tr[i] = 0.0
         # face i+1/2 (between i and i+1)
         live_r = live and i < b and hn[i + 1] > h_dry and qn[i + 1] != 0.0
-        af = r2 * 0.5 * (epa[i] + epa[i + 1]) if live_r else 0.0
+        af = r2 * min(epa[i], epa[i + 1]) if live_r else 0.0
         tc[i] = -af
         tb[i] = hi_ if live else 1.0
         if i > a:
