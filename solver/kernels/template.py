@@ -288,8 +288,13 @@ def coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
         # Inside the ramp the stress g cos(th) (1 - lam) k h^2 / 2 grows with the
         # compression rate -v_x: a diffusion of v that the explicit step cannot
         # take at the Courant step (earth_pressure_implicit).
-        if k > k_a and k < k_p:
-            epa[i] = 0.5 * g * cos_t[i] * solid * hc * hc * (k_p - k_a) / EP_RATE
+        # Weighted by a window that is 1 over the ramp and falls linearly to 0 one ramp
+        # width beyond each end, so the coupling never switches on or off at once
+        # (a switch made outputs jump between neighbouring inputs, tests/test_hard_cases.py).
+        wr_ = -(dvl + dvr) * inv2dx / EP_RATE
+        psi = 1.0 - max(-wr_, wr_ - 1.0, 0.0)
+        if psi > 0.0:
+            epa[i] = 0.5 * g * cos_t[i] * solid * hc * hc * (k_p - k_a) / EP_RATE * psi
         else:
             epa[i] = 0.0
         # @else
