@@ -7,16 +7,16 @@ variant with earth pressure switched off (k = 1, the scene's other effects on).
 It prints the arrival times (s) and peak depths (m) at the three gauges and
 writes a figure of them against the cell count.
 
-What it shows (README, "Accuracy"): at cfl 0.45 the two second-order schemes
-converge to different values and neither monotonically; at a small Courant
-number they agree.  The earth-pressure ramp (k from k_a to k_p over a
-compression rate of ``EP_RATE`` = 0.5 1/s, ``solver/kernels/physics.py``) makes
-the longitudinal stress depend on dv/dx: an effective diffusion of v with
-coefficient nu = g cos(theta) (1 - lam) (k_p - k_a) h / (2 EP_RATE), about
-10-20 m2/s in the flume's deep part, which the explicit step takes far beyond
-its stability limit dx^2 / (2 nu).  Refining dx at a fixed cfl makes that ratio
-worse, so that error does not fall; a smaller cfl removes it.  With k = 1 both
-schemes agree at cfl 0.45.
+What it shows (README, "Accuracy"; docs/accuracy.md): at cfl 0.45 the two
+second-order schemes approach different values and neither converges
+monotonically; at a small Courant number they agree (they share the spatial
+scheme).  The outputs depend on the time step at a fixed grid, partly as any
+scheme's dissipation does, partly through a defect: the earth-pressure ramp (k
+from k_a to k_p over a compression rate of ``EP_RATE`` = 0.5 1/s,
+``solver/kernels/physics.py``) is a diffusion of v with coefficient
+nu = g cos(theta) (1 - lam) (k_p - k_a) h / (2 EP_RATE) that the explicit step
+takes far beyond its stability limit dx^2 / (2 nu), a ratio that grows as dx
+falls at a fixed cfl.
 
     python benchmarks/flume_convergence.py [--max-cells 6400] [--fine-cfl 0.05]
         [--plot docs/figures/flume_convergence.png]

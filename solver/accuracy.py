@@ -62,11 +62,13 @@ DEFAULT_CELLS = (100, 200, 400, 800, 1600)
 REFERENCE_FACTOR = 8
 #: the time-step check (reference mode): the reference scheme at the finest
 #: resolution asked for, rerun with the Courant number divided by this.  The
-#: references above refine dx and dt together; a term whose error does not
-#: fall with them (issue 8, item 7: the earth-pressure ramp, an effective
-#: diffusion stiffer than the Courant limit) shows only here.
+#: references above refine dx and dt together, so how much of an output the
+#: time step sets shows only here (issue 8, item 7).  The change is not an
+#: error against the truth (a smaller step also changes the numerical
+#: dissipation of the spatial scheme); it says the output at that resolution
+#: depends on the time step by that much.
 TIME_STEP_FACTOR = 8
-#: an output whose time-step error exceeds this (relative to the output) is
+#: an output whose time-step change exceeds this (relative to the output) is
 #: named in the table and in a study's report
 TIME_STEP_WARN = 0.01
 #: timed repeats of each run, as rounds over all (scheme, cells) so that a burst
@@ -284,7 +286,7 @@ def convergence(study: "AccuracyStudy", from_cells: int = CONVERGENCE_FROM) -> d
     dict
         ``{scheme: {column: {"cells": [...], "errors": [...], "falls": bool or None,
         "reference_error": float or None}}}`` (and, for the reference scheme,
-        ``"time_step_error"`` from ``time_step_check``); ``falls`` is None with fewer than
+        ``"time_step_change"`` from ``time_step_check``); ``falls`` is None with fewer than
         two resolutions at or above ``from_cells``.  Columns: ``l1_error``, or
         ``arrival_error_<gauge>`` (s) and ``peak_error_<gauge>`` (relative).
     """
@@ -319,13 +321,13 @@ def convergence(study: "AccuracyStudy", from_cells: int = CONVERGENCE_FROM) -> d
             per[c] = {"cells": [r.cells for r in rows], "errors": errs, "falls": falls,
                       "reference_error": ref_err[c]}
             if study.mode != "exact" and s == study.meta["reference"]["scheme"] and dt_err:
-                per[c]["time_step_error"] = dt_err[c]
+                per[c]["time_step_change"] = dt_err[c]
         out[s] = per
     return out
 
 
 def time_step_limited(study_meta: dict) -> list:
-    """``(column, error)`` of every output whose time-step error exceeds TIME_STEP_WARN.
+    """``(column, change)`` of every output whose time-step change exceeds TIME_STEP_WARN.
 
     Arrival errors are taken relative to the arrival time (of the run at the
     finer time step), peak errors are relative already.
@@ -557,8 +559,9 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
             time_step_check={
                 "cells": cells[-1], "cfl": cfl0, "cfl_fine": cfl_fine,
                 "note": f"difference of {scheme0} at cfl {cfl0:g} from the same run at cfl "
-                        f"{cfl_fine:g}: the time-step error at that resolution, which the "
-                        "references (dx and dt refined together) do not show",
+                        f"{cfl_fine:g}: how much the time step sets the outputs at that "
+                        "resolution, which the references (dx and dt refined together) do not "
+                        "show; not an error against the truth",
                 "arrival_time_fine": [None if math.isnan(a) else float(a)
                                       for a in fine_dt.arrival],
                 "peak_depth_fine": [float(p) for p in fine_dt.peak],
@@ -736,7 +739,7 @@ def format_table(study: AccuracyStudy) -> str:
                          for lab, p in zip(labels, chk["peak_error"])))
         tsc = study.meta.get("time_step_check")
         if tsc:
-            lines.append(f"  time-step error of {ref['scheme']} at {tsc['cells']} cells (cfl "
+            lines.append(f"  time-step change of {ref['scheme']} at {tsc['cells']} cells (cfl "
                          f"{tsc['cfl']:g} against {tsc['cfl_fine']:g}): arrival " + ", ".join(
                              f"{lab} {_fmt(a if a is not None else math.inf)} s"
                              for lab, a in zip(labels, tsc["arrival_error"]))
@@ -756,8 +759,9 @@ def format_table(study: AccuracyStudy) -> str:
                              for c, e in bad))
     limited = time_step_limited(dict(study.meta, gauges=study.gauges))
     if limited:
-        lines.append(f"  time-step error above {100 * TIME_STEP_WARN:g}% (refining dx at a fixed "
-                     "cfl does not remove it): " + "; ".join(
+        lines.append(f"  outputs that change by more than {100 * TIME_STEP_WARN:g}% when cfl is "
+                     f"divided by {TIME_STEP_FACTOR} (at a fixed cfl, refining dx does not show "
+                     "this): " + "; ".join(
                          f"{describe_column(c)} {format_errors(c, [e])}" for c, e in limited))
     return "\n".join(lines)
 

@@ -85,7 +85,7 @@ def test_cli_reference_scene_per_gauge_columns(tmp_path, capsys):
     tsc = meta["time_step_check"]
     assert tsc["cells"] == 40 and tsc["cfl"] == 0.45 and tsc["cfl_fine"] == 0.45 / 8
     assert len(tsc["arrival_error"]) == len(tsc["peak_error"]) == 3
-    assert "time-step error of hll2 at 40 cells" in cap.out
+    assert "time-step change of hll2 at 40 cells" in cap.out
     # convergence verdicts: fewer than two resolutions from 400 cells on: undecided
     assert meta["convergence_from"] == 400
     assert all(e["falls"] is None for e in meta["convergence"]["hll2"].values())
@@ -263,7 +263,7 @@ def test_convergence_verdict(errors, falls):
     st = _synthetic_study(errors)
     e = st.meta["convergence"]["hll2"]["peak_error_10m"]
     assert e["falls"] is falls and e["cells"] == [400, 800, 1600]
-    assert e["reference_error"] == 1e-4 and e["time_step_error"] == 0.002
+    assert e["reference_error"] == 1e-4 and e["time_step_change"] == 0.002
     assert st.meta["convergence"]["hll2"]["arrival_error_10m"]["falls"] is True
     bad = acc.not_converging(st.meta["convergence"], "hll2")
     assert [c for c, _ in bad] == (["peak_error_10m"] if falls is False else [])
@@ -280,7 +280,7 @@ def test_time_step_limited_names_outputs_above_one_percent():
     doc["time_step_check"] = dict(doc["time_step_check"], arrival_error=[0.005],
                                   peak_error=[0.002])
     assert acc.time_step_limited(doc) == []
-    assert "time-step error above 1%" in acc.format_table(st)
+    assert "change by more than 1% when cfl is divided by 8" in acc.format_table(st)
 
 
 def test_report_names_outputs_that_do_not_converge(tmp_path):
@@ -294,7 +294,7 @@ def test_report_names_outputs_that_do_not_converge(tmp_path):
     w = convergence_warnings(out, "hll2")
     assert any("peak depth at 10 m (hll2) does not converge monotonically" in t
                and "5.5 / 0.9 / 2.2 %" in t and "400 / 800 / 1600 cells" in t for t in w), w
-    assert any("time-step error of 2 %" in t for t in w), w
+    assert any("changes by 2 % at 1600 cells when the Courant number" in t for t in w), w
     assert convergence_warnings(out, "hll1") == []
     ds = SimpleNamespace(attrs={"scene": "name: flumelike\nnumerics: {scheme: hll2, "
                                          "cells: 600}\n"})
@@ -320,14 +320,14 @@ def _largest_difference(a, b):
 
 
 def test_second_order_schemes_agree_at_a_small_time_step():
-    """hll2 and hll2-rk2 approximate one model: at cfl 0.03 on the flume (800 cells) their
-    arrivals and peaks agree within 0.5% (measured 0.1%)."""
+    """hll2 and hll2-rk2 share their spatial discretisation: as dt -> 0 both tend to the
+    same semi-discrete solution. At cfl 0.03 on the flume (800 cells) their arrivals and
+    peaks agree within 0.5% (measured 0.1%). (Agreement is consistency, not accuracy.)"""
     assert _largest_difference(_flume("hll2", 0.03), _flume("hll2-rk2", 0.03)) < 0.005
 
 
-@pytest.mark.xfail(strict=True, reason="issue 8 item 7, measured: the earth-pressure ramp "
-                   "(EP_RATE) is an effective diffusion of v that the explicit step takes "
-                   "beyond its stability limit; at cfl 0.45 hll2 and hll2-rk2 differ by 7% "
-                   "(the 2 m arrival) and the difference does not fall with dx")
+@pytest.mark.xfail(strict=True, reason="issue 8 item 7, measured: at cfl 0.45 hll2 and "
+                   "hll2-rk2 differ by 7% (the 2 m arrival) and the difference does not fall "
+                   "with dx; the earth-pressure ramp's stiffness is one measured part")
 def test_second_order_schemes_agree_at_the_default_time_step():
     assert _largest_difference(_flume("hll2", 0.45), _flume("hll2-rk2", 0.45)) < 0.01

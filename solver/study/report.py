@@ -352,10 +352,11 @@ def convergence_warnings(acc_dir, scheme=None) -> list:
     tsc = doc.get("time_step_check")
     if tsc and (scheme is None or scheme == doc.get("reference", {}).get("scheme")):
         for col, err in time_step_limited(doc):
-            out.append(f"{describe_column(col)} ({doc['reference']['scheme']}) has a time-step "
-                       f"error of {format_errors(col, [err])} at {tsc['cells']} cells (cfl "
-                       f"{tsc['cfl']:g} against {tsc['cfl_fine']:g}), which refining the grid "
-                       "at a fixed cfl does not remove; a smaller numerics.cfl does.")
+            out.append(f"{describe_column(col)} ({doc['reference']['scheme']}) changes by "
+                       f"{format_errors(col, [err])} at {tsc['cells']} cells when the Courant "
+                       f"number goes from {tsc['cfl']:g} to {tsc['cfl_fine']:g}: the time step "
+                       "sets it by that much, which refining the grid at a fixed cfl does not "
+                       "show.")
     for s, per in conv.items():
         if scheme is not None and s != scheme:
             continue
