@@ -1,4 +1,4 @@
-# debrisflow's Sobol parameter study (issue #3; docs/study.md; INTERFACE.md "Study").
+# debrisflow's Sobol parameter study (issue #3; docs/study.md; docs/interface.md "Study").
 #
 #   snakemake -j2                         the default study of config/config.yaml
 #   snakemake -j2 --configfile MY.yaml    another study (keys merged; parameters replaced)

@@ -1,6 +1,6 @@
 """What accuracy costs in time: error against wall time per scheme and resolution.
 
-``debrisflow accuracy SCENE`` (INTERFACE.md, issue #4) runs one scene with every
+``debrisflow accuracy SCENE`` (docs/interface.md, issue #4) runs one scene with every
 scheme at every resolution and measures two things per run:
 
 * the **wall time**: the median of 5-9 repeats of the solver's own

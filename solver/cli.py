@@ -1,4 +1,4 @@
-"""The ``debrisflow`` command (INTERFACE.md): run, scenes, rerun, accuracy.
+"""The ``debrisflow`` command (docs/interface.md): run, scenes, rerun, accuracy.
 
 Exit codes: 0 success, 2 bad input (named before any computing), 3 a run
 that failed numerically, 4 a rerun that did not reproduce the stored values.
@@ -111,7 +111,7 @@ def build_parser():
     r.add_argument("--out", help="write the run dataset to this zarr store")
     r.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     r.set_defaults(func=cmd_run)
-    s = sub.add_parser("scenes", help="list the scenes in config/scenes")
+    s = sub.add_parser("scenes", help="list the named scenes (shipped with the package)")
     s.set_defaults(func=cmd_scenes)
     rr = sub.add_parser("rerun", help="rerun one sample of a finished study")
     rr.add_argument("store", help="the study's study.zarr")

@@ -1,6 +1,6 @@
 """Scenes: load, override, validate, and derive the grid, bed and release.
 
-A scene is a YAML file (keys in :mod:`solver.schema`, INTERFACE.md).  Loading
+A scene is a YAML file (keys in :mod:`solver.schema`, docs/interface.md).  Loading
 validates it once; a :class:`Scene` then holds the checked values and
 everything derived from them: the grid along the bed, the bed slope and
 curvature at every cell, the initial depth, and the effects the run will
@@ -13,6 +13,7 @@ import copy
 import math
 import re
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -23,11 +24,13 @@ from solver.errors import InputError
 from solver.schema import (MAX_DOMAIN_LENGTH, MAX_RELEASE_HEIGHT, check_friction_angles,
                            validate)
 
-SCENES_DIR = Path(__file__).resolve().parent.parent / "config" / "scenes"
+#: the named scenes: package data (``solver/data/scenes``, which ``config/scenes`` of a
+#: checkout links to), so a plain install finds them from any folder
+SCENES_DIR = Path(str(resources.files("solver") / "data" / "scenes"))
 
 
 def scenes_dir() -> Path:
-    """The folder of named scenes (``config/scenes`` of the project)."""
+    """The folder of named scenes (package data; ``config/scenes`` in a checkout)."""
     return SCENES_DIR
 
 
@@ -309,7 +312,7 @@ def load_scene(scene, overrides=()) -> "Scene":
     Parameters
     ----------
     scene : str, Path or dict
-        A YAML file, the name of a file in ``config/scenes`` or a parsed scene.
+        A YAML file, the name of a shipped scene (``config/scenes``) or a parsed scene.
     overrides : iterable of str or (key, value)
         ``"material.phi_bed_deg=30"`` style overrides.
     """

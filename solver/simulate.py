@@ -11,7 +11,7 @@ with g_n = g cos(th) + kappa v^2 on a curved bed, lam = p_bed / (rho g h cos th)
 the basal pore-pressure ratio and k = k_a or k_p (eq. 1c) by the sign of v_x.
 The kernels are in :mod:`solver.kernels`; this module sets up their arrays,
 calls them between snapshot times, reports progress on long runs, and builds
-the run summary of INTERFACE.md.
+the run summary of docs/interface.md.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ from solver.study.testing import tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = str(Path(sys.executable).parent / "snakemake")
-FLUME = ROOT / "config" / "scenes" / "usgs-flume-1995.yaml"
+FLUME = (ROOT / "config" / "scenes" / "usgs-flume-1995.yaml").resolve()  # package data
 ONE_PARAM = {"release.aspect_ratio": [0.1, 0.4]}
 
 

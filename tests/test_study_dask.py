@@ -75,7 +75,7 @@ def test_two_workers_and_one_worker_store_identical_numbers(tmp_path, tiny, refe
     spec, X = tiny
     simulate(spec, X, tmp_path / "two.zarr", client=client2)
     ds = assert_same(tmp_path / "two.zarr", reference)
-    # the layout of INTERFACE.md
+    # the layout of docs/interface.md
     for name in spec["problem"]["names"]:
         assert ds[name].dims == ("sample",) and np.array_equal(ds[name].values,
                                                               X[:, spec["problem"]["names"]

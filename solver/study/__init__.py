@@ -1,4 +1,4 @@
-"""The Sobol parameter study of a scene (issue #3; INTERFACE.md "Study").
+"""The Sobol parameter study of a scene (issue #3; docs/interface.md "Study").
 
 The study mirrors SALib's three steps, each a plain function with its inputs
 explicit, so that the Snakemake rules stay thin and every step is unit-tested:

@@ -29,15 +29,18 @@ import itertools
 import json
 import re
 import socket
+from importlib import resources
 from pathlib import Path
 
 import yaml
 
 from solver.errors import InputError
 
-ROOT = Path(__file__).resolve().parents[2]
-SCHEMA_PATH = ROOT / "workflow" / "schemas" / "config.schema.yaml"
-DEFAULT_CONFIG = ROOT / "config" / "config.yaml"
+#: the schema and the default study: package data (``solver/data``), which a
+#: checkout's ``workflow/schemas/config.schema.yaml`` and ``config/config.yaml`` link to
+DATA = Path(str(resources.files("solver") / "data"))
+SCHEMA_PATH = DATA / "config.schema.yaml"
+DEFAULT_CONFIG = DATA / "config.yaml"
 #: the outputs a study can analyse, with their units
 OUTPUTS = {"arrival_time": "s", "peak_depth": "m"}
 #: corners checked exhaustively up to this many parameters (2^D scene loads)

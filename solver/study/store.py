@@ -1,6 +1,6 @@
 """``study.zarr``: created once at its full shape, then filled chunk by chunk.
 
-Layout (INTERFACE.md "Study"): dimensions ``sample``, ``gauge`` (and
+Layout (docs/interface.md "Study"): dimensions ``sample``, ``gauge`` (and
 ``gauge_time`` for the hydrographs); one variable per study parameter,
 named by its dotted scene key, ``(sample)``; ``arrival_time``,
 ``peak_depth``, ``reached`` ``(sample, gauge)``; ``status``, ``wall_time``,

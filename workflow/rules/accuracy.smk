@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 # The console script beside the running Python (the project's venv), else `python -m solver`,
-# which is the same program (INTERFACE.md).
+# which is the same program (docs/interface.md).
 _DF = Path(sys.executable).with_name("debrisflow")
 ACCURACY_CMD = str(_DF) if _DF.exists() else f"{sys.executable} -m solver"
 # The flume of the paper (a reference run) and the dam break (an exact solution).

@@ -1,0 +1,146 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: >
+  The parameter study's configuration (config/config.yaml; docs/interface.md "Study").
+  Checked once by workflow/rules/common.smk (snakemake.utils.validate, which also fills
+  the defaults below) and again by solver.study.config for use outside Snakemake.
+  The values are then checked against the scene's own rules (solver.study.config.check_study).
+type: object
+additionalProperties: false
+required: [study]
+properties:
+  study:
+    type: object
+    additionalProperties: false
+    required: [name, scene, samples, parameters]
+    properties:
+      name:
+        type: string
+        pattern: "^[A-Za-z0-9][A-Za-z0-9._-]*$"
+        description: results go to results/<name>/ (letters, digits, '.', '_', '-')
+      scene:
+        type: string
+        minLength: 1
+        description: a scene name from `debrisflow scenes` or a YAML file
+      scene_overrides:
+        type: object
+        default: {}
+        propertyNames: {type: string, minLength: 1}
+        description: >
+          dotted scene keys set for every sample (e.g. numerics.cells: 200), applied
+          before the study parameters
+      samples:
+        type: integer
+        minimum: 2
+        description: >
+          Sobol base sample count N, a power of two; runs = N (2D + 2) with second order,
+          N (D + 2) without, at most 1,048,576 (N = 65,536 with five parameters;
+          solver.study.config.MAX_RUNS)
+      second_order:
+        type: boolean
+        default: true
+      seed:
+        type: integer
+        minimum: 1
+        default: 42
+        description: >
+          seeds SALib's scrambled Sobol sequence and the bootstrap of the confidence
+          intervals (at least 1: SALib ignores a seed of 0 in analyze)
+      parameters:
+        type: object
+        minProperties: 1
+        propertyNames: {type: string, minLength: 1}
+        description: dotted scene keys with [low, high] bounds; null drops a parameter set by an earlier config file
+        additionalProperties:
+          oneOf:
+            - type: "null"
+            - type: array
+              minItems: 2
+              maxItems: 2
+              items: {type: number}
+      outputs:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          type: string
+          enum: [arrival_time, peak_depth]
+        default: [arrival_time, peak_depth]
+      chunk:
+        type: integer
+        minimum: 1
+        default: 16
+        description: >
+          runs per zarr chunk along `sample`, the unit of resume; a dask task runs 1 to
+          64 / chunk consecutive chunks, large tasks first and small ones at the end
+      bootstrap:
+        type: integer
+        minimum: 10
+        default: 200
+        description: bootstrap resamples for the confidence intervals
+      conf_level:
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.95
+      noise:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: >
+          the numerical noise of the study's outputs (rule noise, solver.study.noise):
+          `samples` study samples rerun as stored and with every input moved by a relative
+          `relative_step`; var(difference) / 2 over the study's variance is the numerical
+          share of each output's variance, shown in the report
+        properties:
+          samples:
+            type: integer
+            minimum: 2
+            maximum: 65536
+            default: 256
+            description: >
+              M, the noise pairs: the first M points of the study's Sobol sample (at most
+              N of them are used); 2 M runs
+          method:
+            type: string
+            enum: [pair, second_difference]
+            default: second_difference
+            description: >
+              pair: each sample run as stored and moved (2 M runs), share = var(Y+ - Y) / 2
+              / var(Y); second_difference: moved both ways (3 M runs), share = var(Y+ - 2 Y +
+              Y-) / 6 / var(Y), which cancels the smooth change of a larger step (e.g. 0.005,
+              the scale of the grid-alignment noise of issue 8)
+          relative_step:
+            type: number
+            exclusiveMinimum: 0
+            maximum: 0.05
+            default: 0.005
+            description: >
+              each study input moved by this fraction of its value (a seeded random sign,
+              inward at a bound; an input of 0 by this fraction of its range)
+      accuracy_in_report:
+        type: boolean
+        default: true
+        description: >
+          run `debrisflow accuracy` for the flume and dam-break scenes (about a minute) and
+          show what accuracy costs in time in the report
+  dask:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      workers:
+        type: integer
+        minimum: 1
+        default: 2
+        description: worker processes of the local cluster (ignored with scheduler_address)
+      threads_per_worker:
+        type: integer
+        minimum: 1
+        default: 1
+      scheduler_address:
+        type: ["string", "null"]
+        default: null
+        description: >
+          e.g. tcp://host:8786 (SCHEME://HOST:PORT, SCHEME tcp, tls, ws or wss) to use an
+          existing dask cluster instead of a local one; it must answer a TCP connection
+          within 2.5 s before any job runs
