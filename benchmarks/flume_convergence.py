@@ -30,12 +30,9 @@ import sys
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-# benchmarks/solver.py is named like the package: keep this folder off the import path.
-_here = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _here]
 
-from solver.scene import load_scene  # noqa: E402
-from solver.simulate import run  # noqa: E402
+from solver.scene import load_scene
+from solver.simulate import run
 
 SCENE = "usgs-flume-1995"
 NO_EARTH = ("effects", ["bed_friction", "pore_pressure", "curvature"])

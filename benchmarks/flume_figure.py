@@ -11,16 +11,14 @@ import argparse
 import os
 import sys
 
-_here = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _here]
 
-import matplotlib  # noqa: E402
+import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from solver.scene import load_scene  # noqa: E402
-from solver.simulate import run  # noqa: E402
+from solver.scene import load_scene
+from solver.simulate import run
 
 
 def main(argv=None):

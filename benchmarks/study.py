@@ -38,7 +38,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 
 def measure(spec, X, workers, folder, log):
@@ -107,8 +106,8 @@ def main(argv=None):
     best = {w: min(rs, key=lambda r: r["wall"]) for w, rs in results.items()}
     T1, T2 = best[1]["wall"], best[2]["wall"]
     eff = T1 / (2 * T2)
-    d1 = S.open_store(best[1]["store"]).load()
-    d2 = S.open_store(best[2]["store"]).load()
+    d1 = S.open_zarr(best[1]["store"]).load()
+    d2 = S.open_zarr(best[2]["store"]).load()
     same = all(np.array_equal(d1[k].values, d2[k].values, equal_nan=True)
                for k in ("arrival_time", "peak_depth", "reached", "gauge_depth", "steps"))
     print(f"parallel efficiency (1 -> 2 workers): {100 * eff:.1f}%  (T1 {T1:.2f} s, T2 "

@@ -24,14 +24,11 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-# benchmarks/solver.py is named like the package: keep this folder off the import path.
-_here = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _here]
 
-from solver.study.analyze import sobol_indices  # noqa: E402
-from solver.study.config import load_config  # noqa: E402
-from solver.study.evaluate import run_chunk  # noqa: E402
-from solver.study.sample import prefix, sample, study_spec  # noqa: E402
+from solver.study.analyze import sobol_indices
+from solver.study.config import load_config
+from solver.study.evaluate import run_chunk
+from solver.study.sample import prefix, sample, study_spec
 
 CHUNK = 32
 

@@ -6,7 +6,6 @@ import json
 import os
 from pathlib import Path
 
-import numpy as np
 import xarray as xr
 
 from solver.errors import InputError
@@ -99,16 +98,3 @@ def write(result, path) -> None:
     """Write the run dataset to a zarr store at ``path`` (overwritten)."""
     ds = to_dataset(result)
     ds.to_zarr(str(path), mode="w", consolidated=False)
-
-
-def summary_from_attrs(attrs: dict) -> dict:
-    out = {}
-    for k, v in attrs.items():
-        if isinstance(v, str) and v[:1] in "[{" or v == "null":
-            try:
-                out[k] = json.loads(v)
-                continue
-            except ValueError:
-                pass
-        out[k] = v.item() if isinstance(v, np.generic) else v
-    return out

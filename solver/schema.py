@@ -348,21 +348,3 @@ def check_friction_angles(material: dict, earth_on: bool):
             f"at most material.phi_int_deg = {material['phi_int_deg']:g} deg",
             "eq. (1c) for k_a/k_p has no real value when phi_bed > phi_int; "
             "turn earth_pressure off to run without it")
-
-
-def describe():
-    """Rows (key, units, default, allowed, doc) for the README's key table."""
-    rows = []
-
-    def rec(schema, prefix):
-        for k, spec in schema.items():
-            if spec is None:
-                rows.append((prefix + k, "", "", "see below", ""))
-            elif isinstance(spec, dict):
-                rec(spec, prefix + k + ".")
-            else:
-                d = "required" if spec.default is REQUIRED else spec.default
-                rows.append((prefix + k, getattr(spec, "units", ""), d, spec.allowed(), spec.doc))
-
-    rec(SCHEMA, "")
-    return rows

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from solver.exact import (dambreak_depth, hunt_velocity, slide_acceleration,
-                          stopping_distance)
+from solver.exact import (dambreak_depth, dambreak_velocity, hunt_velocity,
+                          slide_acceleration, stopping_distance)
 from solver.scene import load_scene
 from solver.simulate import run
 
@@ -48,6 +48,38 @@ def test_dambreak_mangeney_generalised(scheme, max_err, min_order):
     # A dry front and the rarefaction's kinks limit any scheme to first order in L1.
     assert errs[-1] < max_err, errs
     assert orders[-1] > min_order, (errs, orders)  # the finest pair: nearest asymptotic
+
+
+# (scheme, largest momentum L1 error at 1000 cells, smallest finest-pair order):
+# measured 4.6e-3 / 0.68, 1.5e-3 / 1.30, 2.1e-3 / 1.13
+@pytest.mark.parametrize("scheme,max_err,min_order", [("hll1", 6e-3, 0.55), ("hll2", 2.0e-3, 1.1),
+                                                     ("hll2-rk2", 2.8e-3, 1.0)])
+def test_dambreak_momentum(scheme, max_err, min_order):
+    """The momentum h v of the same dam break against the exact h and v (Mangeney et al.
+    2000): L1 over the valid region, relative to h0 L0 c0, converging with resolution."""
+    from solver.earth import earth_pressure_coefficients
+    lam, theta = 0.3, math.radians(35)
+    k_a, _ = earth_pressure_coefficients(40.0, 30.0)
+    K = k_a * (1 - lam) + lam
+    tan_eff = (1 - lam) * math.tan(math.radians(30))
+    errs = []
+    for cells in (250, 500, 1000):
+        s = load_scene("dambreak", [f"numerics.cells={cells}", f"numerics.scheme={scheme}"])
+        r = run(s, progress=lambda m: None)
+        t = 1.0
+        k = list(r.times).index(t)
+        h0, L0 = s.release_height, s.release_length
+        gc = 9.81 * math.cos(theta)
+        a = 9.81 * math.sin(theta) - gc * tan_eff
+        c0 = math.sqrt(K * gc * h0)
+        qe = (dambreak_depth(r.x, t, h0, theta, K, tan_eff)
+              * dambreak_velocity(r.x, t, h0, theta, K, tan_eff))
+        sel = (r.x - 0.5 * a * t * t) > -L0 + c0 * t
+        dx = r.x[1] - r.x[0]
+        q = r.depth[k] * r.velocity[k]
+        errs.append(float(np.sum(np.abs(q - qe)[sel]) * dx / (h0 * L0 * c0)))
+    assert errs[-1] < max_err, errs
+    assert math.log2(errs[1] / errs[2]) > min_order, errs
 
 
 def test_ritter():
@@ -106,6 +138,7 @@ def test_stopping_distance():
     assert dist == pytest.approx(stopping_distance(v0, math.radians(th2), mu), rel=2e-3)
 
 
+@pytest.mark.slow
 def test_hunt_terminal_velocity():
     """lam = 1, viscous: a uniform layer tends to v = rho g sin th h^2 / (v_f (m+2) mu)."""
     s = load_scene("liquefied-viscous", ["output.times=[0.3, 1.0, 4.0]"])

@@ -44,8 +44,8 @@ E is taken after every step from the solver's state: E is convex in (h, q), so
 an interpolated snapshot's energy can dip below both ends of its step and
 snapshots would show false rises.
 
-Weaknesses found are ``xfail(strict=True)`` with the reason (the KNOWN_*
-dicts; docs/accuracy.md has the reproductions): the cases are not weakened,
+Weaknesses found are ``xfail(strict=True)`` with the reason (``KNOWN_SPEED``;
+docs/accuracy.md has the reproductions): the cases are not weakened,
 and a fix turns the mark into a failure that asks for its removal.
 """
 
@@ -67,6 +67,8 @@ from solver.bounds import earliest_arrival, speed_bound
 from solver.kernels import template as T
 from solver.kernels.build import DEFAULT_SCHEME, SCHEMES, build_kernel
 from solver.scene import load_scene
+
+pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parent.parent
 SNAPSHOTS = 100          # output.times per run, evenly spaced in (0, t_end]
@@ -213,17 +215,12 @@ CASES += [corner_case(c) for c in itertools.product(*[(0, 1)] * len(BOX))]
 CASE = {c.id: c for c in CASES}
 
 # ------------------------------------------------------------------ weaknesses found
-# (case id, scheme) -> reason, one dict per check; each becomes xfail(strict=True).
-# docs/accuracy.md lists them with their reproductions.
-KNOWN_FIRST_STEP: dict = {}
+# (case id, scheme) -> reason for a check that still fails (KNOWN_SPEED below); each
+# becomes xfail(strict=True), and docs/accuracy.md lists them with their reproductions.
 # Fixed: hll1 was forward Euler, whose mass flux used q^n while q gained
 # dt g sin(th) h, so a frictionless slide gained dt^2 (g sin th)^2 M / 2 each
 # step (liquefied-inviscid-35deg, viscous-thin-front-10deg); hll1 is now a
 # Hancock step with zero slopes, and the marks turned into XPASS and went.
-KNOWN_LATER_STEPS: dict = {}
-KNOWN_SNAPSHOT: dict = {}
-KNOWN_DRY: dict = {}
-KNOWN_REST: dict = {}
 # Fixed in 706b130 (the marks were removed when they turned into XPASS):
 # one-stage schemes made energy in the first step from rest (every face a rest face);
 # hll2-rk2 left momentum in averaged dry cells and its early stop could stop a state
@@ -374,7 +371,8 @@ def simulate_case(case_id, scheme):
     return r, log
 
 
-def params(cases, known, only_energy=False):
+def params(cases, known=None, only_energy=False):
+    known = known or {}
     out = []
     for c in cases:
         if only_energy and not c.energy:
@@ -416,7 +414,7 @@ def check_invariants(r, log):
                 f"{r.times[k]:.4g} s, by up to {np.abs(r.depth[k] - log.fixed[1]).max():.3e} m")
 
 
-@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_SNAPSHOT))
+@pytest.mark.parametrize("case_id,scheme", params(CASES))
 def test_hard_case(case_id, scheme):
     """Finite, never negative (every step), mass to round-off, no creep in the output."""
     r, log = simulate_case(case_id, scheme)
@@ -472,7 +470,7 @@ def test_speed_bound(case_id, scheme):
             assert ta >= earliest_arrival(scene, gx), (gx, ta, earliest_arrival(scene, gx))
 
 
-@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_DRY))
+@pytest.mark.parametrize("case_id,scheme", params(CASES))
 def test_no_momentum_in_dry_cells(case_id, scheme):
     """After every step a dry cell (h <= h_dry) has q = 0 exactly (the kernel's rule)."""
     _, log = simulate_case(case_id, scheme)
@@ -481,7 +479,7 @@ def test_no_momentum_in_dry_cells(case_id, scheme):
         f"{log.dry_q_max:.3e} m2/s")
 
 
-@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_REST))
+@pytest.mark.parametrize("case_id,scheme", params(CASES))
 def test_rest_is_final(case_id, scheme):
     """A step that starts and ends with every cell at rest and moves no mass is final.
 
@@ -493,7 +491,7 @@ def test_rest_is_final(case_id, scheme):
     assert log.rest_violation is None, log.rest_violation
 
 
-@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_FIRST_STEP, only_energy=True))
+@pytest.mark.parametrize("case_id,scheme", params(CASES, only_energy=True))
 def test_energy_first_step(case_id, scheme):
     """The first step from rest makes no energy (straight bed, uniform K, no source)."""
     _, log = simulate_case(case_id, scheme)
@@ -502,7 +500,7 @@ def test_energy_first_step(case_id, scheme):
         f"energy rose by {(E[1] - E[0]) / scale:.2e} of its scale in the first step")
 
 
-@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_LATER_STEPS, only_energy=True))
+@pytest.mark.parametrize("case_id,scheme", params(CASES, only_energy=True))
 def test_energy_never_rises(case_id, scheme):
     """Every later step dissipates or keeps the energy (with test_energy_first_step: every step)."""
     _, log = simulate_case(case_id, scheme)
@@ -524,14 +522,10 @@ DEPOSITS = {  # id -> (scene, overrides)
     # less liquefied than the paper's run: a deposit on the runout pad
     "flume-body-0.5": (FLUME, ("pore_pressure.body=0.5",)),
 }
-KNOWN_DEPOSIT: dict = {}
 
 
 @pytest.mark.parametrize("deposit,scheme", [
-    pytest.param(d, s, id=f"{d}-{s}",
-                 marks=[pytest.mark.xfail(strict=True, reason=KNOWN_DEPOSIT[(d, s)])]
-                 if (d, s) in KNOWN_DEPOSIT else [])
-    for d in DEPOSITS for s in SCHEMES])
+    pytest.param(d, s, id=f"{d}-{s}") for d in DEPOSITS for s in SCHEMES])
 def test_deposit_ten_times_longer(deposit, scheme):
     """A deposit stepped on for ten times as long as it took to stop: not one bit changes.
 
@@ -578,18 +572,11 @@ SWEEPS = [("release.aspect_ratio", 0.17312769712880255), ("release.aspect_ratio"
           ("material.phi_int_deg", 38.0), ("pore_pressure.head", 0.0),
           ("pore_pressure.head", 0.2), ("pore_pressure.body", 0.9),
           ("pore_pressure.body", 0.6)]
-KNOWN_ROUGH: dict = {}
 
 
 def sweep_params():
-    out = []
-    for key, x0 in SWEEPS:
-        for s in SCHEMES:
-            marks = []
-            if (key, x0, s) in KNOWN_ROUGH:
-                marks = [pytest.mark.xfail(strict=True, reason=KNOWN_ROUGH[(key, x0, s)])]
-            out.append(pytest.param(key, x0, s, marks=marks, id=f"{key}={x0:g}-{s}"))
-    return out
+    return [pytest.param(key, x0, s, id=f"{key}={x0:g}-{s}")
+            for key, x0 in SWEEPS for s in SCHEMES]
 
 
 @pytest.mark.parametrize("key,x0,scheme", sweep_params())

@@ -30,6 +30,7 @@ def test_flume_mass_with_outflow():
     assert abs(m["final"] + m["outflow"] - m["initial"]) < 1e-13 * m["initial"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scheme", list(SCHEMES))
 def test_stable_heap_exactly_at_rest(scheme):
     """Surface slopes below the friction threshold: the heap does not move at all."""
@@ -64,6 +65,7 @@ def test_stopped_deposit_does_not_creep():
     assert np.array_equal(e.depth[-1], r.depth[-1])
 
 
+@pytest.mark.slow
 def test_off_equals_neutral_viscous():
     """viscous off equals viscous on with mu = 0 (and hence mu* = 0), to round-off."""
     a = run(load_scene("surge-runout", ["effects=[bed_friction, pore_pressure, earth_pressure]",

@@ -72,6 +72,7 @@ CASES = ([(s, ALL, "flow") for s in SCHEMES] + [("hll1", ALL, "material")]
 
 @pytest.mark.parametrize("scheme,effects,frame", CASES,
                          ids=lambda c: c if isinstance(c, str) else "+".join(c) or "none")
+@pytest.mark.slow
 def test_step_matches_numpy_reference(scheme, effects, frame):
     scene = load_scene("surge-runout", [f"numerics.scheme={scheme}", f"effects={effects}",
                                         f"pore_pressure.frame={frame}", "numerics.cells=120",
@@ -230,6 +231,7 @@ def test_step_from_rest_matches_reference(scheme):
     assert not np.array_equal(hk, h)  # the first step moved mass
 
 
+@pytest.mark.slow
 def test_fresh_compile_equals_cached_kernel(tmp_path):
     """A kernel compiled afresh and the same kernel loaded from the cache agree to the bit.
 

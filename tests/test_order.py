@@ -18,6 +18,8 @@ from solver.kernels import template as T
 from solver.scene import load_scene
 from solver.simulate import Problem
 
+pytestmark = pytest.mark.slow
+
 T_END = 1.0
 PHI = 30.0  # phi_int = phi_bed: k_a = k_p = 1.67
 X_C, WIDTH, H0, AMP = 40.0, 6.0, 0.5, 0.4

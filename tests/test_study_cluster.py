@@ -13,7 +13,7 @@ from solver.study.evaluate import run_chunk
 from solver.study.runner import simulate
 from solver.study.testing import loopback_cluster, prepared, tiny_config
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -28,7 +28,7 @@ def test_study_on_a_loopback_scheduler_and_workers(tmp_path):
                          log=logs.append)
         assert stats["workers"] == 2 and stats["runs"] == 96
         assert any(f"using the dask cluster at {address} (2 workers)" in m for m in logs)
-        ds = S.open_store(tmp_path / "study.zarr").load()
+        ds = S.open_zarr(tmp_path / "study.zarr").load()
         for k in ("arrival_time", "peak_depth", "reached", "gauge_depth"):
             assert np.array_equal(ds[k].values, ref[k]), k
 
@@ -44,7 +44,7 @@ def test_study_on_a_loopback_scheduler_and_workers(tmp_path):
         assert r.returncode == 0, r.stderr[-3000:]
         log = (tmp_path / "results" / "remote" / "logs" / "simulate.log").read_text()
         assert f"using the dask cluster at {address}" in log
-        ds2 = S.open_store(tmp_path / "results" / "remote" / "study.zarr").load()
+        ds2 = S.open_zarr(tmp_path / "results" / "remote" / "study.zarr").load()
         assert np.array_equal(ds2["peak_depth"].values, ref["peak_depth"])
     # every process the context started is gone
     from distributed import Client

@@ -1,6 +1,5 @@
 """The study config: schema, defaults and the scene-rule checks, before anything runs."""
 
-import copy
 import json
 import subprocess
 import sys
@@ -142,6 +141,7 @@ def _snakemake_dry(tmp_path, cfg):
         capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.slow
 def test_snakemake_refuses_bad_config_before_any_job(tmp_path):
     cfg = tiny_config()
     cfg["study"]["parameters"]["material.phi_bed_deg"] = [30.0, 40.0]
@@ -152,6 +152,7 @@ def test_snakemake_refuses_bad_config_before_any_job(tmp_path):
     assert not (tmp_path / "results").exists()
 
 
+@pytest.mark.slow
 def test_snakemake_schema_error(tmp_path):
     cfg = tiny_config()
     cfg["study"]["samples"] = "many"
@@ -159,6 +160,7 @@ def test_snakemake_schema_error(tmp_path):
     assert r.returncode != 0 and "samples" in (r.stdout + r.stderr)
 
 
+@pytest.mark.slow
 def test_snakemake_configfile_parameters_replace_defaults(tmp_path):
     # config/config.yaml (five parameters) is merged with MY.yaml key by key, except that
     # MY.yaml's study.parameters replaces the set: here a 1-D study of 8 x 3 runs

@@ -287,6 +287,7 @@ def _snakemake(tmp_path, cfg, *args, timeout=300):
         capture_output=True, text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_snakemake_stops_before_any_job(tmp_path, refused_address):
     """A real ``snakemake -j1`` for each config of issue 7.5: every one used to run jobs or
     end in a traceback; now each stops at once with the key, the value, what is allowed."""
@@ -350,6 +351,7 @@ def _jobs(out: str) -> set:
     return rules
 
 
+@pytest.mark.slow
 def test_study_follows_its_scene(tmp_path):
     """Editing the scene file reruns sample, simulate and analyze (it used to rerun none),
     through the file's mtime and through the resolved scene's hash alone; a comment does not

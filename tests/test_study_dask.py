@@ -18,7 +18,7 @@ from solver.study.rerun import rerun
 from solver.study.runner import simulate
 from solver.study.testing import prepared, tiny_config
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
 NUMBERS = ("arrival_time", "peak_depth", "reached", "gauge_depth", "steps", "runout")
 
 
@@ -53,7 +53,7 @@ def client2():
 
 
 def assert_same(store, ref):
-    ds = S.open_store(store).load()
+    ds = S.open_zarr(store).load()
     for k in NUMBERS:
         a, b = ds[k].values, np.asarray(ref[k])
         assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), k
@@ -207,7 +207,7 @@ def _debrisflow(*args):
 
 def test_rerun_reproduces_a_sample_exactly(finished, tmp_path):
     summary = rerun(finished, 17, out=tmp_path / "s17.zarr", log=lambda m: None)
-    ds = S.open_store(finished)
+    ds = S.open_zarr(finished)
     assert [g["peak_depth"] for g in summary["gauges"]] == list(ds["peak_depth"].values[17])
     import xarray as xr
     run_ds = xr.open_zarr(tmp_path / "s17.zarr", consolidated=False)

@@ -10,7 +10,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,7 @@ from solver.study.runner import simulate
 from solver.study.sample import write_csv
 from solver.study.testing import prepared, tiny_config
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
 NUMBERS = ("arrival_time", "peak_depth", "reached", "gauge_depth", "steps", "runout")
 
 
@@ -98,7 +97,7 @@ def assert_same(store, ref, names=None, X=None):
 
 def done_chunks_match(work, ref):
     """Every chunk the store calls done holds exactly the reference's numbers."""
-    ds = S.open_store(work).load()
+    ds = S.open_zarr(work).load()
     status = S.status_array(ds)
     done = S.is_done(status)
     c = int(ds.attrs["chunk"])
@@ -389,7 +388,7 @@ def test_resume_recomputes_only_the_damaged_chunks(case, finished, tmp_path, cli
     parameters are a function of the sample matrix) and stores the same numbers."""
     store, spec, X = _copy(finished, tmp_path)
     work = store.parent / ".study.zarr.partial"
-    ref = S.open_store(store).load()
+    ref = S.open_zarr(store).load()
     damage, _, samples = DAMAGE[case]
     damage(work)
     logs = []

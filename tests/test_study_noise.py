@@ -13,6 +13,8 @@ from solver.study.report import (build_report, dominant_sentences, estimator_not
                                  noise_section)
 from solver.study.testing import prepared, tiny_config
 
+pytestmark = pytest.mark.slow
+
 BOUNDS = [[24.0, 32.0], [0.0, 0.3], [0.1, 0.4]]
 
 
@@ -93,7 +95,7 @@ def _debrisflow_store(path, N_=8):
     S.create(path, X=X, problem=spec["problem"], N=spec["N"], seed=spec["seed"],
              second_order=True, scene_yaml=spec["scene_yaml"], gauges=gauges,
              gauge_time=gtime[:5], t_end=t_end, chunk=spec["chunk"], outputs=spec["outputs"])
-    ds = S.open_store(path).load()
+    ds = S.open_zarr(path).load()
     n = ds.sizes["sample"]
     ds["status"].values[:] = "ok"
     ds["reached"].values[:] = True

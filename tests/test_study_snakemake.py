@@ -20,7 +20,7 @@ from solver.study import store as S
 from solver.study.evaluate import run_chunk
 from solver.study.testing import prepared, tiny_config
 
-pytestmark = pytest.mark.timeout(400)
+pytestmark = [pytest.mark.timeout(400), pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = str(Path(sys.executable).parent / "snakemake")
 
@@ -57,7 +57,7 @@ def test_study_outputs(e2e):
     for f in ("report.html", "study.zarr", "sobol.zarr", "noise.zarr", "samples.csv",
               "study.json", "figures/indices.png", "logs/simulate.log", "logs/noise.log"):
         assert (out / f).exists(), f
-    ds = S.open_store(out / "study.zarr").load()
+    ds = S.open_zarr(out / "study.zarr").load()
     assert ds.sizes["sample"] == 96 and ds.sizes["gauge"] == 3
     assert set(S.status_array(ds)) == {"ok"}
     t_end = 6.0
@@ -139,7 +139,7 @@ def test_one_samples_run_dataset_target(e2e):
     run = S.open_zarr(e2e["out"] / "samples" / "sample_3.zarr")
     assert {"depth", "velocity", "pore_pressure_ratio", "gauge_depth"} <= set(run.data_vars)
     summary = json.loads((e2e["out"] / "samples" / "sample_3.json").read_text())
-    ds = S.open_store(e2e["out"] / "study.zarr")
+    ds = S.open_zarr(e2e["out"] / "study.zarr")
     assert [g["peak_depth"] for g in summary["gauges"]] == list(ds["peak_depth"].values[3])
     np.testing.assert_array_equal(run["peak_depth"].values, ds["peak_depth"].values[3])
 

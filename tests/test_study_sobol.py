@@ -98,7 +98,7 @@ def test_store_analysis_and_censoring(tmp_path):
     reached = np.ones((n, 2), bool)
     reached[::7, 1] = False
     path, X = _fake_store(tmp_path, reached=reached)
-    ds = S.open_store(path).load()
+    ds = S.open_zarr(path).load()
     res = analyze_dataset(ds, num_resamples=50)
     assert res["S1"].dims == ("output", "gauge", "parameter")
     assert res["S2"].dims == ("output", "gauge", "parameter", "parameter_2")
@@ -119,7 +119,7 @@ def test_failed_samples_stop_the_analysis_naming_them(tmp_path):
     status[3] = "failed: SimulationError: the solution became non-finite at t = 1 s"
     status[70] = "failed: InputError: x"
     path, _ = _fake_store(tmp_path, status=status)
-    ds = S.open_store(path).load()
+    ds = S.open_zarr(path).load()
     with pytest.raises(StudyIncomplete) as e:
         analyze_dataset(ds, store_path="results/s/study.zarr")
     msg = str(e.value)
@@ -134,7 +134,7 @@ def test_pending_samples_stop_the_analysis(tmp_path):
              scene_yaml="", gauges=[1.0], gauge_time=[0.0], t_end=1.0, chunk=16,
              outputs=["peak_depth"], model="ishigami")
     with pytest.raises(StudyIncomplete, match="never run"):
-        check_complete(S.open_store(tmp_path / "p.zarr"))
+        check_complete(S.open_zarr(tmp_path / "p.zarr"))
 
 
 def test_misaligned_region_write_is_refused(tmp_path):

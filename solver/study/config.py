@@ -26,7 +26,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import itertools
-import json
 import re
 import socket
 from importlib import resources
@@ -578,10 +577,6 @@ def problem(cfg: dict) -> dict:
     params = cfg["study"]["parameters"]
     return {"num_vars": len(params), "names": list(params),
             "bounds": [list(map(float, b)) for b in params.values()]}
-
-
-def problem_json(prob: dict) -> str:
-    return json.dumps(prob, sort_keys=True)
 
 
 def n_runs(N: int, D: int, second_order: bool) -> int:

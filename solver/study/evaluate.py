@@ -19,7 +19,6 @@ import copy
 import functools
 import math
 import os
-import sys
 import time
 
 import numpy as np

@@ -33,7 +33,7 @@ def _open(store, sample=None):
         raise InputError("STUDY.zarr", str(store), "the study.zarr of a study "
                          "(results/<study>/study.zarr)", "no such store")
     try:
-        ds = S.open_store(p)
+        ds = S.open_zarr(p)
         needed = ("scene", "problem")
         if any(k not in ds.attrs for k in needed) or "arrival_time" not in ds:
             raise ValueError("not a study store")

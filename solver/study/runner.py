@@ -204,7 +204,7 @@ def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr
     warm = client.run(warm_up, model, scene_yaml)
     t_warm = time.perf_counter() - t_w
     nworkers = len(warm)
-    ds = S.open_store(path)
+    ds = S.open_zarr(path)
     want, want_v = ds.attrs.get("code_hash"), json.loads(ds.attrs.get("versions", "{}"))
     ds.close()
     for addr, w in warm.items():
@@ -321,7 +321,7 @@ def _open_work(work, fp, X, names, log):
     if not (work / "zarr.json").exists():
         return False
     try:
-        ds = S.open_store(work)
+        ds = S.open_zarr(work)
         same = ds.attrs.get("fingerprint") == fp
         ds.close()
     except Exception:  # noqa: BLE001  (unreadable metadata)
@@ -427,7 +427,7 @@ def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
                 client.close()
                 if cluster is not None:
                     cluster.close()
-        ds = S.open_store(work)
+        ds = S.open_zarr(work)
         sessions = json.loads(ds.attrs.get("sessions", "[]"))
         status = S.status_array(ds)
         ds.close()

@@ -230,7 +230,6 @@ def open_zarr(path) -> xr.Dataset:
         return xr.open_zarr(str(path), consolidated=False)
 
 
-open_store = open_zarr
 
 
 def chunk_bounds(n: int, chunk: int):
@@ -250,7 +249,7 @@ def is_done(status) -> np.ndarray:
 
 def pending_chunks(path):
     """Indices of the chunks that are not finished (some sample not done)."""
-    ds = open_store(path)
+    ds = open_zarr(path)
     status = status_array(ds)
     chunk = int(ds.attrs["chunk"])
     done = is_done(status)
@@ -557,11 +556,11 @@ def study_recompute_command(path) -> str:
 
 
 def open_verified(path, samples=None, command=None) -> xr.Dataset:
-    """:func:`verify`, then :func:`open_store`; :class:`StoreDamaged` if anything is wrong."""
+    """:func:`verify`, then :func:`open_zarr`; :class:`StoreDamaged` if anything is wrong."""
     damage = verify(path, samples)
     if damage:
         raise StoreDamaged(path, damage, command or study_recompute_command(path))
-    return open_store(path)
+    return open_zarr(path)
 
 
 # ---------------------------------------------------------------------------- one writer

@@ -9,7 +9,7 @@ times time steps; ``active`` counts only the cells the solver actually updated
 its wall time (``--clock wall``, the run summary's figure); on an idle machine
 the two agree.
 
-    python benchmarks/solver.py [--repeat 15] [--clock cpu|wall] [--plot docs/figures/solver_speed.png]
+    python benchmarks/speed.py [--repeat 15] [--clock cpu|wall] [--plot docs/figures/solver_speed.png]
 """
 
 from __future__ import annotations
@@ -21,12 +21,10 @@ import sys
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 # This file is named like the package: keep its own folder off the import path.
-_here = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _here]
 
-from solver.kernels.build import SCHEMES  # noqa: E402
-from solver.scene import load_scene  # noqa: E402
-from solver.simulate import run  # noqa: E402
+from solver.kernels.build import SCHEMES
+from solver.scene import load_scene
+from solver.simulate import run
 
 EFFECT_SETS = [
     ("none", []),
