@@ -20,6 +20,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _json_safe(obj):
+    """The summary as JSON allows it: every non-finite number -> null (docs/interface.md)."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):

@@ -18,6 +18,7 @@ from solver.cli import main
 from solver.errors import InputError
 from solver.kernels.build import SCHEMES
 from solver.scene import load_scene
+from solver.simulate import run
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -307,7 +308,7 @@ def test_report_names_outputs_that_do_not_converge(tmp_path):
 
 
 def _flume(scheme, cfl, cells=800):
-    return acc.run(load_scene("usgs-flume-1995", [("numerics.scheme", scheme),
+    return run(load_scene("usgs-flume-1995", [("numerics.scheme", scheme),
                                                   ("numerics.cells", cells),
                                                   ("numerics.cfl", cfl)]),
                    progress=lambda m: None)

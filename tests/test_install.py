@@ -46,6 +46,10 @@ def test_installed_package_is_the_one_imported(installed, tmp_path):
     assert (data / "config.yaml").read_text() == (ROOT / "config" / "config.yaml").read_text()
     assert (data / "config.schema.yaml").read_text() == (
         ROOT / "workflow" / "schemas" / "config.schema.yaml").read_text()
+    # the report's style and script: the report module reads them at import
+    r = _py(installed, tmp_path, "-c", "import solver.study.report as r; "
+            "print(len(r.CSS) > 100, 'data-figures-loaded' in r.CHECK_JS)")
+    assert r.returncode == 0 and r.stdout.split() == ["True", "True"], r.stderr
 
 
 def test_installed_cli_runs_a_named_scene_from_another_folder(installed, tmp_path):

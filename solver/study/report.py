@@ -1,13 +1,12 @@
 """Step 4: ``results/<study>/report.html``, one self-contained page.
 
-Figures (matplotlib, PNG): the Sobol indices with their intervals per output
-and gauge, the second-order indices, each output against each parameter, the
-hydrograph envelope of all samples at each gauge with the base scene, the
-convergence of the indices as N grows (free, from the Sobol prefix property),
-and the run statistics.  Each figure is embedded in the page as a base64
-``data:`` URI, so the page needs nothing else, and is also written beside it
-in ``figures/`` (the page does not point there: nothing outside the page is
-needed, and nothing outside the results folder is referenced).
+The figures are :mod:`solver.study.figures`.  Each is embedded in the page as a
+base64 ``data:`` URI, so the page needs nothing else, and is also written beside
+it in ``figures/`` (the page does not point there: nothing outside the page is
+needed, and nothing outside the results folder is referenced).  The page's style
+and its self-check script are the files ``solver/data/report.css`` and
+``report.js``; this module writes the HTML: the sections, their tables and the
+sentences that say what the study found.
 """
 
 from __future__ import annotations
@@ -15,219 +14,19 @@ from __future__ import annotations
 import argparse
 import base64
 import html
-import io
 import json
 import math
 import sys
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from solver.study import store as S
 from solver.study.config import OUTPUTS
-
-LABELS = {"arrival_time": "arrival time", "peak_depth": "peak depth"}
-#: the share of an output's variance that is numerical above which the report warns
-WARN_SHARE = 0.01
-
-
-def _pct(x) -> str:
-    """A share as a percentage with sensible digits (1.2e-15 -> '1.2e-13%')."""
-    if not np.isfinite(x):
-        return "n/a"
-    p = 100.0 * float(x)
-    if p == 0.0:
-        return "0%"
-    if abs(p) >= 0.1:
-        return f"{p:.2f}%"
-    return f"{p:.2g}%"
-
-
-def _units(name):
-    from solver.study.store import _units as u
-
-    return u(name)
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    plt.rcParams.update({"font.size": 9, "axes.titlesize": 9, "figure.dpi": 100})
-    return plt
-
-
-def _short(name):
-    return name.split(".")[-1]
-
-
-def fig_indices(sob):
-    plt = _plt()
-    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
-                                                                       "parameter"))
-    O, G, D = len(outs), len(gauges), len(params)
-    fig, axes = plt.subplots(O, G, figsize=(3.4 * G, 2.8 * O), squeeze=False, sharey=True)
-    x = np.arange(D)
-    for o in range(O):
-        for g in range(G):
-            ax = axes[o, g]
-            if bool(sob["constant"].values[o, g]):
-                ax.text(0.5, 0.5, "constant output:\nindices undefined", ha="center",
-                        va="center", transform=ax.transAxes)
-            ax.bar(x - 0.18, sob["S1"].values[o, g], 0.36, yerr=sob["S1_conf"].values[o, g],
-                   capsize=2, label="S1 (first order)", color="#4477aa")
-            ax.bar(x + 0.18, sob["ST"].values[o, g], 0.36, yerr=sob["ST_conf"].values[o, g],
-                   capsize=2, label="ST (total)", color="#ee6677")
-            ax.axhline(0, color="k", lw=0.5)
-            ax.set_xticks(x, [_short(p) for p in params], rotation=30, ha="right")
-            title = f"{LABELS.get(outs[o], outs[o])}, gauge {float(gauges[g]):g} m"
-            if "noise_share" in sob:
-                sh = float(sob["noise_share"].values[o, g])
-                title += f"\nnumerical noise {_pct(sh)} of variance"
-                if sh > WARN_SHARE:
-                    ax.set_title(title, color="#aa0000")
-                else:
-                    ax.set_title(title)
-            else:
-                ax.set_title(title)
-            if g == 0:
-                ax.set_ylabel("Sobol index (1)")
-    axes[0, 0].legend(loc="upper left", fontsize=7)
-    fig.suptitle(f"Sobol indices with {100 * float(sob.attrs['conf_level']):g}% bootstrap "
-                 f"intervals (N = {sob.attrs['N']})")
-    fig.tight_layout()
-    return fig
-
-
-def fig_s2(sob):
-    plt = _plt()
-    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
-                                                                       "parameter"))
-    O, G, D = len(outs), len(gauges), len(params)
-    fig, axes = plt.subplots(O, G, figsize=(3.2 * G + 1.0, 3.0 * O), squeeze=False,
-                             layout="constrained")
-    for o in range(O):
-        for g in range(G):
-            ax = axes[o, g]
-            m = sob["S2"].values[o, g]
-            c = sob["S2_conf"].values[o, g]
-            im = ax.imshow(np.where(np.isfinite(m), m, np.nan), vmin=-0.1, vmax=0.5,
-                           cmap="viridis")
-            for i in range(D):
-                for j in range(D):
-                    if np.isfinite(m[i, j]):
-                        ax.text(j, i, f"{m[i, j]:.2f}\n±{c[i, j]:.2f}", ha="center",
-                                va="center", fontsize=6, color="w")
-            ax.set_xticks(range(D), [_short(p) for p in params], rotation=45, ha="right",
-                          fontsize=7)
-            ax.set_yticks(range(D), [_short(p) for p in params], fontsize=7)
-            ax.set_title(f"S2 {LABELS.get(outs[o], outs[o])}, {float(gauges[g]):g} m")
-    fig.colorbar(im, ax=axes, shrink=0.6, label="second-order index (1)")
-    return fig
-
-
-def fig_scatter(ds, output):
-    plt = _plt()
-    names = S.load_problem(ds)["names"]
-    gauges = ds["gauge"].values
-    G, D = gauges.size, len(names)
-    Y = ds[output].values
-    reached = ds["reached"].values
-    u = OUTPUTS.get(output, "1")
-    fig, axes = plt.subplots(G, D, figsize=(2.3 * D, 2.0 * G), squeeze=False, sharey="row")
-    for g in range(G):
-        for j, name in enumerate(names):
-            ax = axes[g, j]
-            xv = ds[name].values
-            r = reached[:, g]
-            ax.plot(xv[r], Y[r, g], ".", ms=1.5, alpha=0.5, color="#4477aa")
-            if np.any(~r):
-                ax.plot(xv[~r], Y[~r, g], "x", ms=2.5, color="#cc3311",
-                        label="never reached (censored)")
-            if g == G - 1:
-                ax.set_xlabel(f"{_short(name)} ({_units(name)})")
-            if j == 0:
-                ax.set_ylabel(f"{LABELS.get(output, output)} ({u})\nat {gauges[g]:g} m")
-    fig.suptitle(f"{LABELS.get(output, output)} against each parameter "
-                 f"({ds.sizes['sample']} runs)")
-    fig.tight_layout()
-    return fig
-
-
-def base_run(ds):
-    """The base scene (no study parameter changed) run once: its hydrographs."""
-    import yaml
-
-    from solver.scene import load_scene
-    from solver.simulate import run
-
-    return run(load_scene(yaml.safe_load(ds.attrs["scene"])), progress=lambda m: None)
-
-
-def fig_envelope(ds, base=None):
-    plt = _plt()
-    gauges = ds["gauge"].values
-    t = ds["gauge_time"].values
-    H = ds["gauge_depth"].values  # (sample, gauge, time)
-    G = gauges.size
-    fig, axes = plt.subplots(1, G, figsize=(3.6 * G, 3.0), squeeze=False, sharey=True)
-    for g in range(G):
-        ax = axes[0, g]
-        h = H[:, g, :].astype(float)
-        ok = np.all(np.isfinite(h), axis=1)
-        h = h[ok]
-        if h.size:
-            lo, p5, p50, p95, hi = np.percentile(h, [0, 5, 50, 95, 100], axis=0)
-            ax.fill_between(t, lo, hi, color="#bbccee", label="all samples (min-max)")
-            ax.fill_between(t, p5, p95, color="#6699cc", label="5-95%")
-            ax.plot(t, p50, color="#224488", lw=1, label="median")
-        if base is not None:
-            ax.plot(base.gauge_time, base.gauge_depth[g], color="#cc3311", lw=1.2,
-                    label="base scene")
-        ax.set_xlabel("time (s)")
-        ax.set_title(f"gauge {gauges[g]:g} m ({int(ok.sum())} samples)")
-        if g == 0:
-            ax.set_ylabel("flow depth (m)")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle("hydrograph envelope of all samples")
-    fig.tight_layout()
-    return fig
-
-
-def fig_convergence(sob):
-    plt = _plt()
-    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
-                                                                       "parameter"))
-    O, G, D = len(outs), len(gauges), len(params)
-    n = sob["n_base"].values
-    fig, axes = plt.subplots(O, G, figsize=(3.4 * G, 2.7 * O), squeeze=False, sharex=True,
-                             sharey=True)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for o in range(O):
-        for g in range(G):
-            ax = axes[o, g]
-            for j in range(D):
-                st = sob["ST_convergence"].values[:, o, g, j]
-                cf = sob["ST_conf_convergence"].values[:, o, g, j]
-                s1 = sob["S1_convergence"].values[:, o, g, j]
-                c = colors[j % len(colors)]
-                ax.plot(n, st, "-o", ms=2.5, color=c, label=f"ST {_short(params[j])}")
-                ax.fill_between(n, st - cf, st + cf, color=c, alpha=0.15)
-                ax.plot(n, s1, ":", color=c, lw=0.9)
-            ax.set_xscale("log", base=2)
-            ax.set_title(f"{LABELS.get(outs[o], outs[o])}, gauge {float(gauges[g]):g} m")
-            if o == O - 1:
-                ax.set_xlabel("base sample count N (runs = N (2D+2))")
-            if g == 0:
-                ax.set_ylabel("index (1)")
-    axes[0, -1].legend(fontsize=6, loc="upper right")
-    fig.suptitle("convergence: ST (solid, with interval) and S1 (dotted) from the first "
-                 "N (2D+2) runs")
-    fig.tight_layout()
-    return fig
-
+from solver.study.figures import (LABELS, WARN_SHARE, base_run, fig_convergence, fig_envelope,
+                                  fig_indices, fig_runstats, fig_s2, fig_scatter, pct, png,
+                                  units_of)
 
 def run_stats(ds) -> dict:
     status = S.status_array(ds)
@@ -255,52 +54,9 @@ def run_stats(ds) -> dict:
     }
 
 
-def fig_runstats(ds):
-    plt = _plt()
-    wall = ds["wall_time"].values * 1e3
-    steps = ds["steps"].values
-    fig, axes = plt.subplots(1, 2, figsize=(8, 2.8))
-    ok = np.isfinite(wall)
-    axes[0].hist(wall[ok], bins=40, color="#4477aa")
-    axes[0].set_xlabel("solver wall time per run (ms)")
-    axes[0].set_ylabel("runs")
-    axes[1].plot(steps[ok], wall[ok], ".", ms=2, alpha=0.5)
-    axes[1].set_xlabel("time steps per run")
-    axes[1].set_ylabel("solver wall time (ms)")
-    fig.suptitle("run statistics")
-    fig.tight_layout()
-    return fig
-
-
-def _png(fig, path=None) -> str:
-    plt = _plt()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    data = buf.getvalue()
-    if path is not None:
-        Path(path).write_bytes(data)
-    return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
-
-
-CSS = """
-body{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0 1em;color:#222}
-h1{font-size:1.5em} h2{font-size:1.2em;margin-top:1.6em;border-bottom:1px solid #ccc}
-table{border-collapse:collapse;margin:0.5em 0} td,th{border:1px solid #ccc;padding:2px 8px;
-text-align:right;font-size:0.9em} th{background:#f0f0f0} td.l,th.l{text-align:left}
-img{max-width:100%;display:block;margin:0.5em 0} .note{color:#555;font-size:0.9em}
-.warn{color:#a00}
-"""
-
-CHECK_JS = """
-window.addEventListener('load', function () {
-  var imgs = document.querySelectorAll('img'), ok = 0;
-  for (var i = 0; i < imgs.length; i++) {
-    if (imgs[i].complete && imgs[i].naturalWidth > 0) ok++;
-  }
-  document.body.setAttribute('data-figures-loaded', ok + '/' + imgs.length);
-});
-"""
+#: the page's style and its self-check script: package data, real files (solver/data)
+CSS = (resources.files("solver") / "data" / "report.css").read_text()
+CHECK_JS = (resources.files("solver") / "data" / "report.js").read_text()
 
 
 def _table(head, rows, left=1):
@@ -418,11 +174,11 @@ def noise_section(sob, noise=None) -> str:
             used = int(sob["noise_pairs_used"].values[o, g])
             flag = "above 1%: WARNING" if sh > WARN_SHARE else (
                 "could be above 1%" if hi > WARN_SHARE else "below 1%")
-            rows.append((LABELS.get(out, out), f"{gx:g} m", _pct(sh),
-                         f"{_pct(lo)} to {_pct(hi)}", f"{used} of {M}", flag))
+            rows.append((LABELS.get(out, out), f"{gx:g} m", pct(sh),
+                         f"{pct(lo)} to {pct(hi)}", f"{used} of {M}", flag))
             if sh > WARN_SHARE:
                 warns.append(
-                    f"<p class='warn'><b>Warning:</b> {_pct(sh)} of the variance of the "
+                    f"<p class='warn'><b>Warning:</b> {pct(sh)} of the variance of the "
                     f"{html.escape(LABELS.get(out, out))} at {gx:g} m is numerical noise (the "
                     "solver's own scatter, not the inputs): more than 1%. Its indices are not "
                     "to be trusted to that level, and the noise inflates the total indices "
@@ -431,8 +187,8 @@ def noise_section(sob, noise=None) -> str:
             elif hi > WARN_SHARE:
                 warns.append(
                     f"<p class='warn'>The numerical noise of the "
-                    f"{html.escape(LABELS.get(out, out))} at {gx:g} m is {_pct(sh)} of its "
-                    f"variance, but its {conf:g}% interval reaches {_pct(hi)}: with {M} pairs "
+                    f"{html.escape(LABELS.get(out, out))} at {gx:g} m is {pct(sh)} of its "
+                    f"variance, but its {conf:g}% interval reaches {pct(hi)}: with {M} pairs "
                     "more than 1% cannot be ruled out (raise study.noise.samples).</p>")
     tab = _table(["output", "gauge", "numerical share of variance",
                   f"{conf:g}% interval", "pairs used", ""], rows, left=2)
@@ -600,12 +356,12 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
     figs.append(("runstats", "Run statistics", fig_runstats(ds), ""))
     parts = []
     for key, title, fig, caption in figs:
-        uri = _png(fig, fdir / f"{key}.png")
+        uri = png(fig, fdir / f"{key}.png")
         parts.append((key, title, uri, caption))
     D = prob["num_vars"]
     t_end = float(ds.attrs.get("t_end", np.nan))
     ptab = _table(["parameter (scene key)", "low", "high", "units"],
-                  [(n, f"{b[0]:g}", f"{b[1]:g}", _units(n)) for n, b in
+                  [(n, f"{b[0]:g}", f"{b[1]:g}", units_of(n)) for n, b in
                    zip(prob["names"], prob["bounds"])])
     st = stats
     cens = ", ".join(f"{c} at {g:g} m" for g, c in st["censored"].items())
@@ -626,7 +382,7 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
     for o, out in enumerate(map(str, sob["output"].values)):
         for g, gx in enumerate(sob["gauge"].values):
             sh = float(sob["noise_share"].values[o, g]) if has_noise else np.nan
-            ntxt = (_pct(sh) + (" WARNING: above 1%" if sh > WARN_SHARE else "")) \
+            ntxt = (pct(sh) + (" WARNING: above 1%" if sh > WARN_SHARE else "")) \
                 if has_noise else "not measured"
             for j, pn in enumerate(map(str, sob["parameter"].values)):
                 rows.append((LABELS.get(out, out), f"{gx:g} m", pn,

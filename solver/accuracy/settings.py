@@ -1,0 +1,36 @@
+"""The accuracy study's settings: resolutions, reference, timing, verdict thresholds."""
+
+#: resolutions (cells over the whole bed) when ``--cells`` is not given
+DEFAULT_CELLS = (100, 200, 400, 800, 1600)
+#: the reference run's resolution, as a multiple of the finest one asked for.
+#: With the first-order convergence a dry front allows (tests/test_exact.py),
+#: its own error is about 1/8 of the finest run's; the study also runs the
+#: reference scheme at half the reference resolution and reports the
+#: difference, which estimates the reference's error (see ``reference_check``).
+REFERENCE_FACTOR = 8
+#: the time-step check (reference mode): the reference scheme at the finest
+#: resolution asked for, rerun with the Courant number divided by this.  The
+#: references above refine dx and dt together, so how much of an output the
+#: time step sets shows only here (issue 8, item 7).  The change is not an
+#: error against the truth (a smaller step also changes the numerical
+#: dissipation of the spatial scheme); it says the output at that resolution
+#: depends on the time step by that much.
+TIME_STEP_FACTOR = 8
+#: an output whose time-step change exceeds this (relative to the output) is
+#: named in the table and in a study's report
+TIME_STEP_WARN = 0.01
+#: timed repeats of each run, as rounds over all (scheme, cells) so that a burst
+#: of load from another job on the shared machine spreads over all of them
+#: instead of spoiling one: at least MIN_REPEATS rounds, more (up to
+#: MAX_REPEATS) while the extra rounds fit in TIME_BUDGET seconds; the median
+#: of each run's solver wall times is reported
+MIN_REPEATS = 5
+MAX_REPEATS = 9
+TIME_BUDGET = 30.0
+#: the largest cell count the schema allows (solver.schema numerics.cells)
+MAX_CELLS = 2_000_000
+MIN_CELLS = 10
+#: errors must fall with resolution from this many cells on (issue 8, item 7):
+#: coarser grids under-resolve the release (the flume's 5.6 m wedge gets 19
+#: cells at 400 over its 115 m)
+CONVERGENCE_FROM = 400

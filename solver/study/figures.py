@@ -1,0 +1,246 @@
+"""The study report's figures (matplotlib, PNG): the Sobol indices with their intervals
+per output and gauge, the second-order indices, each output against each parameter, the
+hydrograph envelope of all samples at each gauge with the base scene, the convergence of
+the indices as N grows (free, from the Sobol prefix property), and the run statistics.
+:func:`png` turns one into the ``data:`` URI the page embeds (and writes the file)."""
+
+from __future__ import annotations
+
+import base64
+import io
+from pathlib import Path
+
+import numpy as np
+
+from solver.study import store as S
+from solver.study.config import OUTPUTS
+from solver.study.noise import WARN_SHARE  # the share above which the report warns
+
+LABELS = {"arrival_time": "arrival time", "peak_depth": "peak depth"}
+
+
+def pct(x) -> str:
+    """A share as a percentage with sensible digits (1.2e-15 -> '1.2e-13%')."""
+    if not np.isfinite(x):
+        return "n/a"
+    p = 100.0 * float(x)
+    if p == 0.0:
+        return "0%"
+    if abs(p) >= 0.1:
+        return f"{p:.2f}%"
+    return f"{p:.2g}%"
+
+
+def units_of(name):
+    from solver.study.store import _units as u
+
+    return u(name)
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({"font.size": 9, "axes.titlesize": 9, "figure.dpi": 100})
+    return plt
+
+
+def _short(name):
+    return name.split(".")[-1]
+
+
+def fig_indices(sob):
+    plt = _plt()
+    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
+                                                                       "parameter"))
+    O, G, D = len(outs), len(gauges), len(params)
+    fig, axes = plt.subplots(O, G, figsize=(3.4 * G, 2.8 * O), squeeze=False, sharey=True)
+    x = np.arange(D)
+    for o in range(O):
+        for g in range(G):
+            ax = axes[o, g]
+            if bool(sob["constant"].values[o, g]):
+                ax.text(0.5, 0.5, "constant output:\nindices undefined", ha="center",
+                        va="center", transform=ax.transAxes)
+            ax.bar(x - 0.18, sob["S1"].values[o, g], 0.36, yerr=sob["S1_conf"].values[o, g],
+                   capsize=2, label="S1 (first order)", color="#4477aa")
+            ax.bar(x + 0.18, sob["ST"].values[o, g], 0.36, yerr=sob["ST_conf"].values[o, g],
+                   capsize=2, label="ST (total)", color="#ee6677")
+            ax.axhline(0, color="k", lw=0.5)
+            ax.set_xticks(x, [_short(p) for p in params], rotation=30, ha="right")
+            title = f"{LABELS.get(outs[o], outs[o])}, gauge {float(gauges[g]):g} m"
+            if "noise_share" in sob:
+                sh = float(sob["noise_share"].values[o, g])
+                title += f"\nnumerical noise {pct(sh)} of variance"
+                if sh > WARN_SHARE:
+                    ax.set_title(title, color="#aa0000")
+                else:
+                    ax.set_title(title)
+            else:
+                ax.set_title(title)
+            if g == 0:
+                ax.set_ylabel("Sobol index (1)")
+    axes[0, 0].legend(loc="upper left", fontsize=7)
+    fig.suptitle(f"Sobol indices with {100 * float(sob.attrs['conf_level']):g}% bootstrap "
+                 f"intervals (N = {sob.attrs['N']})")
+    fig.tight_layout()
+    return fig
+
+
+def fig_s2(sob):
+    plt = _plt()
+    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
+                                                                       "parameter"))
+    O, G, D = len(outs), len(gauges), len(params)
+    fig, axes = plt.subplots(O, G, figsize=(3.2 * G + 1.0, 3.0 * O), squeeze=False,
+                             layout="constrained")
+    for o in range(O):
+        for g in range(G):
+            ax = axes[o, g]
+            m = sob["S2"].values[o, g]
+            c = sob["S2_conf"].values[o, g]
+            im = ax.imshow(np.where(np.isfinite(m), m, np.nan), vmin=-0.1, vmax=0.5,
+                           cmap="viridis")
+            for i in range(D):
+                for j in range(D):
+                    if np.isfinite(m[i, j]):
+                        ax.text(j, i, f"{m[i, j]:.2f}\n±{c[i, j]:.2f}", ha="center",
+                                va="center", fontsize=6, color="w")
+            ax.set_xticks(range(D), [_short(p) for p in params], rotation=45, ha="right",
+                          fontsize=7)
+            ax.set_yticks(range(D), [_short(p) for p in params], fontsize=7)
+            ax.set_title(f"S2 {LABELS.get(outs[o], outs[o])}, {float(gauges[g]):g} m")
+    fig.colorbar(im, ax=axes, shrink=0.6, label="second-order index (1)")
+    return fig
+
+
+def fig_scatter(ds, output):
+    plt = _plt()
+    names = S.load_problem(ds)["names"]
+    gauges = ds["gauge"].values
+    G, D = gauges.size, len(names)
+    Y = ds[output].values
+    reached = ds["reached"].values
+    u = OUTPUTS.get(output, "1")
+    fig, axes = plt.subplots(G, D, figsize=(2.3 * D, 2.0 * G), squeeze=False, sharey="row")
+    for g in range(G):
+        for j, name in enumerate(names):
+            ax = axes[g, j]
+            xv = ds[name].values
+            r = reached[:, g]
+            ax.plot(xv[r], Y[r, g], ".", ms=1.5, alpha=0.5, color="#4477aa")
+            if np.any(~r):
+                ax.plot(xv[~r], Y[~r, g], "x", ms=2.5, color="#cc3311",
+                        label="never reached (censored)")
+            if g == G - 1:
+                ax.set_xlabel(f"{_short(name)} ({units_of(name)})")
+            if j == 0:
+                ax.set_ylabel(f"{LABELS.get(output, output)} ({u})\nat {gauges[g]:g} m")
+    fig.suptitle(f"{LABELS.get(output, output)} against each parameter "
+                 f"({ds.sizes['sample']} runs)")
+    fig.tight_layout()
+    return fig
+
+
+def base_run(ds):
+    """The base scene (no study parameter changed) run once: its hydrographs."""
+    import yaml
+
+    from solver.scene import load_scene
+    from solver.simulate import run
+
+    return run(load_scene(yaml.safe_load(ds.attrs["scene"])), progress=lambda m: None)
+
+
+def fig_envelope(ds, base=None):
+    plt = _plt()
+    gauges = ds["gauge"].values
+    t = ds["gauge_time"].values
+    H = ds["gauge_depth"].values  # (sample, gauge, time)
+    G = gauges.size
+    fig, axes = plt.subplots(1, G, figsize=(3.6 * G, 3.0), squeeze=False, sharey=True)
+    for g in range(G):
+        ax = axes[0, g]
+        h = H[:, g, :].astype(float)
+        ok = np.all(np.isfinite(h), axis=1)
+        h = h[ok]
+        if h.size:
+            lo, p5, p50, p95, hi = np.percentile(h, [0, 5, 50, 95, 100], axis=0)
+            ax.fill_between(t, lo, hi, color="#bbccee", label="all samples (min-max)")
+            ax.fill_between(t, p5, p95, color="#6699cc", label="5-95%")
+            ax.plot(t, p50, color="#224488", lw=1, label="median")
+        if base is not None:
+            ax.plot(base.gauge_time, base.gauge_depth[g], color="#cc3311", lw=1.2,
+                    label="base scene")
+        ax.set_xlabel("time (s)")
+        ax.set_title(f"gauge {gauges[g]:g} m ({int(ok.sum())} samples)")
+        if g == 0:
+            ax.set_ylabel("flow depth (m)")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("hydrograph envelope of all samples")
+    fig.tight_layout()
+    return fig
+
+
+def fig_convergence(sob):
+    plt = _plt()
+    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
+                                                                       "parameter"))
+    O, G, D = len(outs), len(gauges), len(params)
+    n = sob["n_base"].values
+    fig, axes = plt.subplots(O, G, figsize=(3.4 * G, 2.7 * O), squeeze=False, sharex=True,
+                             sharey=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for o in range(O):
+        for g in range(G):
+            ax = axes[o, g]
+            for j in range(D):
+                st = sob["ST_convergence"].values[:, o, g, j]
+                cf = sob["ST_conf_convergence"].values[:, o, g, j]
+                s1 = sob["S1_convergence"].values[:, o, g, j]
+                c = colors[j % len(colors)]
+                ax.plot(n, st, "-o", ms=2.5, color=c, label=f"ST {_short(params[j])}")
+                ax.fill_between(n, st - cf, st + cf, color=c, alpha=0.15)
+                ax.plot(n, s1, ":", color=c, lw=0.9)
+            ax.set_xscale("log", base=2)
+            ax.set_title(f"{LABELS.get(outs[o], outs[o])}, gauge {float(gauges[g]):g} m")
+            if o == O - 1:
+                ax.set_xlabel("base sample count N (runs = N (2D+2))")
+            if g == 0:
+                ax.set_ylabel("index (1)")
+    axes[0, -1].legend(fontsize=6, loc="upper right")
+    fig.suptitle("convergence: ST (solid, with interval) and S1 (dotted) from the first "
+                 "N (2D+2) runs")
+    fig.tight_layout()
+    return fig
+
+
+def fig_runstats(ds):
+    plt = _plt()
+    wall = ds["wall_time"].values * 1e3
+    steps = ds["steps"].values
+    fig, axes = plt.subplots(1, 2, figsize=(8, 2.8))
+    ok = np.isfinite(wall)
+    axes[0].hist(wall[ok], bins=40, color="#4477aa")
+    axes[0].set_xlabel("solver wall time per run (ms)")
+    axes[0].set_ylabel("runs")
+    axes[1].plot(steps[ok], wall[ok], ".", ms=2, alpha=0.5)
+    axes[1].set_xlabel("time steps per run")
+    axes[1].set_ylabel("solver wall time (ms)")
+    fig.suptitle("run statistics")
+    fig.tight_layout()
+    return fig
+
+
+def png(fig, path=None) -> str:
+    """The figure as a base64 PNG ``data:`` URI (and written to ``path`` if given); closes it."""
+    plt = _plt()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    data = buf.getvalue()
+    if path is not None:
+        Path(path).write_bytes(data)
+    return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
