@@ -51,10 +51,14 @@ def _short(name):
     return name.split(".")[-1]
 
 
+def _coords(sob):
+    """The outputs, gauges and parameters of a sobol.zarr, as lists of strings."""
+    return tuple(list(map(str, sob[c].values)) for c in ("output", "gauge", "parameter"))
+
+
 def fig_indices(sob):
     plt = _plt()
-    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
-                                                                       "parameter"))
+    outs, gauges, params = _coords(sob)
     O, G, D = len(outs), len(gauges), len(params)
     fig, axes = plt.subplots(O, G, figsize=(3.4 * G, 2.8 * O), squeeze=False, sharey=True)
     x = np.arange(D)
@@ -91,8 +95,7 @@ def fig_indices(sob):
 
 def fig_s2(sob):
     plt = _plt()
-    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
-                                                                       "parameter"))
+    outs, gauges, params = _coords(sob)
     O, G, D = len(outs), len(gauges), len(params)
     fig, axes = plt.subplots(O, G, figsize=(3.2 * G + 1.0, 3.0 * O), squeeze=False,
                              layout="constrained")
@@ -186,8 +189,7 @@ def fig_envelope(ds, base=None):
 
 def fig_convergence(sob):
     plt = _plt()
-    outs, gauges, params = (list(map(str, sob[c].values)) for c in ("output", "gauge",
-                                                                       "parameter"))
+    outs, gauges, params = _coords(sob)
     O, G, D = len(outs), len(gauges), len(params)
     n = sob["n_base"].values
     fig, axes = plt.subplots(O, G, figsize=(3.4 * G, 2.7 * O), squeeze=False, sharex=True,
