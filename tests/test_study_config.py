@@ -160,6 +160,33 @@ def test_snakemake_schema_error(tmp_path):
     assert r.returncode != 0 and "samples" in (r.stdout + r.stderr)
 
 
+def test_a_configfile_that_changes_the_study_must_name_it():
+    """Issue 10: a --configfile with study keys but no study.name would write its results
+    over the default study's (results/flume-sobol/): refused, naming the file and keys."""
+    C.check_own_name({"dask.yaml": {"dask": {"workers": 1}}}, "flume-sobol")  # same study
+    C.check_own_name({"a.yaml": {"study": {"samples": 8}},
+                      "b.yaml": {"study": {"name": "mine"}}}, "mine")  # named by another
+    with pytest.raises(InputError) as e:
+        C.check_own_name({"my.yaml": {"study": {"samples": 8, "seed": 3}}}, "flume-sobol")
+    msg = str(e.value)
+    assert msg.startswith("study.name: got 'not given'; allowed: a name of its own in "
+                          "--configfile my.yaml, which changes study.samples, study.seed")
+    assert "results/flume-sobol/" in msg
+
+
+@pytest.mark.slow
+def test_snakemake_refuses_a_configfile_without_its_own_name(tmp_path):
+    (tmp_path / "config").mkdir()
+    (tmp_path / "config" / "config.yaml").write_text((ROOT / "config" / "config.yaml").read_text())
+    cfg = tiny_config()
+    del cfg["study"]["name"]
+    r = _snakemake_dry(tmp_path, cfg)
+    err = r.stdout + r.stderr
+    assert r.returncode != 0 and "study.name: got 'not given'" in err, err
+    assert "results/flume-sobol/" in err and "nothing was run" in err and "Traceback" not in err
+    assert not (tmp_path / "results").exists()
+
+
 @pytest.mark.slow
 def test_snakemake_configfile_parameters_replace_defaults(tmp_path):
     # config/config.yaml (five parameters) is merged with MY.yaml key by key, except that

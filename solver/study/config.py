@@ -496,6 +496,30 @@ def _check_scene_for_study(scene, cfg: dict) -> None:
             "fewer samples, a larger output.hydrograph_dt or a shorter numerics.t_end")
 
 
+def check_own_name(configfiles: dict, name: str):
+    """A ``--configfile`` that changes the study must name it (issue 10).
+
+    ``configfiles``: each ``--configfile`` path -> its parsed mapping, in the
+    order given; ``name``: the merged study name.  Without a ``study.name`` of its
+    own, a file that sets any other ``study`` key would inherit the default's
+    name and its results would replace the default study's in
+    ``results/<name>/``: refused, before anything runs.  A file that changes
+    only ``dask`` settings runs the same study and needs no name.
+    """
+    named = any(isinstance(c, dict) and isinstance(c.get("study"), dict)
+                and "name" in c["study"] for c in configfiles.values())
+    if named:
+        return
+    for path, c in configfiles.items():
+        st = c.get("study") if isinstance(c, dict) else None
+        keys = sorted(k for k in st if k != "name") if isinstance(st, dict) else []
+        if keys:
+            raise InputError("study.name", "not given",
+                             f"a name of its own in --configfile {path}, which changes "
+                             + ", ".join(f"study.{k}" for k in keys),
+                             f"without one its results would replace results/{name}/")
+
+
 def check_study(cfg: dict):
     """Check the study's settings and its parameter bounds against the scene's rules;
     raise InputError.  Returns the study's base scene.

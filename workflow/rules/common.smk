@@ -37,6 +37,9 @@ try:
     # address's form, the scene file (UTF-8), its gauges, every corner of the bounds
     CFG = study_config.validate_config(config)
     study_config.check_study(CFG)
+    # a --configfile that changes the study names it: it would else replace the default's
+    study_config.check_own_name({_p: _over[_p] for _p in workflow.overwrite_configfiles or ()},
+                                CFG["study"]["name"])
     # what the sample rule depends on: the scene's file and the hash of the resolved scene
     SCENE = study_config.scene_identity(CFG)
     if CFG["dask"].get("scheduler_address"):
