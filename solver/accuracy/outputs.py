@@ -143,7 +143,9 @@ def plot(study: AccuracyStudy, path) -> None:
     import matplotlib.pyplot as plt
 
     kinds = study.error_kinds
-    fig, axes = plt.subplots(1, len(kinds), figsize=(6.4 * len(kinds), 4.8), squeeze=False)
+    width = 6.4 * len(kinds)
+    fig, axes = plt.subplots(1, len(kinds), figsize=(width, 4.8), squeeze=False,
+                             layout="constrained")
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ax, (col, ocol, label) in zip(axes[0], kinds):
         for j, s in enumerate(study.schemes):
@@ -166,9 +168,11 @@ def plot(study: AccuracyStudy, path) -> None:
         ax.legend(fontsize=8, title="scheme (observed order per refinement)",
                   title_fontsize=8)
     import textwrap
+    # about 13 characters of 9 pt text per inch: the title wraps inside the figure
+    # (a fixed 110 characters ran past both edges of the one-panel dam-break plot)
     fig.suptitle(f"{study.scene}: error against wall time\n"
-                 + textwrap.fill(f"errors against {study.reference}", 110), fontsize=9)
-    fig.tight_layout()
+                 + textwrap.fill(f"errors against {study.reference}", int(13 * width)),
+                 fontsize=9)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 

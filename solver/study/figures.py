@@ -94,28 +94,38 @@ def fig_indices(sob):
 
 
 def fig_s2(sob):
+    """S2 per output and gauge: a diverging scale symmetric about 0 and fitted to the
+    largest |S2| of the study (a fixed -0.1..0.5 made every cell of a study whose S2 are all
+    below 0.07 look alike), with each value and its interval written in its cell."""
     plt = _plt()
     outs, gauges, params = _coords(sob)
     O, G, D = len(outs), len(gauges), len(params)
-    fig, axes = plt.subplots(O, G, figsize=(3.2 * G + 1.0, 3.0 * O), squeeze=False,
-                             layout="constrained")
+    S2 = sob["S2"].values
+    finite = np.abs(S2[np.isfinite(S2)])
+    vmax = max(float(finite.max()) if finite.size else 0.0, 0.01)
+    cell = max(0.55, 0.7 * D / 3)  # inches per matrix cell: room for two lines of text
+    fig, axes = plt.subplots(O, G, figsize=(cell * D * G + 1.4, cell * D * O + 0.9),
+                             squeeze=False, layout="constrained")
     for o in range(O):
         for g in range(G):
             ax = axes[o, g]
-            m = sob["S2"].values[o, g]
+            m = S2[o, g]
             c = sob["S2_conf"].values[o, g]
-            im = ax.imshow(np.where(np.isfinite(m), m, np.nan), vmin=-0.1, vmax=0.5,
-                           cmap="viridis")
+            im = ax.imshow(np.where(np.isfinite(m), m, np.nan), vmin=-vmax, vmax=vmax,
+                           cmap="RdBu_r")
             for i in range(D):
                 for j in range(D):
                     if np.isfinite(m[i, j]):
-                        ax.text(j, i, f"{m[i, j]:.2f}\n±{c[i, j]:.2f}", ha="center",
-                                va="center", fontsize=6, color="w")
+                        # dark text on the pale middle of the scale, white on its ends
+                        col = "w" if abs(m[i, j]) > 0.6 * vmax else "k"
+                        ax.text(j, i, f"{m[i, j]:.3f}\n±{c[i, j]:.3f}", ha="center",
+                                va="center", fontsize=8, color=col)
             ax.set_xticks(range(D), [_short(p) for p in params], rotation=45, ha="right",
-                          fontsize=7)
-            ax.set_yticks(range(D), [_short(p) for p in params], fontsize=7)
+                          fontsize=8)
+            ax.set_yticks(range(D), [_short(p) for p in params], fontsize=8)
             ax.set_title(f"S2 {LABELS.get(outs[o], outs[o])}, {float(gauges[g]):g} m")
-    fig.colorbar(im, ax=axes, shrink=0.6, label="second-order index (1)")
+    fig.colorbar(im, ax=axes, shrink=0.6,
+                 label=f"second-order index (1), scale ±{vmax:.2g}")
     return fig
 
 
@@ -132,7 +142,9 @@ def fig_scatter(ds, output):
         for j, name in enumerate(names):
             ax = axes[g, j]
             xv = ds[name].values
-            r = reached[:, g]
+            # only an arrival is censored where the flow never reached the gauge; a peak
+            # depth there is the largest depth that did reach it (below the threshold)
+            r = reached[:, g] if output == "arrival_time" else np.ones(len(xv), bool)
             ax.plot(xv[r], Y[r, g], ".", ms=1.5, alpha=0.5, color="#4477aa")
             if np.any(~r):
                 ax.plot(xv[~r], Y[~r, g], "x", ms=2.5, color="#cc3311",

@@ -343,9 +343,12 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
             ("s2", "Second-order indices", fig_s2(sob),
              "S2[i, j]: the share of variance due to the interaction of two parameters only.")]
     for o in map(str, sob["output"].values):
+        note = ("Each dot is one run. Red crosses: the flow never reached the gauge (arrival "
+                "censored at t_end)." if o == "arrival_time" else
+                "Each dot is one run (where the flow never reached the gauge, the largest "
+                "depth that did, below the arrival threshold).")
         figs.append((f"scatter_{o}", f"{LABELS.get(o, o)} against each parameter",
-                     fig_scatter(ds, o), "Each dot is one run. Red crosses: the flow never "
-                     "reached the gauge (arrival censored at t_end)."))
+                     fig_scatter(ds, o), note))
     figs.append(("envelope", "Hydrograph envelope at each gauge", fig_envelope(ds, base_res),
                  "Flow depth at each gauge over time: the range of all samples, their 5-95% "
                  "band and median, and the base scene (no parameter changed)."))
