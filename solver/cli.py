@@ -62,8 +62,8 @@ def cmd_run(args):
         check_out_path(args.out)
     result = run(scene)
     if args.out:
-        from solver.dataset import write
-        write(result, args.out)
+        from solver.dataset import provenance, write
+        write(result, args.out, provenance(scene, args.set))
         print(f"wrote {args.out}", file=sys.stderr)
     _print_summary(result.summary, args.json)
     return 0

@@ -24,8 +24,23 @@ def _attr(v):
     return v
 
 
-def to_dataset(result) -> xr.Dataset:
-    """Build the run dataset: snapshots, hydrographs, gauge outputs; summary in attrs."""
+def provenance(scene, overrides=(), command=None) -> dict:
+    """Attributes that say where a run dataset came from (issue 10): the fully resolved
+    scene (YAML), the ``--set`` overrides as given (JSON), and :func:`solver.provenance.
+    cf_attrs` (Conventions, title, source, history with the command, versions, code hash).
+    """
+    from solver.provenance import cf_attrs
+
+    out = cf_attrs(f"debrisflow run of scene {scene.name}", command)
+    out["scene_yaml"] = scene.to_yaml()
+    out["overrides"] = json.dumps([o if isinstance(o, str) else f"{o[0]}={o[1]!r}"
+                                   for o in overrides or ()])
+    return out
+
+
+def to_dataset(result, attrs=None) -> xr.Dataset:
+    """Build the run dataset: snapshots, hydrographs, gauge outputs; the summary in attrs,
+    and ``attrs`` (e.g. :func:`provenance`) beside it."""
     gauge = xr.DataArray(result.gauges, dims="gauge",
                          attrs={"units": "m", "long_name": "gauge position downslope of the gate"})
     ds = xr.Dataset(
@@ -55,6 +70,7 @@ def to_dataset(result) -> xr.Dataset:
         },
         attrs={k: _attr(v) for k, v in result.summary.items()},
     )
+    ds.attrs.update(attrs or {})
     return ds
 
 
@@ -94,7 +110,7 @@ def check_out_path(path, key="--out") -> Path:
     return p
 
 
-def write(result, path) -> None:
-    """Write the run dataset to a zarr store at ``path`` (overwritten)."""
-    ds = to_dataset(result)
+def write(result, path, attrs=None) -> None:
+    """Write the run dataset to a zarr store at ``path`` (overwritten), with ``attrs``."""
+    ds = to_dataset(result, attrs)
     ds.to_zarr(str(path), mode="w", consolidated=False)

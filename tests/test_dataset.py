@@ -42,6 +42,33 @@ def test_run_dataset_layout(tmp_path, capsys):
     assert np.all(ds.gauge_depth.max("gauge_time").values <= ds.peak_depth.values + 1e-15)
 
 
+def test_run_dataset_records_where_it_came_from(tmp_path, capsys):
+    """Issue 10: the resolved scene, the --set as given, versions, the code hash and CF-style
+    Conventions / history / source; before, --set material.phi_bed_deg=30 left no trace."""
+    import yaml
+
+    from solver.provenance import code_hash, versions
+
+    out = tmp_path / "run.zarr"
+    assert main(["run", "usgs-flume-1995", "--set", "material.phi_bed_deg=30",
+                 "--set", "numerics.cells=100", "--out", str(out)]) == 0
+    capsys.readouterr()
+    a = xr.open_zarr(out, consolidated=False).attrs
+    scene = yaml.safe_load(a["scene_yaml"])
+    assert scene["material"]["phi_bed_deg"] == 30.0 and scene["numerics"]["cells"] == 100
+    assert scene["numerics"]["scheme"] == "hll2"  # resolved: defaults filled in
+    assert json.loads(a["overrides"]) == ["material.phi_bed_deg=30", "numerics.cells=100"]
+    assert json.loads(a["versions"]) == versions() and a["code_hash"] == code_hash()
+    assert a["Conventions"].startswith("CF-") and a["source"].startswith("debrisflow ")
+    stamp, command = a["history"].split(" ", 1)
+    assert stamp.endswith("Z") and "T" in stamp
+    assert a["title"] == "debrisflow run of scene usgs-flume-1995"
+    # the stored scene reproduces the run
+    again = run(load_scene(scene), progress=lambda m: None)
+    np.testing.assert_array_equal(again.peak, xr.open_zarr(out, consolidated=False)
+                                  .peak_depth.values)
+
+
 @pytest.mark.parametrize("name", list(REGRESSION_SCENES))
 def test_seeded_regression_l1(name):
     ref = np.load(DATA / f"regression_{name}.npz")

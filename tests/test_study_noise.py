@@ -2,6 +2,8 @@
 failed and censored noise runs, the runs outside physical bounds, and what the report says.
 No dask and no clock here: the end-to-end path is in tests/test_study_snakemake.py."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -222,6 +224,9 @@ def test_report_shows_the_share_and_warns_above_one_percent(tmp_path):
     sh = sob["noise_share"].values
     assert sh.shape == (2, 1) and sh[0, 0] > 0.01 and sh[1, 0] == 0.0
     assert sob["noise_share"].attrs["units"] == "1"
+    # sobol.zarr says where it came from (issue 10)
+    assert json.loads(sob.attrs["versions"])["SALib"] and sob.attrs["code_hash"]
+    assert sob.attrs["Conventions"].startswith("CF-") and sob.attrs["history"]
     assert "numerical share" in sob["noise_share"].attrs["long_name"]
     out = build_report(tmp_path / "study.zarr", tmp_path / "sobol.zarr",
                        tmp_path / "report.html", base=False,

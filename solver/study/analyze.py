@@ -210,11 +210,15 @@ def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
         "n_base": ("n_base", np.array(sizes), {"units": "1", "long_name": "Sobol base sample "
                                                "count N of the prefix"}),
     }
-    attrs = {"N": N, "seed": seed, "second_order": int(so), "conf_level": conf_level,
+    from solver.provenance import cf_attrs
+
+    # Conventions, title, source, history, versions, code_hash (issue 10)
+    attrs = cf_attrs(f"debrisflow Sobol indices of study {ds.attrs.get('study', '')}")
+    attrs.update({"N": N, "seed": seed, "second_order": int(so), "conf_level": conf_level,
              "num_resamples": num_resamples, "convergence_resamples": convergence_resamples,
              "problem": ds.attrs["problem"], "runs": int(ds.sizes["sample"]),
              "study": ds.attrs.get("study", ""), "t_end": ds.attrs.get("t_end"),
-             "method": "SALib.analyze.sobol (Saltelli 2002, 2010) on SALib.sample.sobol"}
+             "method": "SALib.analyze.sobol (Saltelli 2002, 2010) on SALib.sample.sobol"})
     if noise is not None:
         data.update(_noise_vars(noise, ds, outputs, num_resamples, conf_level, seed, log))
         attrs.update(noise_samples=int(noise.attrs["M"]),

@@ -169,7 +169,7 @@ def warm_up(model: str, scene_yaml: str) -> dict:
 
         scene = load_scene(_parsed(scene_yaml))
         _run_short(_short_run_yaml(scene.data))
-    from solver.study.store import code_hash, versions
+    from solver.provenance import code_hash, versions
 
     return {"pid": os.getpid(), "warm_up_s": time.perf_counter() - t0, "code_hash": code_hash(),
             "versions": versions()}

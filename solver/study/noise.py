@@ -46,6 +46,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from solver.provenance import cf_attrs
+
 #: the default noise set and step (config ``study.noise``)
 DEFAULT_SAMPLES = 256
 DEFAULT_RELATIVE_STEP = 1e-9
@@ -304,15 +306,16 @@ def noise_dataset(study_ds, rows, Xb, Xp, sign, rb, rp, *, relative_step, seed, 
                                                             "long_name": "gauge position"}),
               "parameter": ("parameter", np.array(names, dtype=object),
                             {"long_name": "study parameter (dotted scene key)"})}
-    attrs = {"title": "debrisflow numerical-noise runs (issue 8)",
+    attrs = cf_attrs("debrisflow numerical-noise runs (issue 8)")
+    attrs.update({
              "relative_step": float(relative_step), "seed": int(seed), "M": int(M),
              "runs": int((3 if rm else 2) * M), "wall": float(wall), "workers": int(workers),
              "solver_time": float(sum(np.nansum(r["wall_time"]) for r in (rb, rp, rm) if r)),
              "method": "second_difference" if rm else "pair",
-             "outputs": json.dumps(outputs), "code_hash": S.code_hash(),
+             "outputs": json.dumps(outputs),
              "study_fingerprint": study_ds.attrs.get("fingerprint", ""),
              "t_end": float(study_ds.attrs.get("t_end", np.nan)),
-             "selection": "the first M 'A' rows of the Saltelli matrix (Sobol points 0..M-1)"}
+             "selection": "the first M 'A' rows of the Saltelli matrix (Sobol points 0..M-1)"})
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 

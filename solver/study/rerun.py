@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from solver.errors import InputError, RerunMismatch
+from solver.provenance import code_hash, versions
 
 
 def _open(store, sample=None):
@@ -82,15 +83,15 @@ def rerun(store, sample, out=None, log=None) -> dict:
     row = [float(ds[k].values[i]) for k in names]
     status = str(S.status_array(ds.isel(sample=slice(i, i + 1)))[0])
     stored_versions = json.loads(ds.attrs.get("versions", "{}"))
-    now = S.versions()
+    now = versions()
     differ = {k: (stored_versions.get(k), now[k]) for k in now
               if stored_versions.get(k) not in (None, now[k])}
     if differ:
         log("rerun: software differs from the study's: " + ", ".join(
             f"{k} {a} -> {b}" for k, (a, b) in differ.items()))
-    if ds.attrs.get("code_hash") and ds.attrs["code_hash"] != S.code_hash():
+    if ds.attrs.get("code_hash") and ds.attrs["code_hash"] != code_hash():
         log("rerun: the solver's source differs from the one that ran the study "
-            f"(code hash {ds.attrs['code_hash']} -> {S.code_hash()})")
+            f"(code hash {ds.attrs['code_hash']} -> {code_hash()})")
     if ds.attrs.get("scene_file"):
         from solver.study.config import scene_file_drift
 
@@ -105,9 +106,11 @@ def rerun(store, sample, out=None, log=None) -> dict:
         import solver.dataset  # noqa: F401  (import errors before computing)
     result = run(scene)
     if out:
-        from solver.dataset import write
+        from solver.dataset import provenance, write
 
-        write(result, out)
+        attrs = provenance(scene, command=f"debrisflow rerun {store} {i}")
+        attrs.update(study_store=str(store), study_sample=i)
+        write(result, out, attrs)
         log(f"rerun: wrote {out}")
     if status == S.PENDING:
         log("rerun: the sample was never run in the study: nothing to compare")

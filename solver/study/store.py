@@ -44,20 +44,20 @@ import fcntl
 import hashlib
 import json
 import os
-import platform
 import shutil
 import socket
 import sys
 import time
 import warnings
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
 from solver.errors import InputError
+# versions and the source hash are solver.provenance's (every store records them)
+from solver.provenance import cf_attrs, code_hash
 
 PENDING = "pending"
 OK = "ok"
@@ -69,33 +69,6 @@ DEFINING_ATTRS = ("model", "scene", "problem", "N", "seed", "second_order", "out
                   "chunk", "runs", "fingerprint")
 SAMPLE_VARS = ("arrival_time", "peak_depth", "reached", "gauge_depth", "wall_time", "steps",
                "runout")
-PACKAGES = ("numpy", "numba", "SALib", "dask", "distributed", "xarray", "zarr", "scipy",
-            "debrisflow")
-
-
-def versions() -> dict:
-    out = {"python": platform.python_version()}
-    for p in PACKAGES:
-        try:
-            out[p] = metadata.version(p)
-        except metadata.PackageNotFoundError:
-            out[p] = "not installed"
-    return out
-
-
-def code_hash() -> str:
-    """A hash of the source that makes a sample's numbers: a resumed study must use the same."""
-    root = Path(__file__).resolve().parents[1]
-    h = hashlib.sha256()
-    for p in sorted(root.rglob("*.py")):
-        rel = p.relative_to(root).parts
-        if rel[0] == "study" and rel[-1] != "evaluate.py":
-            continue  # the study's plumbing does not change a sample's numbers
-        h.update(str(p.relative_to(root)).encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:16]
-
-
 def fingerprint(model, scene_yaml, problem, N, seed, second_order, chunk, X) -> str:
     h = hashlib.sha256()
     h.update(json.dumps([model, scene_yaml, problem, int(N), int(seed), bool(second_order),
@@ -153,8 +126,9 @@ def create(path, *, X, problem, N, seed, second_order, scene_yaml, gauges, gauge
                        {"units": "s", "long_name": "hydrograph sample time"}),
     }
     fp = fingerprint(model, scene_yaml, problem, N, seed, second_order, chunk, X)
-    attrs = {
-        "title": f"debrisflow Sobol study {study_name}",
+    # Conventions, title, source, history (this command), versions, code_hash
+    attrs = cf_attrs(f"debrisflow Sobol study {study_name}")
+    attrs.update({
         "study": study_name,
         "model": model,
         "scene": scene_yaml,
@@ -166,11 +140,9 @@ def create(path, *, X, problem, N, seed, second_order, scene_yaml, gauges, gauge
         "t_end": float(t_end),
         "chunk": int(chunk),
         "runs": int(n),
-        "versions": json.dumps(versions()),
-        "code_hash": code_hash(),
         "fingerprint": fp,
         "complete": 0,
-    }
+    })
     attrs.update(extra_attrs or {})
     attrs["attrs_sha256"] = attrs_hash(attrs)
     ds = xr.Dataset(data, coords=coords, attrs=attrs)
