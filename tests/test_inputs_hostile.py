@@ -12,7 +12,8 @@ import sys
 
 import pytest
 
-import solver.accuracy
+import solver.accuracy.cli
+import solver.accuracy.study
 import solver.kernels.build
 import solver.simulate
 from solver.cli import main
@@ -60,8 +61,9 @@ def _computed(*a, **k):
 @pytest.fixture
 def no_compute(monkeypatch):
     monkeypatch.setattr(solver.simulate, "run", _computed)
-    monkeypatch.setattr(solver.accuracy, "run", _computed)
-    monkeypatch.setattr(solver.accuracy, "accuracy_study", _computed)
+    # where the accuracy study looks them up (solver/accuracy/study.py, cli.py)
+    monkeypatch.setattr(solver.accuracy.study, "run", _computed)
+    monkeypatch.setattr(solver.accuracy.cli, "accuracy_study", _computed)
     monkeypatch.setattr(solver.kernels.build, "build_kernel", _computed)
 
 
