@@ -439,7 +439,10 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
     if accuracy_dirs:
         body.append("<h2 id='accuracy'>What accuracy costs in time</h2><p class='note'>Error "
                     "against the solver's wall time per scheme and resolution: the cost of a "
-                    "study's runs at each setting (docs/accuracy.md).</p>")
+                    "study's runs at each setting (docs/accuracy.md). The wall times are the "
+                    "median of repeated runs of the solver loop alone; the workflow's "
+                    "accuracy jobs hold every core Snakemake was given, so no other job of "
+                    "the workflow ran beside them.</p>")
         for d in accuracy_dirs:
             body.append(accuracy_section(d))
     body.append(f"<p class='note'>Method: {html.escape(str(sob.attrs.get('method', '')))}; "

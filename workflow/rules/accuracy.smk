@@ -5,9 +5,11 @@
 #   snakemake -j1 results/accuracy/dambreak/accuracy.csv         one scene
 #
 # Standalone: it needs nothing from the other rule files, so the Snakefile can `include:` it
-# anywhere.  Each job runs one `debrisflow accuracy` on one core (threads: 1): the wall times
-# it measures are only meaningful without another job of ours on the same core, hence the
-# one-job-at-a-time advice above (`-j2` still works; the timings just get noisier).
+# anywhere.  Each job runs one `debrisflow accuracy` and holds every core Snakemake was
+# given (threads: workflow.cores), so no other job of the workflow runs beside it and the
+# wall times it measures are not contention (issue 10: with -j2 beside the study, the dam
+# break's hll2 at 800 cells took 11.5 ms against 3.6 ms alone).  Its progress goes to the
+# console as it runs (tee), not only to the log at the end.
 import sys
 from pathlib import Path
 
@@ -34,10 +36,10 @@ rule accuracy:
         scene="[A-Za-z0-9_.-]+",
     log:
         "results/accuracy/{scene}/accuracy.log",
-    threads: 1
+    threads: workflow.cores
     shell:
         "{ACCURACY_CMD} accuracy {wildcards.scene} --out results/accuracy/{wildcards.scene} "
-        "> {log:q} 2>&1 && cat {log:q}"
+        "2>&1 | tee {log:q}"
 
 
 rule accuracy_all:
