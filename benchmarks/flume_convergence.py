@@ -47,6 +47,16 @@ def one(scheme, cells, cfl, extra=()):
         r.summary["wall_time"], r.summary["steps"]
 
 
+def print_table(first, rows, labels):
+    """Rows of (first column text, arrivals, peaks, solver wall s, steps) under a header."""
+    print(f"{first:>6s} {'steps':>7s} {'solver (s)':>10s} "
+          + " ".join(f"{'arr ' + lab:>9s}" for lab in labels) + " "
+          + " ".join(f"{'peak ' + lab:>10s}" for lab in labels))
+    for head, arr, peak, wall, steps in rows:
+        print(f"{head} {steps:7d} {wall:10.3f} " + " ".join(f"{x:9.4f}" for x in arr) + " "
+              + " ".join(f"{x:10.4f}" for x in peak))
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--max-cells", type=int, default=6400)
@@ -81,19 +91,9 @@ def main(argv=None):
     print(f"{SCENE}: arrival (s) and peak depth (m) at gauges {', '.join(labels)}")
     for key, rows in series.items():
         print(f"\n{key}")
-        print(f"{'cells':>6s} {'steps':>7s} {'solver (s)':>10s} "
-              + " ".join(f"{'arr ' + lab:>9s}" for lab in labels) + " "
-              + " ".join(f"{'peak ' + lab:>10s}" for lab in labels))
-        for c, arr, peak, wall, steps in rows:
-            print(f"{c:6d} {steps:7d} {wall:10.3f} " + " ".join(f"{x:9.4f}" for x in arr) + " "
-                  + " ".join(f"{x:10.4f}" for x in peak))
+        print_table("cells", [(f"{c:6d}",) + tuple(r) for c, *r in rows], labels)
     print("\nhll2 at 600 cells (the study's resolution), Courant sweep")
-    print(f"{'cfl':>6s} {'steps':>7s} {'solver (s)':>10s} "
-          + " ".join(f"{'arr ' + lab:>9s}" for lab in labels) + " "
-          + " ".join(f"{'peak ' + lab:>10s}" for lab in labels))
-    for cfl, arr, peak, wall, steps in sweep:
-        print(f"{cfl:6.2f} {steps:7d} {wall:10.3f} " + " ".join(f"{x:9.4f}" for x in arr) + " "
-              + " ".join(f"{x:10.4f}" for x in peak))
+    print_table("cfl", [(f"{cfl:6.2f}",) + tuple(r) for cfl, *r in sweep], labels)
     ref = sweep[-1]
     print(f"\nerror of each Courant number against cfl {ref[0]:g} at 600 cells: "
           + "; ".join(f"cfl {cfl:g}: arrival {max(abs(x - y) for x, y in zip(arr, ref[1])):.3f}"

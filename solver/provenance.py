@@ -65,10 +65,10 @@ def command_line(argv=None) -> str:
 def cf_attrs(title: str, command: str | None = None) -> dict:
     """``Conventions``, ``title``, ``source``, ``history`` (one line: UTC time and command),
     ``versions`` (JSON) and ``code_hash`` for a store written now."""
-    v = versions()
+    v, h = versions(), code_hash()  # the hash reads every source file: once
     stamp = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     return {"Conventions": CONVENTIONS, "title": title,
             "source": f"debrisflow {v['debrisflow']} (Iverson 1997 surge model, "
-                      f"doi:10.1029/97WR00146); code hash {code_hash()}",
+                      f"doi:10.1029/97WR00146); code hash {h}",
             "history": f"{stamp} {command or command_line()}",
-            "versions": json.dumps(v, sort_keys=True), "code_hash": code_hash()}
+            "versions": json.dumps(v, sort_keys=True), "code_hash": h}

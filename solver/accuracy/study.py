@@ -151,12 +151,12 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
         cfl_fine = cfl0 / TIME_STEP_FACTOR
         progress(f"[{name}] time-step check: {scheme0} at {cells[-1]} cells, cfl {cfl0:g} and "
                  f"{cfl_fine:g} ...")
-        coarse_dt = run(load_scene(scene, overrides + [("numerics.cells", cells[-1])]),
-                        progress=quiet)
+        # the same scene at cfl0 is a run the study makes anyway (the reference scheme
+        # at the finest resolution): taken from its first round below where it is there
+        coarse_scene = load_scene(scene, overrides + [("numerics.cells", cells[-1])])
         fine_dt = run(load_scene(scene, overrides + [("numerics.cells", cells[-1]),
                                                      ("numerics.cfl", cfl_fine)]),
                       progress=quiet)
-        ta, tp = gauge_errors(coarse_dt.arrival, coarse_dt.peak, fine_dt.arrival, fine_dt.peak)
         meta.update(mode="reference", reference={
             "scheme": scheme0, "cells": ref_cells, "factor": reference_factor,
             "arrival_time": [None if math.isnan(a) else float(a) for a in ref.arrival],
@@ -177,9 +177,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
                         "show; not an error against the truth",
                 "arrival_time_fine": [None if math.isnan(a) else float(a)
                                       for a in fine_dt.arrival],
-                "peak_depth_fine": [float(p) for p in fine_dt.peak],
-                "arrival_error": [None if not math.isfinite(e) else float(e) for e in ta],
-                "peak_error": [None if not math.isfinite(e) else float(e) for e in tp]})
+                "peak_depth_fine": [float(p) for p in fine_dt.peak]})
         for lab in labels:
             meta["units"][f"arrival_error_{lab}"] = "s"
             meta["units"][f"peak_error_{lab}"] = "- (relative to the reference peak)"
@@ -221,6 +219,15 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
             rows.append(row)
             progress(f"[{name}] {s:13s} {c:7d} cells: wall {1e3 * row.wall_time:9.2f} ms "
                      f"(first run), {msg}")
+    if ref is not None:
+        coarse_dt = first.get((scheme0, cells[-1]))
+        if coarse_dt is None:  # --schemes without the reference scheme
+            coarse_dt = run(coarse_scene, progress=quiet)
+        ta, tp = gauge_errors(coarse_dt.arrival, coarse_dt.peak, fine_dt.arrival,
+                              fine_dt.peak)
+        meta["time_step_check"].update(
+            arrival_error=[None if not math.isfinite(e) else float(e) for e in ta],
+            peak_error=[None if not math.isfinite(e) else float(e) for e in tp])
     # More rounds for the timing; the solver is deterministic, so every repeat
     # must reproduce the first run bit for bit.
     round_time = time.perf_counter() - t_round
