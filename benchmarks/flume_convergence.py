@@ -7,16 +7,16 @@ variant with earth pressure switched off (k = 1, the scene's other effects on).
 It prints the arrival times (s) and peak depths (m) at the three gauges and
 writes a figure of them against the cell count.
 
-What it shows (README, "Accuracy"): at cfl 0.45 the two second-order schemes
-converge to different values and neither monotonically; at a small Courant
-number they agree.  The earth-pressure ramp (k from k_a to k_p over a
-compression rate of ``EP_RATE`` = 0.5 1/s, ``solver/kernels/physics.py``) makes
-the longitudinal stress depend on dv/dx: an effective diffusion of v with
-coefficient nu = g cos(theta) (1 - lam) (k_p - k_a) h / (2 EP_RATE), about
-10-20 m2/s in the flume's deep part, which the explicit step takes far beyond
-its stability limit dx^2 / (2 nu).  Refining dx at a fixed cfl makes that ratio
-worse, so that error does not fall; a smaller cfl removes it.  With k = 1 both
-schemes agree at cfl 0.45.
+What it shows (README, "Accuracy"; docs/accuracy.md): at cfl 0.45 the two
+second-order schemes approach different values and neither converges
+monotonically; at a small Courant number they agree (they share the spatial
+scheme).  The outputs depend on the time step at a fixed grid, partly as any
+scheme's dissipation does, partly through a defect: the earth-pressure ramp (k
+from k_a to k_p over a compression rate of ``EP_RATE`` = 0.5 1/s,
+``solver/kernels/physics.py``) is a diffusion of v with coefficient
+nu = g cos(theta) (1 - lam) (k_p - k_a) h / (2 EP_RATE) that the explicit step
+takes far beyond its stability limit dx^2 / (2 nu), a ratio that grows as dx
+falls at a fixed cfl.
 
     python benchmarks/flume_convergence.py [--max-cells 6400] [--fine-cfl 0.05]
         [--plot docs/figures/flume_convergence.png]
@@ -30,12 +30,9 @@ import sys
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-# benchmarks/solver.py is named like the package: keep this folder off the import path.
-_here = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _here]
 
-from solver.scene import load_scene  # noqa: E402
-from solver.simulate import run  # noqa: E402
+from solver.scene import load_scene
+from solver.simulate import run
 
 SCENE = "usgs-flume-1995"
 NO_EARTH = ("effects", ["bed_friction", "pore_pressure", "curvature"])
@@ -48,6 +45,16 @@ def one(scheme, cells, cfl, extra=()):
     r = run(sc, progress=lambda m: None)
     return list(map(float, r.arrival)), list(map(float, r.peak)), \
         r.summary["wall_time"], r.summary["steps"]
+
+
+def print_table(first, rows, labels):
+    """Rows of (first column text, arrivals, peaks, solver wall s, steps) under a header."""
+    print(f"{first:>6s} {'steps':>7s} {'solver (s)':>10s} "
+          + " ".join(f"{'arr ' + lab:>9s}" for lab in labels) + " "
+          + " ".join(f"{'peak ' + lab:>10s}" for lab in labels))
+    for head, arr, peak, wall, steps in rows:
+        print(f"{head} {steps:7d} {wall:10.3f} " + " ".join(f"{x:9.4f}" for x in arr) + " "
+              + " ".join(f"{x:10.4f}" for x in peak))
 
 
 def main(argv=None):
@@ -84,19 +91,9 @@ def main(argv=None):
     print(f"{SCENE}: arrival (s) and peak depth (m) at gauges {', '.join(labels)}")
     for key, rows in series.items():
         print(f"\n{key}")
-        print(f"{'cells':>6s} {'steps':>7s} {'solver (s)':>10s} "
-              + " ".join(f"{'arr ' + lab:>9s}" for lab in labels) + " "
-              + " ".join(f"{'peak ' + lab:>10s}" for lab in labels))
-        for c, arr, peak, wall, steps in rows:
-            print(f"{c:6d} {steps:7d} {wall:10.3f} " + " ".join(f"{x:9.4f}" for x in arr) + " "
-                  + " ".join(f"{x:10.4f}" for x in peak))
+        print_table("cells", [(f"{c:6d}",) + tuple(r) for c, *r in rows], labels)
     print("\nhll2 at 600 cells (the study's resolution), Courant sweep")
-    print(f"{'cfl':>6s} {'steps':>7s} {'solver (s)':>10s} "
-          + " ".join(f"{'arr ' + lab:>9s}" for lab in labels) + " "
-          + " ".join(f"{'peak ' + lab:>10s}" for lab in labels))
-    for cfl, arr, peak, wall, steps in sweep:
-        print(f"{cfl:6.2f} {steps:7d} {wall:10.3f} " + " ".join(f"{x:9.4f}" for x in arr) + " "
-              + " ".join(f"{x:10.4f}" for x in peak))
+    print_table("cfl", [(f"{cfl:6.2f}",) + tuple(r) for cfl, *r in sweep], labels)
     ref = sweep[-1]
     print(f"\nerror of each Courant number against cfl {ref[0]:g} at 600 cells: "
           + "; ".join(f"cfl {cfl:g}: arrival {max(abs(x - y) for x, y in zip(arr, ref[1])):.3f}"

@@ -2,6 +2,8 @@
 failed and censored noise runs, the runs outside physical bounds, and what the report says.
 No dask and no clock here: the end-to-end path is in tests/test_study_snakemake.py."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,8 @@ from solver.study.evaluate import gauge_layout, run_chunk
 from solver.study.report import (build_report, dominant_sentences, estimator_note,
                                  noise_section)
 from solver.study.testing import prepared, tiny_config
+
+pytestmark = pytest.mark.slow
 
 BOUNDS = [[24.0, 32.0], [0.0, 0.3], [0.1, 0.4]]
 
@@ -93,7 +97,7 @@ def _debrisflow_store(path, N_=8):
     S.create(path, X=X, problem=spec["problem"], N=spec["N"], seed=spec["seed"],
              second_order=True, scene_yaml=spec["scene_yaml"], gauges=gauges,
              gauge_time=gtime[:5], t_end=t_end, chunk=spec["chunk"], outputs=spec["outputs"])
-    ds = S.open_store(path).load()
+    ds = S.open_zarr(path).load()
     n = ds.sizes["sample"]
     ds["status"].values[:] = "ok"
     ds["reached"].values[:] = True
@@ -220,6 +224,9 @@ def test_report_shows_the_share_and_warns_above_one_percent(tmp_path):
     sh = sob["noise_share"].values
     assert sh.shape == (2, 1) and sh[0, 0] > 0.01 and sh[1, 0] == 0.0
     assert sob["noise_share"].attrs["units"] == "1"
+    # sobol.zarr says where it came from (issue 10)
+    assert json.loads(sob.attrs["versions"])["SALib"] and sob.attrs["code_hash"]
+    assert sob.attrs["Conventions"].startswith("CF-") and sob.attrs["history"]
     assert "numerical share" in sob["noise_share"].attrs["long_name"]
     out = build_report(tmp_path / "study.zarr", tmp_path / "sobol.zarr",
                        tmp_path / "report.html", base=False,

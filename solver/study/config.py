@@ -26,18 +26,20 @@ from __future__ import annotations
 import copy
 import hashlib
 import itertools
-import json
 import re
 import socket
+from importlib import resources
 from pathlib import Path
 
 import yaml
 
 from solver.errors import InputError
 
-ROOT = Path(__file__).resolve().parents[2]
-SCHEMA_PATH = ROOT / "workflow" / "schemas" / "config.schema.yaml"
-DEFAULT_CONFIG = ROOT / "config" / "config.yaml"
+#: the schema and the default study: package data (``solver/data``), which a
+#: checkout's ``workflow/schemas/config.schema.yaml`` and ``config/config.yaml`` link to
+DATA = Path(str(resources.files("solver") / "data"))
+SCHEMA_PATH = DATA / "config.schema.yaml"
+DEFAULT_CONFIG = DATA / "config.yaml"
 #: the outputs a study can analyse, with their units
 OUTPUTS = {"arrival_time": "s", "peak_depth": "m"}
 #: corners checked exhaustively up to this many parameters (2^D scene loads)
@@ -494,6 +496,30 @@ def _check_scene_for_study(scene, cfg: dict) -> None:
             "fewer samples, a larger output.hydrograph_dt or a shorter numerics.t_end")
 
 
+def check_own_name(configfiles: dict, name: str):
+    """A ``--configfile`` that changes the study must name it (issue 10).
+
+    ``configfiles``: each ``--configfile`` path -> its parsed mapping, in the
+    order given; ``name``: the merged study name.  Without a ``study.name`` of its
+    own, a file that sets any other ``study`` key would inherit the default's
+    name and its results would replace the default study's in
+    ``results/<name>/``: refused, before anything runs.  A file that changes
+    only ``dask`` settings runs the same study and needs no name.
+    """
+    named = any(isinstance(c, dict) and isinstance(c.get("study"), dict)
+                and "name" in c["study"] for c in configfiles.values())
+    if named:
+        return
+    for path, c in configfiles.items():
+        st = c.get("study") if isinstance(c, dict) else None
+        keys = sorted(k for k in st if k != "name") if isinstance(st, dict) else []
+        if keys:
+            raise InputError("study.name", "not given",
+                             f"a name of its own in --configfile {path}, which changes "
+                             + ", ".join(f"study.{k}" for k in keys),
+                             f"without one its results would replace results/{name}/")
+
+
 def check_study(cfg: dict):
     """Check the study's settings and its parameter bounds against the scene's rules;
     raise InputError.  Returns the study's base scene.
@@ -575,10 +601,6 @@ def problem(cfg: dict) -> dict:
     params = cfg["study"]["parameters"]
     return {"num_vars": len(params), "names": list(params),
             "bounds": [list(map(float, b)) for b in params.values()]}
-
-
-def problem_json(prob: dict) -> str:
-    return json.dumps(prob, sort_keys=True)
 
 
 def n_runs(N: int, D: int, second_order: bool) -> int:
