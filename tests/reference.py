@@ -2,8 +2,10 @@
 
 It follows the discretisation described in :mod:`solver.kernels.template`
 (HLL faces on reconstructed depth and velocity, rest faces between resting
-cells, per-cell pressure coefficient, implicit friction and drag, the
-signal-speed cap on |v|, SSP-RK2 at second order) but is written independently with whole-array operations, so a
+cells, per-cell pressure coefficient, the earth-pressure ramp's stress by
+linearised backward Euler, implicit friction and drag, the signal-speed cap
+on |v|, MUSCL-Hancock or SSP-RK2 at second order) but is written
+independently with whole-array operations, so a
 slip in the numba kernel's index arithmetic or effect blocks shows up as a
 difference.  All arrays are ghosted (n + 4 cells), as the kernel's.
 """
@@ -193,6 +195,8 @@ def stage(h, q, m, dt, x, P, a, b):
         src = np.where(hc > hd, g * P["cos_t"][i] * (1 - k[i]) * hm * dlam * (0.5 / P["dx"]), 0.0)
         qs = qs - dt * src * hm
         acc = acc + np.abs(src)
+    if P["earth"]:  # the ramp's stress implicitly, before friction sees the forces
+        qs = earth_pressure_implicit(h[i], q[i], hn, qs, vx[i], lam[i], P["cos_t"][i], P, dt)
     gn = g * P["cos_t"][i]
     if P["curvature"]:
         gn = np.maximum(gn + P["kappa"][i] * v[i] ** 2, 0.0)
@@ -211,6 +215,38 @@ def stage(h, q, m, dt, x, P, a, b):
     if P["pore"] and P["frame"] == "material":
         MN[i] = np.minimum(np.maximum(m[i] - r * (FM[i + 1] - FM[i]), 0.0), hn)
     return HN, QN, MN, smax, FH
+
+
+def earth_pressure_implicit(h, q, hn, qn, vx, lam, cos_t, P, dt):
+    """The ramp's stress change over a stage by linearised backward Euler.
+
+    Solves hn u - dt/dx^2 [A+ (u+ - u) - A- (u - u-)] = hn u* for u = v - v^n
+    (u* = qs / hn - v^n, qs the stage's momentum before friction) on the cells given, as one dense linear system;
+    A = g cos th (1 - lam) h^2 (k_p - k_a) / (2 EP_RATE) times a window that is
+    0 at rest, rises to 1 over the first quarter of the ramp and falls to 0 one
+    ramp width beyond its end, taken at a
+    face as the smaller of its two cells'; a face with a cell at or below h_dry
+    (after the stage) couples nothing.
+    """
+    hd = P["h_dry"]
+    wr = -vx / EP_RATE
+    psi = np.clip(np.minimum(np.minimum(wr / 0.25, 1.0), 2.0 - wr), 0.0, 1.0)
+    solid = 1.0 - lam if P["pore"] else np.ones_like(h)
+    A = 0.5 * P["g"] * cos_t * solid * h ** 2 * (P["k_p"] - P["k_a"]) / EP_RATE * psi
+    if not np.any(A > 0):
+        return qn
+    live = hn > hd
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vn = np.where(h > hd, q / h, 0.0)
+    af = dt / P["dx"] ** 2 * np.minimum(A[:-1], A[1:]) * (live[:-1] & live[1:])
+    M = np.diag(np.where(live, hn, 1.0))
+    M[np.arange(af.size), np.arange(af.size)] += af
+    M[np.arange(1, af.size + 1), np.arange(1, af.size + 1)] += af
+    M[np.arange(af.size), np.arange(1, af.size + 1)] -= af
+    M[np.arange(1, af.size + 1), np.arange(af.size)] -= af
+    rhs = np.where(live, qn - hn * vn, 0.0)
+    u = np.linalg.solve(M, rhs)
+    return np.where(live, hn * (vn + u), qn)
 
 
 def step(h, q, m, x, P, a, b):

@@ -103,6 +103,26 @@ def earth_k(vx, rate, k_a, k_p):
     return k_a + (k_p - k_a) * w
 
 
+EP_ONSET = 0.25  # the implicit ramp step's window rises over this part of the ramp
+
+
+@njit(**JIT)
+def ramp_window(vx, rate):
+    """Weight (0..1) of a cell in the earth-pressure ramp's implicit step.
+
+    The ramp's stress responds to the strain rate only for 0 < -vx < rate
+    (earth_k); the implicit step (template.earth_pressure_implicit) takes
+    that response with this weight: 0 at rest and in extension (vx >= 0),
+    rising to 1 over the first EP_ONSET of the ramp, 1 to the ramp's end,
+    falling to 0 one ramp width beyond.  Continuous, so the coupling never
+    switches on or off at once (a switch made outputs jump between
+    neighbouring inputs); 0 at rest, so a deposit's rest does not depend on
+    the time step (a state at rest has vx = 0 in every cell).
+    """
+    w = -vx / rate
+    return max(min(w / EP_ONSET, 1.0, 2.0 - w), 0.0)
+
+
 @njit(**JIT)
 def neighbour_weight(hn, hc, fraction, h_dry):
     """Weight (0..1) of a neighbour of depth ``hn`` in a gradient of a cell of depth ``hc``.

@@ -47,6 +47,7 @@ from solver.kernels.physics import (  # noqa: F401  (the limiters are picked by 
     mc,
     minmod,
     neighbour_weight,
+    ramp_window,
     resist,
     rest_face,
     vanleer,
@@ -75,7 +76,8 @@ W_TA = 17    # the implicit ramp step's tridiagonal system: sub-diagonal,
 W_TB = 18    # diagonal,
 W_TC = 19    # super-diagonal
 W_TR = 20    # right-hand side, then solution
-NWORK = 21
+W_VCAP = 21  # the speed cap of cell i over the stage (m/s)
+NWORK = 22
 
 # Slots of the integer and float status arrays.
 I_STEPS = 0      # steps taken in this call
@@ -287,12 +289,9 @@ def coefficients(h, q, m, w, a, b, n, x, cos_t, g, k_a, k_p,
         # @end
         # Inside the ramp the stress g cos(th) (1 - lam) k h^2 / 2 grows with the
         # compression rate -v_x: a diffusion of v that the explicit step cannot
-        # take at the Courant step (earth_pressure_implicit).
-        # Weighted by a window that is 1 over the ramp and falls linearly to 0 one ramp
-        # width beyond each end, so the coupling never switches on or off at once
-        # (a switch made outputs jump between neighbouring inputs, tests/test_hard_cases.py).
-        wr_ = -(dvl + dvr) * inv2dx / EP_RATE
-        psi = 1.0 - max(-wr_, wr_ - 1.0, 0.0)
+        # take at the Courant step (earth_pressure_implicit), weighted by a
+        # window continuous in the strain rate and 0 at rest (ramp_window).
+        psi = ramp_window((dvl + dvr) * inv2dx, EP_RATE)
         if psi > 0.0:
             epa[i] = 0.5 * g * cos_t[i] * solid * hc * hc * (k_p - k_a) / EP_RATE * psi
         else:
@@ -383,25 +382,31 @@ def faces(h, q, m, w, a, b, n, x, sin_t, cos_t, kappa, g, k_a, k_p,
 
 @njit(**JIT)
 def earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry):
-    """The earth-pressure ramp's stress, taken implicitly over a stage (hn, qn).
+    """The earth-pressure ramp's stress, taken implicitly over a stage.
 
     Inside the ramp (k_a < k < k_p, solver.kernels.physics.earth_k) the
     longitudinal stress depends on the strain rate, d(sigma)/d(-v_x) = A =
     g cos(th) (1 - lam) h^2 (k_p - k_a) / (2 EP_RATE): a diffusion of v with
-    coefficient A / h, 10-20 m2/s in the flume's deep part, far beyond what the
-    explicit stage can take at the Courant step (issue 8, item 7: outputs then
-    depended on the time step, and the two second-order schemes converged to
-    different values).  The stage took the stress at k(v_x^n); this adds the
-    change of k over the stage by backward Euler, linearised:
+    coefficient A / h, 10-30 m2/s in the flume's deep part, 6-9 times beyond
+    what the explicit stage can take at the Courant step at 600 cells, and
+    more as dx falls (issue 8, item 7: outputs then depended on the time
+    step, and the two second-order schemes converged to different values).
+    The stage took the stress at k(v_x^n); this adds the change of k over the
+    stage by backward Euler, linearised:
 
         hn u - dt / dx^2 [A_+ (u_+ - u) - A_- (u - u_-)] = hn u*,
 
-    u = v^new - v^n, u* = v^stage - v^n, A at faces the mean of the two cells'.
-    The compact stencil damps every mode at least as strongly as the wide one
-    by which the explicit stress responds to v, so the step is stable at any
-    dt; it is in flux form, so momentum is conserved; a cell the stage left at
-    rest (friction holding it) or dry is not coupled, so rest stays exact.
-    Solved by the Thomas algorithm over a..b; writes qn.
+    u = v^new - v^n, u* = qn / hn - v^n (qn the stage's momentum before
+    friction and drag), A at a face the smaller of its two cells' (a film
+    beside a deep cell is not slaved to it).  A is weighted by
+    physics.ramp_window, continuous in the strain rate and 0 at rest.
+
+    The matrix is diag(hn) plus a graph Laplacian: each u is a convex
+    combination of the u*, so the step is stable at any dt and adds no
+    extremum; the face terms cancel in pairs, so momentum is conserved.  A
+    cell at or below h_dry is not coupled.  Solved by the Thomas algorithm
+    over a..b; overwrites qn.  The linearisation and the window add an error
+    of order dt (backward Euler) where the ramp is active.
     """
     epa = w[W_EPA]
     ta = w[W_TA]
@@ -418,24 +423,19 @@ def earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry):
         return
     for i in range(a, b + 1):
         hi_ = hn[i]
-        live = hi_ > h_dry and qn[i] != 0.0
+        live = hi_ > h_dry
         vn = q[i] / h[i] if h[i] > h_dry else 0.0
-        if live:
-            tr[i] = qn[i] - hi_ * vn
-        else:
-            tr[i] = 0.0
-        # face i+1/2 (between i and i+1)
-        live_r = live and i < b and hn[i + 1] > h_dry and qn[i + 1] != 0.0
-        af = r2 * min(epa[i], epa[i + 1]) if live_r else 0.0
+        tr[i] = qn[i] - hi_ * vn if live else 0.0
+        # the face between i and i+1
+        af = r2 * min(epa[i], epa[i + 1]) if live and i < b and hn[i + 1] > h_dry else 0.0
         tc[i] = -af
-        tb[i] = hi_ if live else 1.0
+        tb[i] = (hi_ if live else 1.0) + af
         if i > a:
             ta[i] = tc[i - 1]
             tb[i] -= tc[i - 1]
         else:
             ta[i] = 0.0
-        tb[i] += af
-    # Thomas: forward sweep, back substitution (the system is diagonally dominant)
+    # Thomas: forward sweep, back substitution (diagonally dominant: no pivoting)
     for i in range(a + 1, b + 1):
         f = ta[i] / tb[i - 1]
         tb[i] -= f * tc[i - 1]
@@ -445,7 +445,7 @@ def earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry):
         tr[i] = (tr[i] - tc[i] * tr[i + 1]) / tb[i]
     for i in range(a, b + 1):
         hi_ = hn[i]
-        if hi_ > h_dry and qn[i] != 0.0:
+        if hi_ > h_dry:
             vn = q[i] / h[i] if h[i] > h_dry else 0.0
             qn[i] = hi_ * (vn + tr[i])
 
@@ -454,6 +454,15 @@ def earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry):
 def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
            g, tan_phi, nu_c, h_dry, h_scale):
     """One forward-Euler stage for cells a..b into (hn, qn, mn).
+
+    Two passes: the explicit fluxes and sources give each cell's new depth
+    and its momentum before resistance; then (with earth pressure) the ramp's
+    stress is taken implicitly over the whole range
+    (earth_pressure_implicit); then friction, drag and the speed cap act per
+    cell.  Friction comes last so that it sees every force of the stage: a
+    cell the forces do not move stays exactly at rest, and a resting cell
+    beside a moving one is treated as the friction law says, not cut out of
+    the stress (a cut switched on and off between neighbouring inputs).
 
     Returns 0 if all is well, else -1 - (first bad cell) for a negative
     depth (the caller halves dt) or -1 - n4 - (cell) for a non-finite value.
@@ -467,6 +476,7 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
     kk = w[W_K]
     dlam = w[W_DLAM]
     fms = w[W_FM]
+    vcaps = w[W_VCAP]
     r = dt / dx
     n4 = h.shape[0]
     neg = -NEG_TOL * h_scale
@@ -499,6 +509,32 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
             qs -= dt * src * hm
             acc_i += abs(src)
         # @end
+        # No cell may move faster than the fastest signal that can reach it:
+        # |v| <= max over i-1..i+1 of (|v_j| + 2 sqrt(beta_j h_j)) at the stage's
+        # start, plus what gravity and the pore-pressure source add in dt
+        # (the dam-break front speed v + 2c: Ritter 1892; the bound of the
+        # region {u + 2c <= M} that the shallow-water equations keep).  It
+        # acts only where a cell's depth comes from a tiny difference of mass
+        # fluxes while its momentum gets a full update (a draining tail
+        # or a film at a front: issue 8 measured 2.3 m/s beyond free fall
+        # in a 1.6e-9 m cell): a cap on q = h v, mass untouched, kinetic
+        # energy only lowered, continuous in the state.
+        cj = 0.0
+        for j in range(i - 1, i + 2):
+            cj = max(cj, abs(v[j]) + 2.0 * math.sqrt(beta[j] * max(h[j], 0.0)))
+        vcaps[i] = dt * acc_i + cj
+        hn[i] = hi_
+        qn[i] = qs
+        # @if frame_material
+        mm = m[i] - r * (fms[i + 1] - fms[i])
+        mn[i] = min(max(mm, 0.0), hi_)
+        # @end
+    w[W_S, 0] = clipped
+    # @if earth_pressure
+    earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry)
+    # @end
+    for i in range(a, b + 1):
+        hi_ = hn[i]
         if hi_ > h_dry:
             # @if bed_friction
             gn = g * cos_t[i]
@@ -521,38 +557,18 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
             nu = 0.0
             # @end
             # @if bed_friction or viscous
-            qq = resist(qs, hi_, dt, tau, nu)
+            qq = resist(qn[i], hi_, dt, tau, nu)
             # @else
-            qq = qs
+            qq = qn[i]
             # @end
-            # No cell may move faster than the fastest signal that can reach it:
-            # |v| <= max over i-1..i+1 of (|v_j| + 2 sqrt(beta_j h_j)) at the stage's
-            # start, plus what gravity and the pore-pressure source add in dt
-            # (the dam-break front speed v + 2c: Ritter 1892; the bound of the
-            # region {u + 2c <= M} that the shallow-water equations keep).  It
-            # acts only where a cell's depth comes from a tiny difference of mass
-            # fluxes while its momentum gets a full update (a draining tail
-            # or a film at a front: issue 8 measured 2.3 m/s beyond free fall
-            # in a 1.6e-9 m cell): a cap on q = h v, mass untouched, kinetic
-            # energy only lowered, continuous in the state.
-            vcap = dt * acc_i
-            cj = 0.0
-            for j in range(i - 1, i + 2):
-                cj = max(cj, abs(v[j]) + 2.0 * math.sqrt(beta[j] * max(h[j], 0.0)))
-            vcap += cj
+            vcap = vcaps[i]
             if abs(qq) > vcap * hi_:
                 qq = vcap * hi_ if qq > 0.0 else -vcap * hi_
         else:
             qq = 0.0
         if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
             return -1 - n4 - i
-        hn[i] = hi_
         qn[i] = qq
-        # @if frame_material
-        mm = m[i] - r * (fms[i + 1] - fms[i])
-        mn[i] = min(max(mm, 0.0), hi_)
-        # @end
-    w[W_S, 0] = clipped
     return 0
 
 
@@ -693,10 +709,6 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
             # @end
             bad = update(h, q, m, h2, q2, m2, w, a, b, dt, dx, sin_t, cos_t, kappa,
                          g, tan_phi, nu_c, h_dry, h_scale)
-            # @if earth_pressure
-            if bad == 0:
-                earth_pressure_implicit(h, q, h2, q2, w, a, b, dt, dx, h_dry)
-            # @end
             clip = w[W_S, 0]
             out = w[W_FH, n + 2] if b == n + 1 else 0.0
             if bad == 0 and two:
@@ -711,10 +723,6 @@ def advance(h, q, m, w, x, sin_t, cos_t, kappa, dx, g, tan_phi, k_a, k_p, nu_c,
                       lam_head, lam_body, head_frac, ramp_frac, h_dry, dt, dx, tan_phi, nu_c)
                 bad = update(h2, q2, m2, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t,
                              kappa, g, tan_phi, nu_c, h_dry, h_scale)
-                # @if earth_pressure
-                if bad == 0:
-                    earth_pressure_implicit(h2, q2, hn, qn, w, a, b, dt, dx, h_dry)
-                # @end
                 clip = 0.5 * (clip + w[W_S, 0])
                 if b == n + 1:
                     out = 0.5 * (out + w[W_FH, n + 2])
