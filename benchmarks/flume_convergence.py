@@ -11,12 +11,14 @@ What it shows (README, "Accuracy"; docs/accuracy.md): at cfl 0.45 the two
 second-order schemes approach different values and neither converges
 monotonically; at a small Courant number they agree (they share the spatial
 scheme).  The outputs depend on the time step at a fixed grid, partly as any
-scheme's dissipation does, partly through a defect: the earth-pressure ramp (k
-from k_a to k_p over a compression rate of ``EP_RATE`` = 0.5 1/s,
-``solver/kernels/physics.py``) is a diffusion of v with coefficient
-nu = g cos(theta) (1 - lam) (k_p - k_a) h / (2 EP_RATE) that the explicit step
-takes far beyond its stability limit dx^2 / (2 nu), a ratio that grows as dx
-falls at a fixed cfl.
+scheme's dissipation does.  One cause was a defect, fixed since: the
+earth-pressure ramp (k from k_a to k_p over a compression rate of ``EP_RATE``
+= 0.5 1/s, ``solver/kernels/physics.py``) is a diffusion of v with
+coefficient nu = g cos(theta) (1 - lam) (k_p - k_a) h / (2 EP_RATE) that the
+explicit step took far beyond its stability limit dx^2 / (2 nu); it is now
+taken implicitly.  What remains fits the bore across which k jumps from k_a
+to k_p (a non-conservative product, whose limit depends on the scheme's
+viscosity); the k = 1 variant, without it, converges.
 
     python benchmarks/flume_convergence.py [--max-cells 6400] [--fine-cfl 0.05]
         [--plot docs/figures/flume_convergence.png]

@@ -327,8 +327,9 @@ def test_second_order_schemes_agree_at_a_small_time_step():
     assert _largest_difference(_flume("hll2", 0.03), _flume("hll2-rk2", 0.03)) < 0.005
 
 
-@pytest.mark.xfail(strict=True, reason="issue 8 item 7, measured: at cfl 0.45 hll2 and "
-                   "hll2-rk2 differ by 7% (the 2 m arrival) and the difference does not fall "
-                   "with dx; the earth-pressure ramp's stiffness is one measured part")
+@pytest.mark.xfail(strict=True, reason="issue 8 item 7, measured with the ramp's implicit "
+                   "step: at cfl 0.45 (800 cells) hll2 and hll2-rk2 differ by 6.4% (the 2 m "
+                   "arrival) and by 4-13% in the 33/67 m peaks at 6400 cells; with k = 1 or lam "
+                   "uniform they agree: the k jump across the bore (docs/accuracy.md)")
 def test_second_order_schemes_agree_at_the_default_time_step():
     assert _largest_difference(_flume("hll2", 0.45), _flume("hll2-rk2", 0.45)) < 0.01

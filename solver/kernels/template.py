@@ -14,8 +14,10 @@ Discretisation (finite volumes on a uniform grid along the bed, two ghost
 cells at each end; index i = 2 .. n+1 are the real cells):
 
 * HLL face fluxes (:func:`hll_face`) on reconstructed depth and velocity,
-  piecewise constant (first order) or limited-linear (MUSCL) with SSP-RK2
-  (Shu & Osher 1988, doi:10.1016/0021-9991(88)90177-5) at second order.
+  piecewise constant (first order) or limited-linear (MUSCL) at second
+  order, in one MUSCL-Hancock stage (van Leer 1984, doi:10.1137/0905001; the
+  default) or two stages of SSP-RK2 (Shu & Osher 1988,
+  doi:10.1016/0021-9991(88)90177-5).
 * The longitudinal stress -g cos(th) h [k d/dx((1 - lam) h) + d/dx(lam h)]
   with k multiplying the gradient: each cell multiplies the difference of its
   two faces' pressure weights by its own beta = g cos(th) (k (1 - lam) + lam);
@@ -27,8 +29,12 @@ cells at each end; index i = 2 .. n+1 are the real cells):
 * Faces between two cells at rest (q = 0 exactly on both sides) carry no mass
   and no numerical diffusion (:func:`rest_face`), so a heap that friction
   holds stays exactly at rest.
+* Inside the earth-pressure ramp (k between k_a and k_p) the stress's
+  response to the strain rate, a stiff diffusion of v, by linearised
+  backward Euler over the whole range in every stage, a tridiagonal solve
+  (:func:`earth_pressure_implicit`), before friction.
 * Gravity explicit; Coulomb friction and viscous drag implicit in every stage
-  (:func:`resist`).
+  (:func:`resist`), after every other force of the stage.
 * Only cells within two of the wet region are updated.
 """
 
