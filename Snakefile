@@ -2,7 +2,7 @@
 #
 #   snakemake -j2                         the default study of config/config.yaml
 #   snakemake -j2 --configfile MY.yaml    another study (keys merged; parameters replaced)
-#   snakemake -j2 results/<study>/samples/sample_17.zarr   one sample's full run dataset
+#   snakemake -j2 results/<study>/samples/sample_17.json   one sample's full run dataset
 #   snakemake -j1 accuracy_all            the accuracy-cost study (issue #4, docs/accuracy.md)
 #
 # sample -> simulate (dask) -> analyze (SALib) -> report; the rules are thin: each calls

@@ -111,6 +111,8 @@ def check_out_path(path, key="--out") -> Path:
 
 
 def write(result, path, attrs=None) -> None:
-    """Write the run dataset to a zarr store at ``path`` (overwritten), with ``attrs``."""
-    ds = to_dataset(result, attrs)
-    ds.to_zarr(str(path), mode="w", consolidated=False)
+    """Write the run dataset to a zarr store at ``path`` (overwritten), with ``attrs``;
+    a finished store, so its metadata is consolidated (:mod:`solver.zarrio`)."""
+    from solver.zarrio import write_dataset
+
+    write_dataset(to_dataset(result, attrs), path, mode="w")

@@ -38,7 +38,7 @@ def test_study_on_a_loopback_scheduler_and_workers(tmp_path):
         cf = tmp_path / "remote.yaml"
         cf.write_text(yaml.safe_dump(cfg2, sort_keys=False))
         r = subprocess.run(
-            [str(Path(sys.executable).parent / "snakemake"), "results/remote/study.zarr",
+            [str(Path(sys.executable).parent / "snakemake"), "results/remote/study.zarr.done",
              "-j2", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(tmp_path),
              "--configfile", str(cf)], capture_output=True, text=True, timeout=240)
         assert r.returncode == 0, r.stderr[-3000:]

@@ -360,7 +360,7 @@ def test_study_follows_its_scene(tmp_path):
     shutil.copy(FLUME, scene)
     cfg = tiny_config(N=8, workers=1, parameters=ONE_PARAM)
     cfg["study"]["scene"] = "scene.yaml"  # relative to the working directory
-    target = "results/tiny/sobol.zarr"
+    target = "results/tiny/sobol.zarr.done"
     r = _snakemake(tmp_path, cfg, target)
     assert r.returncode == 0, r.stderr
     assert _jobs(_snakemake(tmp_path, cfg, "-n", target).stdout) == set()
@@ -378,7 +378,7 @@ def test_study_follows_its_scene(tmp_path):
     denser = flume.replace("density: 2000.0", "density: 2100.0")
     assert edit(denser, keep_mtime=True) == {"sample", "simulate", "noise", "analyze"}
     assert edit(denser, keep_mtime=False) == {"sample", "simulate", "noise", "analyze"}
-    r = _snakemake(tmp_path, cfg, "results/tiny/study.zarr")  # sample and simulate again
+    r = _snakemake(tmp_path, cfg, "results/tiny/study.zarr.done")  # sample, simulate again
     assert r.returncode == 0, r.stderr
     import xarray as xr
 

@@ -134,7 +134,7 @@ def test_report_in_a_headless_browser(e2e, tmp_path):
 
 
 def test_one_samples_run_dataset_target(e2e):
-    r = snakemake(e2e["folder"], e2e["cfg"], "results/tiny/samples/sample_3.zarr")
+    r = snakemake(e2e["folder"], e2e["cfg"], "results/tiny/samples/sample_3.json")
     assert r.returncode == 0, r.stderr[-3000:]
     run = S.open_zarr(e2e["out"] / "samples" / "sample_3.zarr")
     assert {"depth", "velocity", "pore_pressure_ratio", "gauge_depth"} <= set(run.data_vars)
@@ -142,6 +142,66 @@ def test_one_samples_run_dataset_target(e2e):
     ds = S.open_zarr(e2e["out"] / "study.zarr")
     assert [g["peak_depth"] for g in summary["gauges"]] == list(ds["peak_depth"].values[3])
     np.testing.assert_array_equal(run["peak_depth"].values, ds["peak_depth"].values[3])
+
+
+def open_warning_free(store):
+    """Open ``store`` as a user would -- xarray's ``open_zarr`` and zarr's ``open_group``
+    with their defaults, and zarr's listing of the files themselves -- with every warning
+    an error."""
+    import warnings
+
+    import xarray as xr
+    import zarr
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with xr.open_zarr(store) as ds:  # the default consolidated=None
+            ds.load()
+        g = zarr.open_group(str(store), mode="r")
+        members = dict(g.members())
+        # the files, not the consolidated copy (a stray file is a ZarrUserWarning here)
+        assert dict(zarr.open_group(str(store), mode="r", use_consolidated=False).members()
+                    ).keys() == members.keys()
+    return members
+
+
+def test_stores_open_without_warnings(e2e, tmp_path):
+    """Issue 10: study.zarr, noise.zarr, sobol.zarr, a sample's run dataset and the run.zarr
+    of `debrisflow run --out` are consolidated, open without a warning, and hold no
+    Snakemake .snakemake_timestamp (the rules mark a finished store with <store>.done
+    beside it instead of a directory() output)."""
+    from solver.zarrio import is_consolidated
+
+    out = e2e["out"]
+    r = snakemake(e2e["folder"], e2e["cfg"], "results/tiny/samples/sample_5.json")
+    assert r.returncode == 0, r.stderr[-3000:]
+    run = tmp_path / "run.zarr"
+    r = subprocess.run([sys.executable, "-m", "solver", "run", "dambreak", "--set",
+                        "numerics.cells=100", "--out", str(run)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    stores = {"study": out / "study.zarr", "noise": out / "noise.zarr",
+              "sobol": out / "sobol.zarr", "sample": out / "samples" / "sample_5.zarr",
+              "run": run}
+    for name, store in stores.items():
+        assert [p.name for p in store.rglob(".snakemake*")] == [], name
+        assert is_consolidated(store), name
+        members = open_warning_free(store)
+        assert {"study": "status", "noise": "base_equal", "sobol": "S1", "sample": "depth",
+                "run": "depth"}[name] in members, name
+    from solver.study import markers
+
+    for k in ("study", "noise", "sobol"):  # each marker names its store as written
+        assert markers.is_current(out / f"{k}.zarr.done", out / f"{k}.zarr"), k
+    # a marker whose store was deleted by hand goes when the workflow is read: the store's
+    # rule runs again (without it, `snakemake sobol.zarr.done` would have nothing to do)
+    shutil.move(out / "sobol.zarr", tmp_path / "sobol.zarr")
+    r = snakemake(e2e["folder"], e2e["cfg"], "results/tiny/sobol.zarr.done", "-n")
+    shutil.move(tmp_path / "sobol.zarr", out / "sobol.zarr")
+    assert r.returncode == 0 and "analyze" in r.stdout, r.stdout[-2000:]
+    r = snakemake(e2e["folder"], e2e["cfg"], "results/tiny/sobol.zarr.done")
+    assert r.returncode == 0, r.stderr[-3000:]
+    open_warning_free(out / "sobol.zarr")
 
 
 def _runner_process(pid):
@@ -227,8 +287,8 @@ def test_killed_study_resumes_to_the_same_numbers(tmp_path):
     assert 0 < len(left) < 48, f"finished chunks survive the interruption ({len(left)} " \
         f"pending)\n{first}"
     assert S.verify(work) == [], first
-    r = subprocess.run(cmd[:1] + ["results/resume/study.zarr"] + cmd[1:], capture_output=True,
-                       text=True, timeout=300)
+    r = subprocess.run(cmd[:1] + ["results/resume/study.zarr.done"] + cmd[1:],
+                       capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, first + "\n----- resumed:\n" + r.stderr[-3000:]
     log = (tmp_path / "results" / "resume" / "logs" / "simulate.log").read_text()
     assert re.search(rf"resuming: {8 * (48 - len(left))}/384 runs already done, "
@@ -268,7 +328,7 @@ def test_kill_9_of_snakemake_leaves_no_orphans_and_the_recovery_redoes_nothing(t
     assert f"resuming: {8 * done_at_kill}/384 runs already done" in log, log
     store = tmp_path / "results" / "kill9" / "study.zarr"
     _same_as_reference(cfg, store)
-    # the job forced to run again (Snakemake deletes study.zarr first): nothing recomputed
+    # the job forced to run again (the runner deletes study.zarr first): nothing recomputed
     r = subprocess.run(cmd + ["--forcerun", "simulate"], capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -286,6 +288,21 @@ def _noise_vars(noise, ds, outputs, num_resamples, conf_level, seed, log):
     }
 
 
+def write_finished(ds, path) -> None:
+    """Write ``sobol.zarr`` atomically (a temporary sibling, renamed into place), its
+    metadata consolidated: a reader never sees half of one."""
+    from solver.zarrio import write_dataset
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.creating-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    write_dataset(ds, tmp, mode="w-")
+    if path.exists():
+        shutil.rmtree(path)
+    os.rename(tmp, path)
+
+
 def analyze_store(study_path, out_path, *, num_resamples=200, conf_level=0.95, log=None,
                   noise_path=None):
     """Rule ``analyze``: read ``study.zarr`` (and ``noise.zarr``), write ``sobol.zarr``."""
@@ -293,7 +310,7 @@ def analyze_store(study_path, out_path, *, num_resamples=200, conf_level=0.95, l
     noise = S.open_zarr(noise_path).load() if noise_path else None  # CRC32C checked on read
     res = analyze_dataset(ds, num_resamples=num_resamples, conf_level=conf_level,
                           store_path=str(study_path), log=log, noise=noise)
-    res.to_zarr(str(out_path), mode="w", consolidated=False)
+    write_finished(res, out_path)
     if log:
         for g, gx in enumerate(res["gauge"].values):
             if res["censored"].values[g]:

@@ -320,15 +320,17 @@ def noise_dataset(study_ds, rows, Xb, Xp, sign, rb, rp, *, relative_step, seed, 
 
 
 def write_store(ds: xr.Dataset, path) -> None:
-    """Write ``ds`` with zstd + CRC32C on every chunk, atomically (temporary, renamed)."""
+    """Write ``ds`` with zstd + CRC32C on every chunk, atomically (temporary, renamed),
+    its metadata consolidated (a finished store)."""
     from solver.study.store import _compressors
+    from solver.zarrio import write_dataset
 
     path = Path(path)
     tmp = path.with_name(f".{path.name}.creating-{os.getpid()}")
     if tmp.exists():
         shutil.rmtree(tmp)
     enc = {v: {"compressors": _compressors()} for v in list(ds.data_vars) + list(ds.coords)}
-    ds.to_zarr(str(tmp), mode="w-", consolidated=False, encoding=enc)
+    write_dataset(ds, tmp, mode="w-", encoding=enc)
     if path.exists():
         shutil.rmtree(path)
     os.rename(tmp, path)

@@ -204,7 +204,7 @@ def run_pending(path, client, *, model, scene_yaml, names, X, chunk, log=_stderr
     warm = client.run(warm_up, model, scene_yaml)
     t_warm = time.perf_counter() - t_w
     nworkers = len(warm)
-    ds = S.open_zarr(path)
+    ds = S.open_zarr(path, consolidated=False)
     want, want_v = ds.attrs.get("code_hash"), json.loads(ds.attrs.get("versions", "{}"))
     ds.close()
     for addr, w in warm.items():
@@ -321,7 +321,7 @@ def _open_work(work, fp, X, names, log):
     if not (work / "zarr.json").exists():
         return False
     try:
-        ds = S.open_zarr(work)
+        ds = S.open_zarr(work, consolidated=False)
         same = ds.attrs.get("fingerprint") == fp
         ds.close()
     except Exception:  # noqa: BLE001  (unreadable metadata)
@@ -382,6 +382,8 @@ def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
             # a published study whose work store was deleted: adopt it (verified below)
             try:
                 os.rename(out, work)
+                # what a Snakemake of before issue 10 left in its directory output
+                (work / ".snakemake_timestamp").unlink(missing_ok=True)
                 log(f"simulate: no work store beside {out}: resuming from it")
             except OSError as e:
                 raise S.StoreWriteError(work, e) from None
@@ -427,7 +429,7 @@ def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
                 client.close()
                 if cluster is not None:
                     cluster.close()
-        ds = S.open_zarr(work)
+        ds = S.open_zarr(work, consolidated=False)
         sessions = json.loads(ds.attrs.get("sessions", "[]"))
         status = S.status_array(ds)
         ds.close()

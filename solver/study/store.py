@@ -33,8 +33,11 @@ What makes it trustworthy after a kill, a full disk or a damaged file:
   runner for its lifetime; a second runner names the holder and waits.
   The kernel drops a flock when its process dies, so a lock is never stale.
 
-Metadata is never consolidated (``consolidated=False`` throughout), so region
-writes cannot leave it stale.
+* **Consolidated once finished.**  The work store's metadata is never
+  consolidated (``consolidated=False`` / ``use_consolidated=False`` in every
+  write and read of it), so region writes cannot leave it stale; the published
+  ``study.zarr`` has its metadata consolidated (:mod:`solver.zarrio`), so it
+  opens with ``xarray.open_zarr(path)`` without a warning.
 """
 
 from __future__ import annotations
@@ -48,7 +51,6 @@ import shutil
 import socket
 import sys
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -194,12 +196,12 @@ def _units(name):
     return "1" if u in ("-", "") else u
 
 
-def open_zarr(path) -> xr.Dataset:
-    """Open a zarr store lazily (unconsolidated); Snakemake's ``.snakemake_timestamp``
-    file inside a directory output is not a zarr node and is ignored quietly."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*snakemake_timestamp.*")
-        return xr.open_zarr(str(path), consolidated=False)
+def open_zarr(path, consolidated=None) -> xr.Dataset:
+    """Open a zarr store lazily; ``consolidated`` as :func:`solver.zarrio.open_dataset`
+    (None: as the store was written; a work store is opened with False)."""
+    from solver.zarrio import open_dataset
+
+    return open_dataset(path, consolidated)
 
 
 
@@ -242,7 +244,7 @@ class Writer:
         import zarr
 
         self.path = Path(path)
-        self.group = zarr.open_group(str(path), mode="r+")
+        self.group = zarr.open_group(str(path), mode="r+", use_consolidated=False)
         # every chunk written even where it equals the fill value (zarr would delete it):
         # a missing chunk file is then always damage (see verify)
         self.arrays = {k: self._array(k) for k in SAMPLE_VARS + ("status",)}
@@ -302,7 +304,7 @@ def rewrite_inputs(path, names, X):
     import zarr
 
     try:
-        g = zarr.open_group(str(path), mode="r+")
+        g = zarr.open_group(str(path), mode="r+", use_consolidated=False)
         for j, k in enumerate(names):
             g[k].with_config({"write_empty_chunks": True})[:] = np.asarray(X[:, j],
                                                                             dtype=np.float64)
@@ -334,7 +336,8 @@ def set_attrs(path, **attrs):
     if set(attrs) & set(DEFINING_ATTRS):
         raise AssertionError(f"{sorted(set(attrs) & set(DEFINING_ATTRS))} define the store")
     try:
-        g = zarr.open_group(str(path), mode="r+")
+        # unconsolidated: an attribute written this way drops any consolidated metadata
+        g = zarr.open_group(str(path), mode="r+", use_consolidated=False)
         g.attrs.update(attrs)
     except OSError as e:
         raise StoreWriteError(path, e) from None
@@ -436,17 +439,15 @@ def verify(path, samples=None) -> list:
     ``sample`` that hold them are read (the arrays without a sample dimension
     always are).
     """
-    with warnings.catch_warnings():
-        # Snakemake's .snakemake_timestamp inside a directory output is not a zarr node
-        warnings.filterwarnings("ignore", message=".*snakemake_timestamp.*")
-        return _verify(Path(path), samples)
+    return _verify(Path(path), samples)
 
 
 def _verify(root: Path, samples) -> list:
     import zarr
 
     try:
-        g = zarr.open_group(str(root), mode="r")
+        # the metadata files themselves, not a consolidated copy of them
+        g = zarr.open_group(str(root), mode="r", use_consolidated=False)
         attrs = dict(g.attrs)
     except Exception as e:  # noqa: BLE001  (unreadable metadata, not a group, ...)
         return [Damage("zarr.json", None, None, None, f"unreadable: {type(e).__name__}: {e}")]
@@ -626,8 +627,11 @@ def publish(work, out):
     Chunk files are hard links (no data copied; zarr replaces a file to write it,
     so a later write to one never shows in the other); the small ``zarr.json``
     metadata files are copied, so attributes written to ``out`` stay there.  The
-    copy is built in ``<out>.linking-<pid>`` and renamed into place.
+    copy is built in ``<out>.linking-<pid>``, its metadata consolidated (the work
+    store's never is), and renamed into place.
     """
+    from solver.zarrio import consolidate
+
     work, out = Path(work), Path(out)
     tmp = out.with_name(f"{out.name}.linking-{os.getpid()}")
     if tmp.exists():
@@ -643,8 +647,11 @@ def publish(work, out):
         return dst
 
     try:
+        # (.snakemake_timestamp: what a Snakemake of before issue 10 left in a
+        # directory output, adopted as the work store; not a zarr node)
         shutil.copytree(work, tmp, copy_function=link,
-                        ignore=shutil.ignore_patterns("*.partial"))
+                        ignore=shutil.ignore_patterns("*.partial", ".snakemake_timestamp"))
+        consolidate(tmp)
         if out.exists():
             shutil.rmtree(out)
         os.rename(tmp, out)

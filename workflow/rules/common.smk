@@ -6,6 +6,7 @@ from snakemake.exceptions import WorkflowError
 
 from solver.errors import InputError
 from solver.study import config as study_config
+from solver.study import markers as study_markers
 
 
 def _config_error(e):
@@ -57,3 +58,14 @@ ADDRESS = DASK.get("scheduler_address") or ""
 # external cluster's workers are not on Snakemake's cores.
 SIM_THREADS = 1 if ADDRESS else DASK["workers"] * DASK["threads_per_worker"]
 REPORT = f"{R}/report.html"
+# The stores (docs/interface.md) are not Snakemake outputs: a directory() output gets
+# Snakemake's .snakemake_timestamp inside, which zarr warns about at every open. Each rule
+# declares a marker beside its store instead (solver/study/markers.py: it holds the hash
+# of the store's metadata), which the next rules take as input; the store's own path goes
+# to the command as a param.
+STORE = {k: f"{R}/{k}.zarr" for k in ("study", "noise", "sobol")}
+DONE = {k: study_markers.marker(v) for k, v in STORE.items()}
+# a marker whose store was deleted or rewritten by hand, a sample's summary whose run
+# dataset was deleted: the job runs again
+study_markers.drop_stale([(DONE[k], STORE[k]) for k in STORE])
+study_markers.drop_orphan_summaries(f"{R}/samples")
