@@ -38,6 +38,14 @@ def marker(store) -> str:
     return f"{store}{SUFFIX}"
 
 
+def store_of(path) -> str:
+    """The store a marker ``path`` marks (``<store>.done`` -> ``<store>``)."""
+    path = str(path)
+    if not path.endswith(SUFFIX):
+        raise ValueError(f"{path}: not a store marker (it ends in {SUFFIX})")
+    return path[: -len(SUFFIX)]
+
+
 def store_digest(store) -> str | None:
     """SHA-256 of ``store``'s root ``zarr.json``; None where there is none."""
     try:

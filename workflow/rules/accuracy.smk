@@ -10,13 +10,11 @@
 # wall times it measures are not contention (issue 10: with -j2 beside the study, the dam
 # break's hll2 at 800 cells took 11.5 ms against 3.6 ms alone).  Its progress goes to the
 # console as it runs (tee), not only to the log at the end.
-import sys
-from pathlib import Path
+from solver.study import rules as study_rules
 
-# The console script beside the running Python (the project's venv), else `python -m solver`,
-# which is the same program (docs/interface.md).
-_DF = Path(sys.executable).with_name("debrisflow")
-ACCURACY_CMD = str(_DF) if _DF.exists() else f"{sys.executable} -m solver"
+# `python -m solver` is `debrisflow` (docs/interface.md); `python` is this Python, or with
+# --use-conda the rule's environment (solver/study/rules.py, job_environment)
+study_rules.job_environment(source=workflow.basedir)
 # The flume of the paper (a reference run) and the dam break (an exact solution).
 ACCURACY_SCENES = ["usgs-flume-1995", "dambreak"]
 # What the study report shows of them (rule report, workflow/rules/study.smk).
@@ -37,8 +35,10 @@ rule accuracy:
     log:
         "results/accuracy/{scene}/accuracy.log",
     threads: workflow.cores
+    conda:
+        "../envs/debrisflow.yaml"
     shell:
-        "{ACCURACY_CMD} accuracy {wildcards.scene} --out results/accuracy/{wildcards.scene} "
+        "python -m solver accuracy {wildcards.scene} --out results/accuracy/{wildcards.scene} "
         "2>&1 | tee {log:q}"
 
 

@@ -1,18 +1,9 @@
 # Config: validated once against the schema, then checked against the scene's rules,
 # all before any job starts (a bad bound stops here, nothing is run).
-import sys
-
-from snakemake.exceptions import WorkflowError
-
 from solver.errors import InputError
 from solver.study import config as study_config
 from solver.study import markers as study_markers
-
-
-def _config_error(e):
-    # one line that leads with the key, the value and what is allowed; no traceback
-    return WorkflowError(f"{e}\n(config error: nothing was run; fix config/config.yaml or "
-                         "the --configfile)")
+from solver.study import rules as study_rules
 
 
 # Each config file read again with the strict loader (Snakemake's own reading lets a key
@@ -24,7 +15,7 @@ try:
     _over = {_p: study_config.read_yaml(_p, "--configfile") or {}
              for _p in dict.fromkeys([*workflow.configfiles, *workflow.overwrite_configfiles])}
 except InputError as _e:
-    raise _config_error(_e) from None
+    raise study_rules.config_error(_e) from None
 for _path in workflow.overwrite_configfiles or ():
     _st = _over[_path].get("study") if isinstance(_over[_path], dict) else None
     _params = _st.get("parameters") if isinstance(_st, dict) else None
@@ -47,9 +38,13 @@ try:
         # an external cluster must answer now, not after `sample` and 30 s of retries
         study_config.check_scheduler_reachable(CFG["dask"]["scheduler_address"])
 except InputError as _e:
-    raise _config_error(_e) from None
+    raise study_rules.config_error(_e) from None
 
-PY = sys.executable
+# the rules' commands run plain `python`: this Python's (the project's environment), or
+# with --use-conda the rule's conda environment, workflow/envs/debrisflow.yaml
+study_rules.job_environment(source=workflow.basedir)
+# every rule with a command runs in it (`snakemake --use-conda`; `snakemake --lint` asks)
+ENV = "../envs/debrisflow.yaml"
 STUDY = CFG["study"]["name"]
 R = f"results/{STUDY}"
 DASK = CFG["dask"]

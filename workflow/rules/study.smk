@@ -1,4 +1,5 @@
 # The study's rules: input/output/log/params/threads and one call each.
+from pathlib import Path
 
 
 rule sample:
@@ -16,16 +17,9 @@ rule sample:
         scene_sha256=SCENE["sha256"],
     log:
         f"{R}/logs/sample.log",
+    # (no conda: Snakemake runs a `run:` block in its own process, which has the project)
     run:
-        from solver.study.sample import sample_step
-
-        with open(log[0], "w") as fh:
-
-            def say(msg):
-                print(msg, file=fh, flush=True)
-                print(msg, file=sys.stderr, flush=True)
-
-            sample_step(CFG, output.samples, output.spec, log=say)
+        study_rules.sample(CFG, output.samples, output.spec, log[0])
 
 
 rule simulate:
@@ -37,19 +31,22 @@ rule simulate:
         DONE["study"],
     threads: SIM_THREADS
     params:
-        store=STORE["study"],
+        # the stores' paths, from their markers (solver/study/markers.py)
+        store=lambda wc, output: study_markers.store_of(output[0]),
         workers=DASK["workers"],
         tpw=DASK["threads_per_worker"],
         address=f"--scheduler-address {ADDRESS}" if ADDRESS else "",
     log:
         f"{R}/logs/simulate.log",
+    conda:
+        ENV
     shell:
         # --watch-pid $PPID: $PPID is Snakemake itself (the shell's parent), so the runner
         # and its dask workers stop when Snakemake dies, even by kill -9 (never orphans)
-        "{PY} -m solver.study.runner --spec {input.spec:q} --samples {input.samples:q} "
+        "python -m solver.study.runner --spec {input.spec:q} --samples {input.samples:q} "
         "--out {params.store:q} --workers {params.workers} --threads-per-worker {params.tpw} "
         "{params.address} --watch-pid $PPID "
-        "2>&1 | tee {log:q}; {PY} -m solver.study.markers {params.store:q} {output:q}"
+        "2>&1 | tee {log:q}; python -m solver.study.markers {params.store:q} {output:q}"
 
 
 rule noise:
@@ -61,8 +58,8 @@ rule noise:
         DONE["noise"],
     threads: SIM_THREADS
     params:
-        study=STORE["study"],
-        store=STORE["noise"],
+        study=lambda wc, input: study_markers.store_of(input[0]),
+        store=lambda wc, output: study_markers.store_of(output[0]),
         samples=CFG["study"]["noise"]["samples"],
         step=CFG["study"]["noise"]["relative_step"],
         method=CFG["study"]["noise"]["method"],
@@ -71,55 +68,61 @@ rule noise:
         address=f"--scheduler-address {ADDRESS}" if ADDRESS else "",
     log:
         f"{R}/logs/noise.log",
+    conda:
+        ENV
     shell:
         # --watch-pid $PPID: stop with Snakemake, as simulate does
-        "{PY} -m solver.study.noise --study {params.study:q} --out {params.store:q} "
+        "python -m solver.study.noise --study {params.study:q} --out {params.store:q} "
         "--samples {params.samples} --relative-step {params.step} --method {params.method} "
         "--workers {params.workers} --threads-per-worker {params.tpw} {params.address} "
         "--watch-pid $PPID "
-        "2>&1 | tee {log:q}; {PY} -m solver.study.markers {params.store:q} {output:q}"
+        "2>&1 | tee {log:q}; python -m solver.study.markers {params.store:q} {output:q}"
 
 
 rule analyze:
     input:
-        DONE["study"],
-        DONE["noise"],
+        study=DONE["study"],
+        noise=DONE["noise"],
     output:
         DONE["sobol"],
     params:
-        study=STORE["study"],
-        noise=STORE["noise"],
-        store=STORE["sobol"],
+        study=lambda wc, input: study_markers.store_of(input.study),
+        noise=lambda wc, input: study_markers.store_of(input.noise),
+        store=lambda wc, output: study_markers.store_of(output[0]),
         bootstrap=CFG["study"]["bootstrap"],
         conf=CFG["study"]["conf_level"],
     log:
         f"{R}/logs/analyze.log",
+    conda:
+        ENV
     shell:
-        "{PY} -m solver.study.analyze --study {params.study:q} --noise {params.noise:q} "
+        "python -m solver.study.analyze --study {params.study:q} --noise {params.noise:q} "
         "--out {params.store:q} --bootstrap {params.bootstrap} --conf-level {params.conf} "
-        "2>&1 | tee {log:q}; {PY} -m solver.study.markers {params.store:q} {output:q}"
+        "2>&1 | tee {log:q}; python -m solver.study.markers {params.store:q} {output:q}"
 
 
 rule report:
     input:
-        DONE["study"],
-        DONE["sobol"],
-        DONE["noise"],
+        study=DONE["study"],
+        sobol=DONE["sobol"],
+        noise=DONE["noise"],
         # what accuracy costs in time (workflow/rules/accuracy.smk), shown in the report
         accuracy=ACCURACY_REPORT if CFG["study"].get("accuracy_in_report", True) else [],
     output:
         html=report(REPORT, caption="../report/report.rst", category="Study"),
         figures=directory(f"{R}/figures"),
     params:
-        study=STORE["study"],
-        sobol=STORE["sobol"],
-        noise=STORE["noise"],
+        study=lambda wc, input: study_markers.store_of(input.study),
+        sobol=lambda wc, input: study_markers.store_of(input.sobol),
+        noise=lambda wc, input: study_markers.store_of(input.noise),
         accuracy_dirs=lambda wc, input: " ".join(sorted({str(Path(f).parent)
                                                         for f in input.accuracy})),
     log:
         f"{R}/logs/report.log",
+    conda:
+        ENV
     shell:
-        "{PY} -m solver.study.report --study {params.study:q} --sobol {params.sobol:q} "
+        "python -m solver.study.report --study {params.study:q} --sobol {params.sobol:q} "
         "--noise {params.noise:q} --out {output.html:q} --figures {output.figures:q} "
         "--accuracy {params.accuracy_dirs} 2>&1 | tee {log:q}"
 
@@ -138,11 +141,13 @@ rule sample_run:
     wildcard_constraints:
         n=r"\d+",
     params:
-        study=STORE["study"],
-        store=lambda wc: f"{R}/samples/sample_{wc.n}.zarr",
+        study=lambda wc, input: study_markers.store_of(input[0]),
+        store=lambda wc, output: str(Path(output.summary).with_suffix(".zarr")),
     log:
         f"{R}/logs/sample_{{n}}.log",
+    conda:
+        ENV
     shell:
-        "{PY} -m solver rerun {params.study:q} {wildcards.n} --out {params.store:q} --json "
+        "python -m solver rerun {params.study:q} {wildcards.n} --out {params.store:q} --json "
         "> {output.summary:q} 2> >(tee {log:q} >&2) "
         "|| {{ rc=$?; rm -rf {params.store:q}; exit $rc; }}"
