@@ -124,7 +124,9 @@ def build_parser():
     a.add_argument("scene")
     a.add_argument("--cells", help="comma-separated cell counts, e.g. 200,400,800")
     a.add_argument("--schemes", help="comma-separated scheme names")
-    a.add_argument("--out", help="folder for accuracy.csv and accuracy.png")
+    a.add_argument("--out", help="folder for accuracy.csv, accuracy.json and accuracy.png "
+                   "(default results/accuracy-cli/SCENE; the workflow's are in "
+                   "results/accuracy/SCENE)")
     a.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     a.set_defaults(func=cmd_accuracy)
     return p

@@ -90,7 +90,7 @@ class Text:
         return value
 
 
-#: a scene name is one plain path component: results go to results/accuracy/<name>/
+#: a scene name is one plain path component: results go to results/accuracy-cli/<name>/
 PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}")
 PLAIN_NAME_ALLOWED = ("a plain name: 1-100 of the letters A-Z a-z, digits, '_', '-', '+', '.', "
                       "not starting with '.', '-' or '+' (no '/', no '..')")

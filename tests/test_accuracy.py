@@ -332,3 +332,50 @@ def test_second_order_schemes_agree_at_a_small_time_step():
                    "with dx; the earth-pressure ramp's stiffness is one measured part")
 def test_second_order_schemes_agree_at_the_default_time_step():
     assert _largest_difference(_flume("hll2", 0.45), _flume("hll2-rk2", 0.45)) < 0.01
+
+
+def test_cli_by_hand_leaves_the_workflows_accuracy_files_alone(tmp_path, monkeypatch, capsys):
+    """Issue 10: `debrisflow accuracy SCENE` without --out writes results/accuracy-cli/SCENE/,
+    not the workflow's results/accuracy/SCENE/ (the report's inputs: rewriting them made
+    the next `snakemake -n` redo the report)."""
+    from solver.accuracy.settings import DEFAULT_OUT, WORKFLOW_OUT
+
+    monkeypatch.chdir(tmp_path)
+    theirs = tmp_path / WORKFLOW_OUT / "dambreak"
+    theirs.mkdir(parents=True)
+    before = {}
+    for ext in ("csv", "png", "json"):
+        (theirs / f"accuracy.{ext}").write_text(f"the workflow's {ext}\n")
+        before[ext] = (theirs / f"accuracy.{ext}").stat().st_mtime_ns
+    assert main(["accuracy", "dambreak", "--cells", "100,200", "--schemes", "hll2"]) == 0
+    assert "wrote results/accuracy-cli/dambreak/accuracy.csv" in capsys.readouterr().err
+    assert DEFAULT_OUT == "results/accuracy-cli"
+    mine = tmp_path / DEFAULT_OUT / "dambreak"
+    assert [int(r["cells"]) for r in read_csv(mine / "accuracy.csv")] == [100, 200]
+    assert (mine / "accuracy.png").read_bytes()[:8] == PNG_MAGIC
+    for ext, mtime in before.items():
+        f = theirs / f"accuracy.{ext}"
+        assert f.read_text() == f"the workflow's {ext}\n" and f.stat().st_mtime_ns == mtime
+    assert sorted(p.name for p in theirs.iterdir()) == ["accuracy.csv", "accuracy.json",
+                                                         "accuracy.png"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_the_workflow_gives_its_own_accuracy_folder(tmp_path):
+    """The accuracy rule passes --out results/accuracy/SCENE explicitly (a dry run's
+    commands), so its files do not depend on the command's default."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    (tmp_path / "config").symlink_to(root / "config")
+    r = subprocess.run([str(Path(sys.executable).parent / "snakemake"), "accuracy_all", "-n",
+                        "-p", "-j1", "--snakefile", str(root / "Snakefile"), "--directory",
+                        str(tmp_path)], capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = r.stdout + r.stderr
+    for scene in ("dambreak", "usgs-flume-1995"):
+        assert (f"python -m solver accuracy {scene} --out results/accuracy/{scene} 2>&1 | "
+                f"tee results/accuracy/{scene}/accuracy.log") in out, out[-3000:]

@@ -7,7 +7,8 @@ import sys
 from pathlib import Path
 
 from solver.accuracy.outputs import format_table, write_outputs
-from solver.accuracy.settings import DEFAULT_CELLS, MAX_CELLS, MIN_CELLS, REFERENCE_FACTOR
+from solver.accuracy.settings import (DEFAULT_CELLS, DEFAULT_OUT, MAX_CELLS, MIN_CELLS,
+                                     REFERENCE_FACTOR)
 from solver.accuracy.solutions import exact_solution_for
 from solver.accuracy.study import accuracy_study
 from solver.errors import InputError
@@ -58,7 +59,8 @@ def accuracy_cli(scene, cells=None, schemes=None, out=None, overrides=None) -> i
     Checks every input before computing (InputError, exit 2), runs
     :func:`accuracy_study`, prints the table on stdout (progress on stderr)
     and writes accuracy.csv / .json / .png into ``out`` (default
-    ``results/accuracy/<scene name>/``).  Returns 0.
+    ``results/accuracy-cli/<scene name>/``, :data:`~solver.accuracy.settings.DEFAULT_OUT`:
+    not the workflow's ``results/accuracy/``).  Returns 0.
     """
     cell_list = parse_cells(cells)
     scheme_list = parse_schemes(schemes)
@@ -74,10 +76,10 @@ def accuracy_cli(scene, cells=None, schemes=None, out=None, overrides=None) -> i
         try:
             check_plain_name("name", name)
         except InputError as e:
-            raise InputError("name", name, e.allowed, "the default --out is "
-                             "results/accuracy/<scene name>; rename the scene or give --out"
+            raise InputError("name", name, e.allowed, f"the default --out is "
+                             f"{DEFAULT_OUT}/<scene name>; rename the scene or give --out"
                              ) from None
-    out_dir = Path(out) if out else Path("results") / "accuracy" / name
+    out_dir = Path(out) if out else Path(DEFAULT_OUT) / name
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as e:

@@ -1,5 +1,12 @@
 """The accuracy study's settings: resolutions, reference, timing, verdict thresholds."""
 
+#: where ``debrisflow accuracy SCENE`` writes without ``--out`` (``<folder>/<scene name>/``,
+#: under the current folder). Not the workflow's ``results/accuracy/`` (workflow/rules/
+#: accuracy.smk): a run by hand must not rewrite the files the workflow made and tracks,
+#: or the next ``snakemake`` would redo them (issue 10).
+DEFAULT_OUT = "results/accuracy-cli"
+#: where the workflow's accuracy rule writes (its --out), for the study report
+WORKFLOW_OUT = "results/accuracy"
 #: resolutions (cells over the whole bed) when ``--cells`` is not given
 DEFAULT_CELLS = (100, 200, 400, 800, 1600)
 #: the reference run's resolution, as a multiple of the finest one asked for.

@@ -10,6 +10,9 @@
 # wall times it measures are not contention (issue 10: with -j2 beside the study, the dam
 # break's hll2 at 800 cells took 11.5 ms against 3.6 ms alone).  Its progress goes to the
 # console as it runs (tee), not only to the log at the end.
+from pathlib import Path
+
+from solver.accuracy.settings import WORKFLOW_OUT as ACCURACY_OUT
 from solver.study import rules as study_rules
 
 # `python -m solver` is `debrisflow` (docs/interface.md); `python` is this Python, or with
@@ -18,7 +21,9 @@ study_rules.job_environment(source=workflow.basedir)
 # The flume of the paper (a reference run) and the dam break (an exact solution).
 ACCURACY_SCENES = ["usgs-flume-1995", "dambreak"]
 # What the study report shows of them (rule report, workflow/rules/study.smk).
-ACCURACY_REPORT = expand("results/accuracy/{scene}/accuracy.{ext}", scene=ACCURACY_SCENES,
+# results/accuracy/<scene>/: the workflow's own, never the default of `debrisflow accuracy`
+# by hand (results/accuracy-cli/<scene>/), so a run by hand leaves these files alone
+ACCURACY_REPORT = expand(f"{ACCURACY_OUT}/{{scene}}/accuracy.{{ext}}", scene=ACCURACY_SCENES,
                          ext=["csv", "png"])
 
 
@@ -27,22 +32,23 @@ rule accuracy:
         # re-run when the scene changes
         scene="config/scenes/{scene}.yaml",
     output:
-        csv="results/accuracy/{scene}/accuracy.csv",
-        png="results/accuracy/{scene}/accuracy.png",
-        json="results/accuracy/{scene}/accuracy.json",
+        csv=f"{ACCURACY_OUT}/{{scene}}/accuracy.csv",
+        png=f"{ACCURACY_OUT}/{{scene}}/accuracy.png",
+        json=f"{ACCURACY_OUT}/{{scene}}/accuracy.json",
     wildcard_constraints:
         scene="[A-Za-z0-9_.-]+",
+    params:
+        # the folder of the outputs, given explicitly (the command's default is elsewhere)
+        out=lambda wc, output: str(Path(output.csv).parent),
     log:
-        "results/accuracy/{scene}/accuracy.log",
+        f"{ACCURACY_OUT}/{{scene}}/accuracy.log",
     threads: workflow.cores
     conda:
         "../envs/debrisflow.yaml"
     shell:
-        "python -m solver accuracy {wildcards.scene} --out results/accuracy/{wildcards.scene} "
-        "2>&1 | tee {log:q}"
+        "python -m solver accuracy {wildcards.scene} --out {params.out:q} 2>&1 | tee {log:q}"
 
 
 rule accuracy_all:
     input:
-        expand("results/accuracy/{scene}/accuracy.{ext}", scene=ACCURACY_SCENES,
-               ext=["csv", "png"]),
+        ACCURACY_REPORT,
