@@ -10,17 +10,20 @@
 # wall times it measures are not contention (issue 10: with -j2 beside the study, the dam
 # break's hll2 at 800 cells took 11.5 ms against 3.6 ms alone).  Its progress goes to the
 # console as it runs (tee), not only to the log at the end.
-import sys
 from pathlib import Path
 
-# The console script beside the running Python (the project's venv), else `python -m solver`,
-# which is the same program (docs/interface.md).
-_DF = Path(sys.executable).with_name("debrisflow")
-ACCURACY_CMD = str(_DF) if _DF.exists() else f"{sys.executable} -m solver"
+from solver.accuracy.settings import WORKFLOW_OUT as ACCURACY_OUT
+from solver.study import rules as study_rules
+
+# `python -m solver` is `debrisflow` (docs/interface.md); `python` is this Python, or with
+# --use-conda the rule's environment (solver/study/rules.py, job_environment)
+study_rules.job_environment(source=workflow.basedir)
 # The flume of the paper (a reference run) and the dam break (an exact solution).
 ACCURACY_SCENES = ["usgs-flume-1995", "dambreak"]
 # What the study report shows of them (rule report, workflow/rules/study.smk).
-ACCURACY_REPORT = expand("results/accuracy/{scene}/accuracy.{ext}", scene=ACCURACY_SCENES,
+# results/accuracy/<scene>/: the workflow's own, never the default of `debrisflow accuracy`
+# by hand (results/accuracy-cli/<scene>/), so a run by hand leaves these files alone
+ACCURACY_REPORT = expand(f"{ACCURACY_OUT}/{{scene}}/accuracy.{{ext}}", scene=ACCURACY_SCENES,
                          ext=["csv", "png"])
 
 
@@ -29,20 +32,23 @@ rule accuracy:
         # re-run when the scene changes
         scene="config/scenes/{scene}.yaml",
     output:
-        csv="results/accuracy/{scene}/accuracy.csv",
-        png="results/accuracy/{scene}/accuracy.png",
-        json="results/accuracy/{scene}/accuracy.json",
+        csv=f"{ACCURACY_OUT}/{{scene}}/accuracy.csv",
+        png=f"{ACCURACY_OUT}/{{scene}}/accuracy.png",
+        json=f"{ACCURACY_OUT}/{{scene}}/accuracy.json",
     wildcard_constraints:
         scene="[A-Za-z0-9_.-]+",
+    params:
+        # the folder of the outputs, given explicitly (the command's default is elsewhere)
+        out=lambda wc, output: str(Path(output.csv).parent),
     log:
-        "results/accuracy/{scene}/accuracy.log",
+        f"{ACCURACY_OUT}/{{scene}}/accuracy.log",
     threads: workflow.cores
+    conda:
+        "../envs/debrisflow.yaml"
     shell:
-        "{ACCURACY_CMD} accuracy {wildcards.scene} --out results/accuracy/{wildcards.scene} "
-        "2>&1 | tee {log:q}"
+        "python -m solver accuracy {wildcards.scene} --out {params.out:q} 2>&1 | tee {log:q}"
 
 
 rule accuracy_all:
     input:
-        expand("results/accuracy/{scene}/accuracy.{ext}", scene=ACCURACY_SCENES,
-               ext=["csv", "png"]),
+        ACCURACY_REPORT,

@@ -1,17 +1,9 @@
 # Config: validated once against the schema, then checked against the scene's rules,
 # all before any job starts (a bad bound stops here, nothing is run).
-import sys
-
-from snakemake.exceptions import WorkflowError
-
 from solver.errors import InputError
 from solver.study import config as study_config
-
-
-def _config_error(e):
-    # one line that leads with the key, the value and what is allowed; no traceback
-    return WorkflowError(f"{e}\n(config error: nothing was run; fix config/config.yaml or "
-                         "the --configfile)")
+from solver.study import markers as study_markers
+from solver.study import rules as study_rules
 
 
 # Each config file read again with the strict loader (Snakemake's own reading lets a key
@@ -23,7 +15,7 @@ try:
     _over = {_p: study_config.read_yaml(_p, "--configfile") or {}
              for _p in dict.fromkeys([*workflow.configfiles, *workflow.overwrite_configfiles])}
 except InputError as _e:
-    raise _config_error(_e) from None
+    raise study_rules.config_error(_e) from None
 for _path in workflow.overwrite_configfiles or ():
     _st = _over[_path].get("study") if isinstance(_over[_path], dict) else None
     _params = _st.get("parameters") if isinstance(_st, dict) else None
@@ -46,9 +38,13 @@ try:
         # an external cluster must answer now, not after `sample` and 30 s of retries
         study_config.check_scheduler_reachable(CFG["dask"]["scheduler_address"])
 except InputError as _e:
-    raise _config_error(_e) from None
+    raise study_rules.config_error(_e) from None
 
-PY = sys.executable
+# the rules' commands run plain `python`: this Python's (the project's environment), or
+# with --use-conda the rule's conda environment, workflow/envs/debrisflow.yaml
+study_rules.job_environment(source=workflow.basedir)
+# every rule with a command runs in it (`snakemake --use-conda`; `snakemake --lint` asks)
+ENV = "../envs/debrisflow.yaml"
 STUDY = CFG["study"]["name"]
 R = f"results/{STUDY}"
 DASK = CFG["dask"]
@@ -57,3 +53,14 @@ ADDRESS = DASK.get("scheduler_address") or ""
 # external cluster's workers are not on Snakemake's cores.
 SIM_THREADS = 1 if ADDRESS else DASK["workers"] * DASK["threads_per_worker"]
 REPORT = f"{R}/report.html"
+# The stores (docs/interface.md) are not Snakemake outputs: a directory() output gets
+# Snakemake's .snakemake_timestamp inside, which zarr warns about at every open. Each rule
+# declares a marker beside its store instead (solver/study/markers.py: it holds the hash
+# of the store's metadata), which the next rules take as input; the store's own path goes
+# to the command as a param.
+STORE = {k: f"{R}/{k}.zarr" for k in ("study", "noise", "sobol")}
+DONE = {k: study_markers.marker(v) for k, v in STORE.items()}
+# a marker whose store was deleted or rewritten by hand, a sample's summary whose run
+# dataset was deleted: the job runs again
+study_markers.drop_stale([(DONE[k], STORE[k]) for k in STORE])
+study_markers.drop_orphan_summaries(f"{R}/samples")
