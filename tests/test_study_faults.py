@@ -132,8 +132,9 @@ def test_interrupted_at_every_store_write_resumes_to_the_same_numbers(tmp_path, 
     n_create, n_all = _writes(spec, X, tmp_path, client1)
     assert 10 < n_create < n_all
     # every 4th write of the creation (~80 writes) and every 9th of the chunks and the end
-    points = list(range(1, n_create + 1, 4)) + [n_create] + \
-        list(range(n_create + 1, n_all + 1, 9)) + [n_all]
+    # (each point once: a repeated one would find its folder's study already finished)
+    points = sorted({*range(1, n_create + 1, 4), n_create, *range(n_create + 1, n_all + 1, 9),
+                     n_all})
     for k in points:
         d = tmp_path / f"k{k}"
         out, work = d / "study.zarr", d / ".study.zarr.partial"
