@@ -223,14 +223,14 @@ def earth_pressure_implicit(h, q, hn, qn, vx, lam, cos_t, P, dt):
     Solves hn u - dt/dx^2 [A+ (u+ - u) - A- (u - u-)] = hn u* for u = v - v^n
     (u* = qs / hn - v^n, qs the stage's momentum before friction) on the cells given, as one dense linear system;
     A = g cos th (1 - lam) h^2 (k_p - k_a) / (2 EP_RATE) times a window that is
-    0 at rest, rises to 1 over the first quarter of the ramp and falls to 0 one
-    ramp width beyond its end, taken at a
+    0 at rest, rises to 1 over the first quarter of the ramp and falls to 0 over
+    its last quarter, taken at a
     face as the smaller of its two cells'; a face with a cell at or below h_dry
     (after the stage) couples nothing.
     """
     hd = P["h_dry"]
     wr = -vx / EP_RATE
-    psi = np.clip(np.minimum(np.minimum(wr / 0.25, 1.0), 2.0 - wr), 0.0, 1.0)
+    psi = np.clip(np.minimum(np.minimum(wr / 0.25, 1.0), (1.0 - wr) / 0.25), 0.0, 1.0)
     solid = 1.0 - lam if P["pore"] else np.ones_like(h)
     A = 0.5 * P["g"] * cos_t * solid * h ** 2 * (P["k_p"] - P["k_a"]) / EP_RATE * psi
     if not np.any(A > 0):

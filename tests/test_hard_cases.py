@@ -517,7 +517,12 @@ def test_energy_never_rises(case_id, scheme):
 
 DEPOSITS = {  # id -> (scene, overrides)
     "surge-runout": ("surge-runout", ()),
-    "granular-avalanche": ("granular-avalanche", ()),
+    # given 10 s to stop, not the scene's 6 (and a snapshot at the end, after the stop):
+    # hll2-rk2's last moving cell comes to rest at 5.95 s with the explicit ramp and at
+    # 6.58 s with its implicit step (measured); what is checked is the rest after the
+    # stop, not when it comes
+    "granular-avalanche": ("granular-avalanche", (("numerics.t_end", 10.0),
+                                                  ("output.times", [10.0]))),
     "avalanche-45deg": ("granular-avalanche", CASE["slope-45deg-to-horizontal"].overrides),
     # less liquefied than the paper's run: a deposit on the runout pad
     "flume-body-0.5": (FLUME, ("pore_pressure.body=0.5",)),

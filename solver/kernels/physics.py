@@ -103,7 +103,7 @@ def earth_k(vx, rate, k_a, k_p):
     return k_a + (k_p - k_a) * w
 
 
-EP_ONSET = 0.25  # the implicit ramp step's window rises over this part of the ramp
+EP_ONSET = 0.25  # the implicit ramp step's window rises and falls over this part of the ramp
 
 
 @njit(**JIT)
@@ -112,15 +112,18 @@ def ramp_window(vx, rate):
 
     The ramp's stress responds to the strain rate only for 0 < -vx < rate
     (earth_k); the implicit step (template.earth_pressure_implicit) takes
-    that response with this weight: 0 at rest and in extension (vx >= 0),
-    rising to 1 over the first EP_ONSET of the ramp, 1 to the ramp's end,
-    falling to 0 one ramp width beyond.  Continuous, so the coupling never
-    switches on or off at once (a switch made outputs jump between
-    neighbouring inputs); 0 at rest, so a deposit's rest does not depend on
-    the time step (a state at rest has vx = 0 in every cell).
+    that response with this weight: 0 at rest, in extension (vx >= 0) and
+    beyond the ramp (k = k_p), rising to 1 over the ramp's first EP_ONSET and
+    falling to 0 over its last.  Continuous, so the coupling never switches
+    on or off at once (a switch made outputs jump between neighbouring
+    inputs); 0 at rest, so a deposit's rest does not depend on the time step
+    (a state at rest has vx = 0 in every cell); 0 where k does not respond,
+    so no cell is coupled that the physics does not couple (a window one
+    ramp width wider moved the flume's 33 m peak at 6400 cells from 0.504 to
+    0.460 m against 0.559 m at a small step, docs/accuracy.md).
     """
     w = -vx / rate
-    return max(min(w / EP_ONSET, 1.0, 2.0 - w), 0.0)
+    return max(min(w / EP_ONSET, 1.0, (1.0 - w) / EP_ONSET), 0.0)
 
 
 @njit(**JIT)
