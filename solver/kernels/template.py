@@ -410,50 +410,62 @@ def earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry):
     The matrix is diag(hn) plus a graph Laplacian: each u is a convex
     combination of the u*, so the step is stable at any dt and adds no
     extremum; the face terms cancel in pairs, so momentum is conserved.  A
-    cell at or below h_dry is not coupled.  Solved by the Thomas algorithm
-    over a..b; overwrites qn.  The linearisation and the window add an error
-    of order dt (backward Euler) where the ramp is active.
+    cell at or below h_dry is not coupled.  Solved run by run (ramp_run);
+    overwrites qn where a cell is coupled.  The linearisation and the window
+    add an error of order dt (backward Euler) where the ramp is active.
+    """
+    epa = w[W_EPA]
+    # Only faces with both cells in the ramp's window and wet couple anything; the
+    # system falls apart into runs of coupled cells, each solved on its own, and
+    # every other cell keeps its explicit momentum untouched (most cells, most steps:
+    # the solve then costs a scan).
+    i = a
+    while i < b:
+        if epa[i] > 0.0 and epa[i + 1] > 0.0 and hn[i] > h_dry and hn[i + 1] > h_dry:
+            e = i + 1
+            while e < b and epa[e + 1] > 0.0 and hn[e + 1] > h_dry:
+                e += 1
+            ramp_run(h, q, hn, qn, w, i, e, dt / (dx * dx), h_dry)
+            i = e + 1
+        else:
+            i += 1
+
+
+@njit(**JIT)
+def ramp_run(h, q, hn, qn, w, s, e, r2, h_dry):
+    """The implicit ramp step (earth_pressure_implicit) on one run s..e of coupled cells.
+
+    Every face inside the run couples its two cells; the faces at its ends
+    couple nothing.  Thomas algorithm (the matrix is diagonally dominant: no
+    pivoting); overwrites qn[s..e].
     """
     epa = w[W_EPA]
     ta = w[W_TA]
     tb = w[W_TB]
     tc = w[W_TC]
     tr = w[W_TR]
-    r2 = dt / (dx * dx)
-    any_ramp = False
-    for i in range(a, b + 1):
-        if epa[i] > 0.0:
-            any_ramp = True
-            break
-    if not any_ramp:
-        return
-    for i in range(a, b + 1):
+    for i in range(s, e + 1):
         hi_ = hn[i]
-        live = hi_ > h_dry
         vn = q[i] / h[i] if h[i] > h_dry else 0.0
-        tr[i] = qn[i] - hi_ * vn if live else 0.0
-        # the face between i and i+1
-        af = r2 * min(epa[i], epa[i + 1]) if live and i < b and hn[i + 1] > h_dry else 0.0
+        tr[i] = qn[i] - hi_ * vn
+        af = r2 * min(epa[i], epa[i + 1]) if i < e else 0.0
         tc[i] = -af
-        tb[i] = (hi_ if live else 1.0) + af
-        if i > a:
+        tb[i] = hi_ + af
+        if i > s:
             ta[i] = tc[i - 1]
             tb[i] -= tc[i - 1]
         else:
             ta[i] = 0.0
-    # Thomas: forward sweep, back substitution (diagonally dominant: no pivoting)
-    for i in range(a + 1, b + 1):
+    for i in range(s + 1, e + 1):
         f = ta[i] / tb[i - 1]
         tb[i] -= f * tc[i - 1]
         tr[i] -= f * tr[i - 1]
-    tr[b] /= tb[b]
-    for i in range(b - 1, a - 1, -1):
+    tr[e] /= tb[e]
+    for i in range(e - 1, s - 1, -1):
         tr[i] = (tr[i] - tc[i] * tr[i + 1]) / tb[i]
-    for i in range(a, b + 1):
-        hi_ = hn[i]
-        if hi_ > h_dry:
-            vn = q[i] / h[i] if h[i] > h_dry else 0.0
-            qn[i] = hi_ * (vn + tr[i])
+    for i in range(s, e + 1):
+        vn = q[i] / h[i] if h[i] > h_dry else 0.0
+        qn[i] = hn[i] * (vn + tr[i])
 
 
 @njit(**JIT)
@@ -461,10 +473,10 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
            g, tan_phi, nu_c, h_dry, h_scale):
     """One forward-Euler stage for cells a..b into (hn, qn, mn).
 
-    Two passes: the explicit fluxes and sources give each cell's new depth
-    and its momentum before resistance; then (with earth pressure) the ramp's
-    stress is taken implicitly over the whole range
-    (earth_pressure_implicit); then friction, drag and the speed cap act per
+    The explicit fluxes and sources give each cell's new depth and its
+    momentum before resistance; with earth pressure the ramp's stress is then
+    taken implicitly over the whole range (earth_pressure_implicit), in a
+    second pass; friction, drag and the speed cap (resist_cell) act last, per
     cell.  Friction comes last so that it sees every force of the stage: a
     cell the forces do not move stays exactly at rest, and a resting cell
     beside a moving one is treated as the friction law says, not cut out of
@@ -528,9 +540,19 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
         cj = 0.0
         for j in range(i - 1, i + 2):
             cj = max(cj, abs(v[j]) + 2.0 * math.sqrt(beta[j] * max(h[j], 0.0)))
-        vcaps[i] = dt * acc_i + cj
+        vcap = dt * acc_i + cj
         hn[i] = hi_
+        # @if earth_pressure
+        # friction and drag wait for the ramp's implicit step (below)
         qn[i] = qs
+        vcaps[i] = vcap
+        # @else
+        qq = resist_cell(qs, hi_, vcap, v[i], lam[i], cos_t[i], kappa[i], g, tan_phi,
+                         nu_c, dt, h_dry)
+        if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
+            return -1 - n4 - i
+        qn[i] = qq
+        # @end
         # @if frame_material
         mm = m[i] - r * (fms[i + 1] - fms[i])
         mn[i] = min(max(mm, 0.0), hi_)
@@ -538,44 +560,54 @@ def update(h, q, m, hn, qn, mn, w, a, b, dt, dx, sin_t, cos_t, kappa,
     w[W_S, 0] = clipped
     # @if earth_pressure
     earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry)
-    # @end
     for i in range(a, b + 1):
         hi_ = hn[i]
-        if hi_ > h_dry:
-            # @if bed_friction
-            gn = g * cos_t[i]
-            # @if curvature
-            # Centripetal acceleration on a curved bed adds to the normal stress.
-            gn += kappa[i] * v[i] * v[i]
-            gn = max(gn, 0.0)
-            # @end
-            # @if pore_pressure
-            tau = gn * (1.0 - lam[i]) * tan_phi
-            # @else
-            tau = gn * tan_phi
-            # @end
-            # @else
-            tau = 0.0
-            # @end
-            # @if viscous
-            nu = nu_c
-            # @else
-            nu = 0.0
-            # @end
-            # @if bed_friction or viscous
-            qq = resist(qn[i], hi_, dt, tau, nu)
-            # @else
-            qq = qn[i]
-            # @end
-            vcap = vcaps[i]
-            if abs(qq) > vcap * hi_:
-                qq = vcap * hi_ if qq > 0.0 else -vcap * hi_
-        else:
-            qq = 0.0
+        qq = resist_cell(qn[i], hi_, vcaps[i], v[i], lam[i], cos_t[i], kappa[i], g,
+                         tan_phi, nu_c, dt, h_dry)
         if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
             return -1 - n4 - i
         qn[i] = qq
+    # @end
     return 0
+
+
+@njit(**JIT)
+def resist_cell(qs, hn, vcap, v, lam, cos_t, kappa, g, tan_phi, nu_c, dt, h_dry):
+    """Momentum (m2/s) of a cell of new depth hn after friction, drag and the speed cap.
+
+    qs is its momentum from every other force of the stage; vcap its speed
+    cap (m/s, update).  0 in a cell at or below h_dry.
+    """
+    if hn <= h_dry:
+        return 0.0
+    # @if bed_friction
+    gn = g * cos_t
+    # @if curvature
+    # Centripetal acceleration on a curved bed adds to the normal stress.
+    gn += kappa * v * v
+    gn = max(gn, 0.0)
+    # @end
+    # @if pore_pressure
+    tau = gn * (1.0 - lam) * tan_phi
+    # @else
+    tau = gn * tan_phi
+    # @end
+    # @else
+    tau = 0.0
+    # @end
+    # @if viscous
+    nu = nu_c
+    # @else
+    nu = 0.0
+    # @end
+    # @if bed_friction or viscous
+    qq = resist(qs, hn, dt, tau, nu)
+    # @else
+    qq = qs
+    # @end
+    if abs(qq) > vcap * hn:
+        qq = vcap * hn if qq > 0.0 else -vcap * hn
+    return qq
 
 
 @njit(**JIT)
