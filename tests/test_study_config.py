@@ -30,7 +30,8 @@ def test_default_config_is_valid_and_matches_interface():
                                       "pore_pressure.head", "pore_pressure.body",
                                       "release.aspect_ratio"]
     assert st["outputs"] == ["arrival_time", "peak_depth"]
-    assert cfg["dask"] == {"workers": 2, "threads_per_worker": 1, "scheduler_address": None}
+    assert cfg["dask"] == {"workers": 2, "threads_per_worker": 1, "scheduler_address": None,
+                           "dashboard": None}
     prob = C.problem(cfg)
     assert prob["num_vars"] == 5 and prob["bounds"][0] == [24.0, 32.0]
 
@@ -41,7 +42,8 @@ def test_defaults_filled():
     for k in ("second_order", "seed", "outputs", "chunk", "bootstrap", "conf_level"):
         del cfg["study"][k]
     out = checked(cfg)
-    assert out["dask"] == {"workers": 2, "threads_per_worker": 1, "scheduler_address": None}
+    assert out["dask"] == {"workers": 2, "threads_per_worker": 1, "scheduler_address": None,
+                           "dashboard": None}
     assert out["study"]["seed"] == 42 and out["study"]["second_order"] is True
     assert out["study"]["outputs"] == ["arrival_time", "peak_depth"]
 
@@ -139,6 +141,58 @@ def _snakemake_dry(tmp_path, cfg):
         [str(Path(sys.executable).parent / "snakemake"), "-n", "-j2", "--snakefile",
          str(ROOT / "Snakefile"), "--directory", str(tmp_path), "--configfile", str(cf)],
         capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("addr", ["8787", "host", ":99999", "a b:80", ":"])
+def test_dashboard_address_refused(addr):
+    with pytest.raises(InputError) as e:
+        C.check_dashboard(addr)
+    msg = str(e.value)
+    assert "dask.dashboard" in msg and addr in msg
+    assert "':8787'" in msg  # what is allowed
+
+
+def test_dashboard_needs_bokeh(monkeypatch):
+    """Asked for without bokeh installed: a config error naming the key and the fix,
+    before anything runs (not a traceback from dask after the sample step)."""
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "bokeh" else real(name, *a))
+    with pytest.raises(InputError) as e:
+        C.check_dashboard(":8787")
+    assert "dask.dashboard" in str(e.value) and "debrisflow[dashboard]" in str(e.value)
+    C.check_dashboard(None)  # off: nothing needed
+
+
+def test_dashboard_reaches_the_local_cluster_and_its_link_is_logged(monkeypatch):
+    import distributed
+
+    from solver.study import runner
+
+    seen = {}
+
+    class FakeCluster:
+        def __init__(self, **kw):
+            seen.update(kw)
+
+    class FakeClient:
+        dashboard_link = "http://127.0.0.1:8787/status"
+
+        def __init__(self, cluster):
+            pass
+
+    monkeypatch.setattr(distributed, "LocalCluster", FakeCluster)
+    monkeypatch.setattr(distributed, "Client", FakeClient)
+    logs = []
+    runner.make_client(2, 1, None, log=logs.append, dashboard=":8787")
+    assert seen["dashboard_address"] == ":8787"
+    assert any("dashboard at http://127.0.0.1:8787/status" in m for m in logs)
+    seen.clear()
+    logs.clear()
+    runner.make_client(2, 1, None, log=logs.append)
+    assert seen["dashboard_address"] is None and not any("dashboard" in m for m in logs)
 
 
 @pytest.mark.slow

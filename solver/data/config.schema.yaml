@@ -144,3 +144,12 @@ properties:
           e.g. tcp://host:8786 (SCHEME://HOST:PORT, SCHEME tcp, tls, ws or wss) to use an
           existing dask cluster instead of a local one; it must answer a TCP connection
           within 2.5 s before any job runs
+      dashboard:
+        type: ["string", "null"]
+        default: null
+        description: >
+          where the local cluster serves dask's dashboard (its task stream, progress and
+          worker memory), e.g. ":8787" or "127.0.0.1:8787" (":0" picks a free port); the
+          simulate and noise logs print its link. null: no dashboard. Needs bokeh (pip
+          install 'debrisflow[dashboard]'). With scheduler_address the cluster's own
+          scheduler serves it, and the logs print that link.

@@ -29,3 +29,4 @@ dask:
   workers: 2                     # local worker processes (Snakemake threads match)
   threads_per_worker: 1
   scheduler_address: null        # e.g. tcp://host:8786 to use an existing dask cluster
+  dashboard: null                # e.g. ":8787": dask's dashboard, link in the logs (needs bokeh)

@@ -450,6 +450,25 @@ def _dask_header(sock, timeout: float) -> str | None:
     return None
 
 
+DASHBOARD_ALLOWED = "null, or HOST:PORT or :PORT (e.g. ':8787'; ':0' picks a free port)"
+
+
+def check_dashboard(addr) -> None:
+    """``dask.dashboard`` is null, or [HOST]:PORT with bokeh installed; else InputError."""
+    import importlib.util
+
+    if addr is None:
+        return
+    host, sep, port = str(addr).rpartition(":")
+    if not sep or not port.isdigit() or not 0 <= int(port) <= 65535 or " " in host:
+        raise InputError("config dask.dashboard", addr, DASHBOARD_ALLOWED,
+                         "not [HOST]:PORT with PORT 0-65535")
+    if importlib.util.find_spec("bokeh") is None:
+        raise InputError("config dask.dashboard", addr, DASHBOARD_ALLOWED,
+                         "dask's dashboard needs bokeh, which is not installed: "
+                         "pip install 'debrisflow[dashboard]', or set dask.dashboard: null")
+
+
 def check_scheduler_reachable(addr, timeout: float = CONNECT_TIMEOUT) -> None:
     """A TCP connection to the scheduler within ``timeout`` s (for ``tcp://``, also the
     start of a dask handshake within ``timeout``), or InputError saying why not."""

@@ -338,7 +338,8 @@ def write_store(ds: xr.Dataset, path) -> None:
 
 def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
               relative_step=DEFAULT_RELATIVE_STEP, seed=None, workers=2, threads_per_worker=1,
-              scheduler_address=None, client=None, log=_stderr, method="pair") -> xr.Dataset:
+              scheduler_address=None, client=None, log=_stderr, method="pair",
+              dashboard=None) -> xr.Dataset:
     """Rule ``noise``: the base and perturbed runs of the noise set into ``noise.zarr``."""
     from solver.study import store as S
     from solver.study.evaluate import warm_up
@@ -363,7 +364,8 @@ def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
     try:
         if own:
             client, cluster = make_client(workers, threads_per_worker, scheduler_address,
-                                          log=lambda m: log(m.replace("simulate:", "noise:")))
+                                          log=lambda m: log(m.replace("simulate:", "noise:")),
+                                          dashboard=dashboard)
         t_w = time.perf_counter()
         warm = client.run(warm_up, model, scene_yaml)
         log(f"noise: {len(warm)} workers warmed up in {time.perf_counter() - t_w:.2f} s")
@@ -475,6 +477,8 @@ def main(argv=None):
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--threads-per-worker", type=int, default=1)
     p.add_argument("--scheduler-address", default=None)
+    p.add_argument("--dashboard", default=None,
+                   help="[HOST]:PORT for the local cluster's dask dashboard (needs bokeh)")
     p.add_argument("--watch-pid", type=int, default=None,
                    help="stop when this process ends (Snakemake passes itself)")
     a = p.parse_args(argv)
@@ -491,7 +495,8 @@ def main(argv=None):
         run_noise(a.study, a.out, samples=a.samples, relative_step=a.relative_step,
                   seed=a.seed, method=a.method, workers=a.workers,
                   threads_per_worker=a.threads_per_worker,
-                  scheduler_address=a.scheduler_address or None)
+                  scheduler_address=a.scheduler_address or None,
+                  dashboard=a.dashboard or None)
     except (KeyboardInterrupt, runner.Stopped) as e:
         _stderr(f"noise: stopped ({e or 'interrupted'}); nothing was written")
         return 130 if isinstance(e, KeyboardInterrupt) else 143

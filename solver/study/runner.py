@@ -99,22 +99,39 @@ class Progress:
                  f"elapsed {fmt_duration(el)}, ETA {fmt_duration(eta)}")
 
 
-def make_client(workers=2, threads_per_worker=1, scheduler_address=None, log=_stderr):
-    """(client, cluster or None): a local process cluster, or the one at the address."""
+def make_client(workers=2, threads_per_worker=1, scheduler_address=None, log=_stderr,
+                dashboard=None):
+    """(client, cluster or None): a local process cluster, or the one at the address.
+
+    ``dashboard`` ([HOST]:PORT, config ``dask.dashboard``) serves the local cluster's
+    dashboard there (None: none); the log names its link, and an external cluster's.
+    """
     from distributed import Client, LocalCluster
 
     if scheduler_address:
         client = Client(scheduler_address, timeout="30s")
         n = len(client.scheduler_info(n_workers=-1)["workers"])
         log(f"simulate: using the dask cluster at {scheduler_address} ({n} workers)")
+        _log_dashboard(client, log)
         return client, None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=threads_per_worker,
-                           processes=True, dashboard_address=None, env=dict(SINGLE_THREAD_ENV),
-                           silence_logs=logging.ERROR)
+                           processes=True, dashboard_address=dashboard,
+                           env=dict(SINGLE_THREAD_ENV), silence_logs=logging.ERROR)
     client = Client(cluster)
     log(f"simulate: local dask cluster of {workers} worker processes x "
         f"{threads_per_worker} thread(s)")
+    if dashboard:
+        _log_dashboard(client, log)
     return client, cluster
+
+
+def _log_dashboard(client, log):
+    try:
+        link = client.dashboard_link
+    except Exception:  # noqa: BLE001  (a scheduler without a dashboard)
+        link = None
+    if link:
+        log(f"simulate: dask dashboard at {link}")
 
 
 #: the largest task, in runs: big enough that dask's per-task cost is ~0.1% of it
@@ -355,7 +372,7 @@ def _open_work(work, fp, X, names, log):
 
 def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
              scheduler_address=None, log=_stderr, client=None, work=None, on_task=None,
-             lock_timeout=120.0):
+             lock_timeout=120.0, dashboard=None):
     """Run the whole study into ``out`` (``study.zarr``), resuming a partial one.
 
     The work happens in ``work`` (default ``<out's folder>/.<out's name>.partial``),
@@ -416,7 +433,7 @@ def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
         try:
             if own and S.pending_chunks(work):
                 client, cluster = make_client(workers, threads_per_worker, scheduler_address,
-                                              log=log)
+                                              log=log, dashboard=dashboard)
             stats = run_pending(work, client, model=model, scene_yaml=scene_yaml, names=names,
                                 X=X, chunk=chunk, log=log, on_task=on_task)
         finally:
@@ -460,6 +477,8 @@ def main(argv=None):
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--threads-per-worker", type=int, default=1)
     p.add_argument("--scheduler-address", default=None)
+    p.add_argument("--dashboard", default=None,
+                   help="[HOST]:PORT for the local cluster's dask dashboard (needs bokeh)")
     p.add_argument("--watch-pid", type=int, default=None,
                    help="stop (keeping finished chunks) when this process ends")
     p.add_argument("--lock-timeout", type=float, default=120.0,
@@ -477,7 +496,8 @@ def main(argv=None):
             _stderr(f"simulate: {a.samples}: columns {names} do not match {a.spec}")
             return 2
         simulate(spec, X, a.out, workers=a.workers, threads_per_worker=a.threads_per_worker,
-                 scheduler_address=a.scheduler_address or None, lock_timeout=a.lock_timeout)
+                 scheduler_address=a.scheduler_address or None, lock_timeout=a.lock_timeout,
+                 dashboard=a.dashboard or None)
     except (KeyboardInterrupt, Stopped) as e:
         why = "interrupted" if isinstance(e, KeyboardInterrupt) else f"stopped ({e})"
         _stderr(f"simulate: {why}; every finished chunk is kept in the work store beside "

@@ -34,6 +34,7 @@ try:
                                 CFG["study"]["name"])
     # what the sample rule depends on: the scene's file and the hash of the resolved scene
     SCENE = study_config.scene_identity(CFG)
+    study_config.check_dashboard(CFG["dask"].get("dashboard"))
     if CFG["dask"].get("scheduler_address"):
         # an external cluster must answer now, not after `sample` and 30 s of retries
         study_config.check_scheduler_reachable(CFG["dask"]["scheduler_address"])
@@ -49,6 +50,7 @@ STUDY = CFG["study"]["name"]
 R = f"results/{STUDY}"
 DASK = CFG["dask"]
 ADDRESS = DASK.get("scheduler_address") or ""
+DASHBOARD = DASK.get("dashboard") or ""
 # Snakemake threads = the local cluster's cores, so `-j2` does not oversubscribe; an
 # external cluster's workers are not on Snakemake's cores.
 SIM_THREADS = 1 if ADDRESS else DASK["workers"] * DASK["threads_per_worker"]

@@ -36,6 +36,7 @@ rule simulate:
         workers=DASK["workers"],
         tpw=DASK["threads_per_worker"],
         address=f"--scheduler-address {ADDRESS}" if ADDRESS else "",
+        dashboard=f"--dashboard {DASHBOARD}" if DASHBOARD else "",
     log:
         f"{R}/logs/simulate.log",
     conda:
@@ -45,7 +46,7 @@ rule simulate:
         # and its dask workers stop when Snakemake dies, even by kill -9 (never orphans)
         "python -m solver.study.runner --spec {input.spec:q} --samples {input.samples:q} "
         "--out {params.store:q} --workers {params.workers} --threads-per-worker {params.tpw} "
-        "{params.address} --watch-pid $PPID "
+        "{params.address} {params.dashboard} --watch-pid $PPID "
         "2>&1 | tee {log:q}; python -m solver.study.markers {params.store:q} {output:q}"
 
 
@@ -66,6 +67,7 @@ rule noise:
         workers=DASK["workers"],
         tpw=DASK["threads_per_worker"],
         address=f"--scheduler-address {ADDRESS}" if ADDRESS else "",
+        dashboard=f"--dashboard {DASHBOARD}" if DASHBOARD else "",
     log:
         f"{R}/logs/noise.log",
     conda:
@@ -75,7 +77,7 @@ rule noise:
         "python -m solver.study.noise --study {params.study:q} --out {params.store:q} "
         "--samples {params.samples} --relative-step {params.step} --method {params.method} "
         "--workers {params.workers} --threads-per-worker {params.tpw} {params.address} "
-        "--watch-pid $PPID "
+        "{params.dashboard} --watch-pid $PPID "
         "2>&1 | tee {log:q}; python -m solver.study.markers {params.store:q} {output:q}"
 
 
