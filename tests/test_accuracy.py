@@ -287,7 +287,7 @@ def test_time_step_limited_names_outputs_above_one_percent():
 def test_report_names_outputs_that_do_not_converge(tmp_path):
     """The study's report says which of its outputs does not converge, for its own scene
     and scheme only (issue 8, item 7)."""
-    from solver.study.report import convergence_warnings, resolution_notes
+    from solver.study.report import convergence_warnings, resolution_notes, resolution_section
 
     st = _synthetic_study([0.055, 0.009, 0.022], dt_peak=0.02)
     out = tmp_path / "flumelike"
@@ -300,9 +300,11 @@ def test_report_names_outputs_that_do_not_converge(tmp_path):
     ds = SimpleNamespace(attrs={"scene": "name: flumelike\nnumerics: {scheme: hll2, "
                                          "cells: 600}\n"})
     notes = resolution_notes(ds, [out])
-    assert len(notes) == len(w) and all("at 600 cells" in n for n in notes)
+    assert notes == w
+    sec = resolution_section(ds, [out])
+    assert sec.count("<li>") == len(w) and sec.count("at 600 cells") == 1
     other = SimpleNamespace(attrs={"scene": "name: other\nnumerics: {scheme: hll2}\n"})
-    assert resolution_notes(other, [out]) == []
+    assert resolution_notes(other, [out]) == [] and resolution_section(other, [out]) == ""
     from solver.study.report import accuracy_section
     assert "does not converge monotonically" in accuracy_section(out)
 
@@ -329,7 +331,7 @@ def test_second_order_schemes_agree_at_a_small_time_step():
 
 @pytest.mark.xfail(strict=True, reason="issue 8 item 7, measured with the ramp's implicit "
                    "step: at cfl 0.45 (800 cells) hll2 and hll2-rk2 differ by 6.4% (the 2 m "
-                   "arrival) and by 4-13% in the 33/67 m peaks at 6400 cells; with k = 1 or lam "
+                   "arrival) and by 9% in the 33/67 m peaks at 6400 cells; with k = 1 or lam "
                    "uniform they agree: the k jump across the bore (docs/accuracy.md)")
 def test_second_order_schemes_agree_at_the_default_time_step():
     assert _largest_difference(_flume("hll2", 0.45), _flume("hll2-rk2", 0.45)) < 0.01

@@ -115,18 +115,71 @@ def _chromium():
 
 @pytest.mark.skipif(_chromium() is None,
                     reason="chromium is not installed (apt-get install -y chromium)")
-def test_report_in_a_headless_browser(e2e, tmp_path):
-    page = e2e["out"] / "report.html"
+def _page_check(page, tmp_path, width):
+    """The report's own check (solver/data/report.js) as chromium runs it in a window
+    ``width`` px wide: {attribute: value} of the page's body."""
     cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu",
            "--disable-background-networking", "--disable-component-update", "--disable-sync",
            "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}",
            "--host-resolver-rules=MAP * ~NOTFOUND",  # nothing outside this machine loads
+           f"--window-size={width},2000", "--hide-scrollbars",
            "--virtual-time-budget=15000", "--dump-dom", page.as_uri()]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
-    m = re.search(r'data-figures-loaded="(\d+)/(\d+)"', r.stdout)
-    assert m, "the page's check script did not run: " + r.stdout[:500]
-    assert m.group(1) == m.group(2) == "7"
+    body = re.search(r"<body([^>]*)>", r.stdout)
+    got = dict(re.findall(r'data-([a-z-]+)="([^"]*)"', body.group(1) if body else ""))
+    assert "figures-loaded" in got, "the page's check script did not run: " + r.stdout[:500]
+    return got, cmd
+
+
+@pytest.mark.skipif(_chromium() is None,
+                    reason="chromium is not installed (apt-get install -y chromium)")
+def test_the_page_check_finds_blank_clipped_and_too_wide(tmp_path):
+    """The check the report test relies on can fail: a blank figure, a figure wider than
+    the window and a table wider than the window are each counted."""
+    import base64
+    import importlib.resources
+    import io
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def uri(fig):
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=50)
+        plt.close(fig)
+        return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
+
+    fig = plt.figure(figsize=(4, 3))
+    fig.gca().plot([0, 1], [1, 0])
+    drawn = uri(fig)
+    blank = uri(plt.figure(figsize=(4, 3)))  # white throughout
+    js = importlib.resources.files("solver").joinpath("data/report.js").read_text()
+    page = tmp_path / "bad.html"
+    page.write_text(
+        f"<html><body style='margin:0'><img src='{drawn}' style='max-width:100%'>"
+        f"<img src='{blank}' style='max-width:100%'>"
+        f"<img src='{drawn}' style='width:1500px;max-width:none'>"
+        "<table style='width:2000px'><tr><td>x</td></tr></table>"
+        f"<script>{js}</script></body></html>")
+    got, _ = _page_check(page, tmp_path, 800)
+    assert got["figures-loaded"] == "3/3"
+    assert got["figures-blank"] == "1" and got["figures-clipped"] == "1", got
+    assert int(got["page-overflow"]) >= 1000, got
+
+
+@pytest.mark.skipif(_chromium() is None,
+                    reason="chromium is not installed (apt-get install -y chromium)")
+def test_report_in_a_headless_browser(e2e, tmp_path):
+    """Issue 10: at 1400 and 800 px every figure loads, none is blank, none is cut off by
+    the window's edge, and nothing makes the page wider than the window."""
+    page = e2e["out"] / "report.html"
+    for width in (1400, 800):
+        got, cmd = _page_check(page, tmp_path, width)
+        assert got["figures-loaded"] == "7/7", (width, got)
+        assert got["figures-blank"] == "0" and got["figures-clipped"] == "0", (width, got)
+        assert got["page-overflow"] == "0", (width, got)
     shot = tmp_path / "report.png"
     r = subprocess.run(cmd[:-2] + ["--window-size=1200,2400", f"--screenshot={shot}",
                                    page.as_uri()], capture_output=True, text=True, timeout=120)

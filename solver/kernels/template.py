@@ -31,8 +31,9 @@ cells at each end; index i = 2 .. n+1 are the real cells):
   holds stays exactly at rest.
 * Inside the earth-pressure ramp (k between k_a and k_p) the stress's
   response to the strain rate, a stiff diffusion of v, by linearised
-  backward Euler over the whole range in every stage, a tridiagonal solve
-  (:func:`earth_pressure_implicit`), before friction.
+  backward Euler in every stage, tridiagonal solves
+  (:func:`earth_pressure_implicit`, solved over each run of coupled cells),
+  before friction.
 * Gravity explicit; Coulomb friction and viscous drag implicit in every stage
   (:func:`resist`), after every other force of the stage.
 * Only cells within two of the wet region are updated.

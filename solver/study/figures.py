@@ -103,7 +103,10 @@ def fig_s2(sob):
     S2 = sob["S2"].values
     finite = np.abs(S2[np.isfinite(S2)])
     vmax = max(float(finite.max()) if finite.size else 0.0, 0.01)
-    cell = max(0.55, 0.7 * D / 3)  # inches per matrix cell: room for two lines of text
+    # inches per matrix cell: room for two lines of 6.5 pt text, and a whole figure narrow
+    # enough (10.4 in, 1040 px, for 5 inputs and 3 gauges) that a page 760-1200 px wide
+    # shows that text at 7-9 px (at 1.17 in a cell it was 19 in wide: 4 px at 800 px)
+    cell = 0.6
     fig, axes = plt.subplots(O, G, figsize=(cell * D * G + 1.4, cell * D * O + 0.9),
                              squeeze=False, layout="constrained")
     for o in range(O):
@@ -119,11 +122,12 @@ def fig_s2(sob):
                         # dark text on the pale middle of the scale, white on its ends
                         col = "w" if abs(m[i, j]) > 0.6 * vmax else "k"
                         ax.text(j, i, f"{m[i, j]:.3f}\n±{c[i, j]:.3f}", ha="center",
-                                va="center", fontsize=8, color=col)
+                                va="center", fontsize=6.5, color=col)
             ax.set_xticks(range(D), [_short(p) for p in params], rotation=45, ha="right",
-                          fontsize=8)
-            ax.set_yticks(range(D), [_short(p) for p in params], fontsize=8)
-            ax.set_title(f"S2 {LABELS.get(outs[o], outs[o])}, {float(gauges[g]):g} m")
+                          fontsize=7)
+            ax.set_yticks(range(D), [_short(p) for p in params], fontsize=7)
+            ax.set_title(f"S2 {LABELS.get(outs[o], outs[o])}, {float(gauges[g]):g} m",
+                         fontsize=8)
     fig.colorbar(im, ax=axes, shrink=0.6,
                  label=f"second-order index (1), scale ±{vmax:.2g}")
     return fig

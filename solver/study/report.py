@@ -130,27 +130,42 @@ def convergence_warnings(acc_dir, scheme=None) -> list:
     return out
 
 
+def resolution_section(ds, accuracy_dirs) -> str:
+    """HTML: the outputs that the accuracy study of the study's own scene and scheme shows
+    not converging with resolution, as one list under one sentence that says what it
+    means for the indices (seven paragraphs each repeating it were a wall of red)."""
+    notes = resolution_notes(ds, accuracy_dirs)
+    if not notes:
+        return ""
+    scene = yaml_scene(ds)
+    cells = scene.get("numerics", {}).get("cells")
+    return ("<p class='warn'><b>Resolution</b> (the accuracy study of this scene and scheme, "
+            f"docs/accuracy.md): the study runs at {cells} cells, so its indices describe "
+            "the model at that resolution; a change of resolution moves these outputs by "
+            "about the errors given, for every sample alike or not:</p><ul class='warn'>"
+            + "".join(f"<li>{html.escape(t)}</li>" for t in notes) + "</ul>")
+
+
+def yaml_scene(ds) -> dict:
+    """The study's resolved scene (its attribute), {} where there is none (another model)."""
+    import yaml
+
+    scene = yaml.safe_load(ds.attrs.get("scene") or "{}")
+    return scene if isinstance(scene, dict) else {}
+
+
 def resolution_notes(ds, accuracy_dirs) -> list:
     """Sentences for the study's outputs that the accuracy study of its own scene and
     scheme shows not converging with resolution (issue 8, item 7)."""
-    import yaml
-
     if not accuracy_dirs:
         return []
-    scene = yaml.safe_load(ds.attrs.get("scene") or "{}")
-    if not isinstance(scene, dict):  # a study of another model (tests): no scene
+    scene = yaml_scene(ds)
+    if not scene:  # a study of another model (tests): no scene
         return []
-    name = scene.get("name")
-    num = scene.get("numerics", {})
     notes = []
     for d in accuracy_dirs:
-        if Path(d).name != name:
-            continue
-        for t in convergence_warnings(d, num.get("scheme")):
-            notes.append(t + f" The study runs it at {num.get('cells')} cells: its indices "
-                         "describe the model at that resolution, and a change of resolution "
-                         "moves this output by about the errors above, for every sample alike "
-                         "or not (docs/accuracy.md).")
+        if Path(d).name == scene.get("name"):
+            notes += convergence_warnings(d, scene.get("numerics", {}).get("scheme"))
     return notes
 
 
@@ -343,8 +358,11 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
             ("s2", "Second-order indices", fig_s2(sob),
              "S2[i, j]: the share of variance due to the interaction of two parameters only.")]
     for o in map(str, sob["output"].values):
-        note = ("Each dot is one run. Red crosses: the flow never reached the gauge (arrival "
-                "censored at t_end)." if o == "arrival_time" else
+        n_cens = int(np.sum(sob["censored"].values)) if "censored" in sob else 0
+        note = (("Each dot is one run. Red crosses: the flow never reached the gauge (arrival "
+                 "censored at t_end)." if n_cens else
+                 "Each dot is one run (every run reached every gauge: no arrival is "
+                 "censored).") if o == "arrival_time" else
                 "Each dot is one run (where the flow never reached the gauge, the largest "
                 "depth that did, below the arrival threshold).")
         figs.append((f"scatter_{o}", f"{LABELS.get(o, o)} against each parameter",
@@ -422,8 +440,7 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
                if accuracy_dirs else "") + "</ul>"]
     body.append("<h2 id='dominant'>What dominates each output</h2>"
                 + "".join(f"<p>{html.escape(t)}</p>" for t in dominant_sentences(sob))
-                + "".join(f"<p class='warn'>Resolution: {html.escape(t)}</p>"
-                          for t in resolution_notes(ds, accuracy_dirs))
+                + resolution_section(ds, accuracy_dirs)
                 + estimator_note(sob))
     body.append("<h2 id='noise'>Numerical noise</h2>" + noise_section(sob, noise))
     body.append("<h2 id='bounds'>Runs outside physical bounds</h2>"
