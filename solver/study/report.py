@@ -481,11 +481,9 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
 
 
 def yaml_name(ds):
-    import yaml
-
     try:
-        return str(yaml.safe_load(ds.attrs["scene"]).get("name", ""))
-    except Exception:  # noqa: BLE001
+        return str(yaml_scene(ds).get("name", ""))
+    except Exception:  # noqa: BLE001  (unreadable scene YAML: no name)
         return ""
 
 
