@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from solver.kernels.build import EFFECTS
+from solver.kernels.options import EFFECTS
 
 VISCOUS_RATIO = 1.0e-2
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from solver.errors import InputError
-from solver.kernels.build import DEFAULT_SCHEME, EFFECTS, SCHEMES
+from solver.kernels.options import DEFAULT_SCHEME, EFFECTS, FRAMES, SCHEMES
 
 REQUIRED = object()
 
@@ -202,7 +202,7 @@ SCHEMA = {
         "gravity": Num(9.81, "m/s2", "gravitational acceleration", lo=0.1, hi=100.0),
     },
     "pore_pressure": {
-        "frame": Choice("flow", ("flow", "material"),
+        "frame": Choice("flow", FRAMES,
                         "flow: laid over the flow's current extent; material: carried by the mass"),
         "head": Num(0.0, "-", "lambda in the leading head_fraction", lo=0.0, hi=1.0),
         "body": Num(0.0, "-", "lambda behind the ramp", lo=0.0, hi=1.0),

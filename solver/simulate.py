@@ -26,9 +26,9 @@ import numpy as np
 
 from solver.earth import earth_pressure_coefficients
 from solver.errors import InputError, SimulationError
-from solver.kernels import template as T
-from solver.kernels.build import build_kernel
+from solver.kernels import layout as T
 from solver.kernels.physics import flow_frame_profile
+from solver.kernels.stepper import make_stepper
 from solver.scene import Scene, grid_cells
 
 UNITS = {
@@ -124,14 +124,20 @@ class Result:
 
 
 class Problem:
-    """A scene unpacked into the plain arrays and floats the kernel takes."""
+    """A scene unpacked, once, into the named arrays and numbers the kernel takes.
+
+    ``bed`` (rows B_*), ``constants`` (:class:`solver.kernels.layout.Constants`),
+    the gauges' cells and offsets and the snapshot times; :meth:`initial_state`
+    gives the state u (rows DEPTH, MOMENTUM, TRACER) and :meth:`new_work` the
+    work rows.
+    """
 
     def __init__(self, scene: Scene):
         d = scene.data
         self.scene = scene
         self.effects = scene.effects
         num, mat, pp, out = d["numerics"], d["material"], d["pore_pressure"], d["output"]
-        self.kernel = build_kernel(self.effects, num["scheme"], pp["frame"])
+        self.kernel = make_stepper(self.effects, num["scheme"], pp["frame"])
         grid = scene.grid()
         self.grid = grid
         n = grid.x.size
@@ -174,17 +180,29 @@ class Problem:
         self.gauge_i = j + 2
         self.gauge_w = np.clip((gx - grid.x[j]) / dx, -0.5, 0.5)
         self.times = np.array(sorted(out["times"]), dtype=float)
+        self.bed = np.zeros((T.NBED, n + 4))
+        self.bed[T.B_X] = self.x
+        self.bed[T.B_SIN] = self.sin_t
+        self.bed[T.B_COS] = self.cos_t
+        self.bed[T.B_KAPPA] = self.kappa
+        self.constants = T.Constants(
+            dx=float(dx), g=float(self.g), tan_phi=self.tan_phi, k_a=float(self.k_a),
+            k_p=float(self.k_p), nu=float(self.nu), lam_head=float(self.lam[0]),
+            lam_body=float(self.lam[1]), head_fraction=float(self.lam[2]),
+            ramp_fraction=float(self.lam[3]), h_dry=float(self.h_dry), cfl=float(self.cfl),
+            threshold=float(self.threshold), hyd_dt=float(self.hyd_dt),
+            early_stop=bool(self.early_stop))
 
     def initial_state(self):
+        """The state u[NVAR, n + 4] at t = 0 (ghost cells not yet filled)."""
         n = self.n
-        h = np.zeros(n + 4)
-        q = np.zeros(n + 4)
-        m = np.zeros(n + 4)
+        u = np.zeros((T.NVAR, n + 4))
+        h, q, m = u[T.DEPTH], u[T.MOMENTUM], u[T.TRACER]
         h[2:-2] = self.scene.initial_depth(self.grid)
         q[2:-2] = h[2:-2] * self.scene.data["release"]["velocity"]
         if "pore_pressure" in self.effects and self.scene.data["pore_pressure"]["frame"] == "material":
             m[2:-2] = h[2:-2] * self.lambda_field(h, q, m)[2:-2]
-        return h, q, m
+        return u
 
     def new_work(self):
         return np.zeros((T.NWORK, self.n + 4))
@@ -194,7 +212,8 @@ class Problem:
         if "pore_pressure" not in self.effects:
             return np.zeros_like(h)
         w = self.new_work() if w is None else w
-        h2, q2, m2 = h.copy(), q.copy(), m.copy()
+        u2 = np.array([h, q, m], dtype=float)
+        h2, q2, m2 = u2[T.DEPTH], u2[T.MOMENTUM], u2[T.TRACER]
         wet = np.nonzero(h2[2:-2] > 0)[0]
         if wet.size == 0:
             return np.zeros_like(h)
@@ -206,8 +225,7 @@ class Problem:
             flow_frame_profile(h2, self.x, a, b, a, b, *self.lam, self.h_dry,
                                T.EXTENT_FRACTION, w[T.W_LAM])
         else:
-            self.kernel.coefficients(h2, q2, m2, w, a, b, self.n, self.x, self.cos_t, self.g,
-                                     self.k_a, self.k_p, *self.lam, self.h_dry)
+            self.kernel.coefficients(u2, w, self.bed, self.constants, a, b)
         lam = np.zeros_like(h)
         lam[a:b + 1] = w[T.W_LAM, a:b + 1]
         lam[h2 <= self.h_dry] = 0.0
@@ -232,21 +250,21 @@ def run(scene: Scene, progress=None) -> Result:
     p = Problem(scene)
     if progress is None:
         progress = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
-    h, q, m = p.initial_state()
+    u = p.initial_state()
+    h, q, m = u[T.DEPTH], u[T.MOMENTUM], u[T.TRACER]
     w = p.new_work()
     n, dx = p.n, p.grid.dx
     mass0 = float(h[2:-2].sum() * dx)
     ng = p.gauges.size
-    arrival = np.full(ng, np.nan)
-    peak = np.zeros(ng)
+    gst = np.zeros((T.NGAUGE, ng))
+    arrival, peak, gprev = gst[T.G_ARRIVAL], gst[T.G_PEAK], gst[T.G_PREV]
+    arrival[:] = np.nan
     p.kernel.fill_ghosts(h, q, m, n)
-    gprev = np.array([p.kernel.gauge_depth(h, int(j), float(wk))
-                      for j, wk in zip(p.gauge_i, p.gauge_w)])
+    gprev[:] = [p.kernel.gauge_depth(h, int(j), float(wk)) for j, wk in zip(p.gauge_i, p.gauge_w)]
     peak[:] = gprev
     for k in range(ng):
         if gprev[k] > p.threshold:
             arrival[k] = 0.0
-    gnew = np.zeros(ng)
     nh = int(math.floor(p.t_end / p.hyd_dt + 1e-9)) + 1
     gauge_time = p.hyd_dt * np.arange(nh)
     hyd = np.full((ng, nh), np.nan)
@@ -263,18 +281,13 @@ def run(scene: Scene, progress=None) -> Result:
     st_i[T.I_HI] = wet[-1] + 2
     st_i[T.I_HYD] = 1
     nt = p.times.size
-    snap_h = np.zeros((nt, n + 4))
-    snap_q = np.zeros((nt, n + 4))
-    snap_m = np.zeros((nt, n + 4))
+    snap = np.zeros((T.NVAR, nt, n + 4))
     k0 = int(np.searchsorted(p.times, 0.0, side="right"))  # snapshots at t <= 0
-    snap_h[:k0], snap_q[:k0], snap_m[:k0] = h, q, m
+    snap[:, :k0] = u[:, None, :]
     st_i[T.I_SNAP] = k0
     kern = p.kernel.advance
-    args = lambda steps: (h, q, m, w, p.x, p.sin_t, p.cos_t, p.kappa, dx, p.g,  # noqa: E731
-                          p.tan_phi, p.k_a, p.k_p, p.nu, *p.lam, p.h_dry, p.cfl, p.t_end,
-                          steps, p.early_stop, p.gauge_i, p.gauge_w, p.threshold,
-                          arrival, peak, gprev, gnew, p.hyd_dt, hyd, p.times, snap_h, snap_q,
-                          snap_m, st_i, st_f)
+    args = lambda steps: (u, w, p.bed, p.constants, p.t_end, steps,  # noqa: E731
+                          p.gauge_i, p.gauge_w, gst, hyd, p.times, snap, st_i, st_f)
     kern(*args(0))  # zero steps: loads the compiled kernel outside the timing
     steps = 0
     cells = 0
@@ -306,7 +319,8 @@ def run(scene: Scene, progress=None) -> Result:
     cpu = time.process_time() - c0
     # A stopped or emptied state is final: later snapshots and samples equal it.
     ks = int(st_i[T.I_SNAP])
-    snap_h[ks:], snap_q[ks:], snap_m[ks:] = h, q, m
+    snap[:, ks:] = u[:, None, :]
+    snap_h, snap_q, snap_m = snap[T.DEPTH], snap[T.MOMENTUM], snap[T.TRACER]
     kh = int(st_i[T.I_HYD])
     if kh < nh:
         hyd[:, kh:] = gprev[:, None]

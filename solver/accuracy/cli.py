@@ -12,7 +12,7 @@ from solver.accuracy.settings import (DEFAULT_CELLS, DEFAULT_OUT, MAX_CELLS, MIN
 from solver.accuracy.solutions import exact_solution_for
 from solver.accuracy.study import accuracy_study
 from solver.errors import InputError
-from solver.kernels.build import SCHEMES
+from solver.kernels.options import SCHEMES
 from solver.scene import load_scene
 from solver.schema import check_plain_name
 

@@ -17,7 +17,7 @@ from solver.accuracy.settings import (CONVERGENCE_FROM, DEFAULT_CELLS, MAX_CELLS
                                       TIME_STEP_FACTOR)
 from solver.accuracy.solutions import exact_solution_for, l1_error
 from solver.errors import InputError
-from solver.kernels.build import SCHEMES
+from solver.kernels.options import SCHEMES
 from solver.scene import load_scene
 from solver.simulate import run
 
@@ -72,7 +72,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
     cells : list of int, optional
         Resolutions; default :data:`DEFAULT_CELLS`.
     schemes : list of str, optional
-        Schemes; default all of :data:`solver.kernels.build.SCHEMES`.
+        Schemes; default all of :data:`solver.kernels.options.SCHEMES`.
     overrides : iterable of str
         ``KEY=VALUE`` scene overrides, applied before the study's own
         (``numerics.cells``, ``numerics.scheme`` and, for an exact solution,

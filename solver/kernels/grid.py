@@ -1,0 +1,37 @@
+"""The grid's ghost cells and the reading of a depth at a point.
+
+Switch-free pieces of the time stepper (:mod:`solver.kernels.stepper`) that
+:mod:`solver.simulate` also calls directly.
+"""
+
+from numba import njit
+
+from solver.kernels.physics import JIT, minmod
+
+
+@njit(**JIT)
+def fill_ghosts(h, q, m, n):
+    """Wall at the upslope end (mirror), open (copy) at the downslope end."""
+    h[1] = h[2]
+    h[0] = h[3]
+    q[1] = -q[2]
+    q[0] = -q[3]
+    m[1] = m[2]
+    m[0] = m[3]
+    h[n + 2] = h[n + 1]
+    h[n + 3] = h[n + 1]
+    q[n + 2] = q[n + 1]
+    q[n + 3] = q[n + 1]
+    m[n + 2] = m[n + 1]
+    m[n + 3] = m[n + 1]
+
+
+@njit(**JIT)
+def gauge_depth(h, j, w):
+    """Depth (m) at offset ``w`` (cells, -0.5..0.5) from the centre of cell j.
+
+    The minmod-limited linear reconstruction of the cell that holds the
+    gauge: between the cell's neighbours' depths, never negative, zero in a
+    dry cell, and continuous in the state.
+    """
+    return h[j] + w * minmod(h[j] - h[j - 1], h[j + 1] - h[j])

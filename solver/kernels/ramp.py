@@ -1,0 +1,96 @@
+"""The earth-pressure ramp's stress response, taken implicitly (issue 8, item 7).
+
+Inside the ramp of :func:`solver.kernels.physics.earth_k` the longitudinal
+stress grows with the compression rate: a stiff diffusion of the velocity
+that an explicit stage cannot take at the Courant step.  These two pieces
+take it by linearised backward Euler, one tridiagonal solve per run of
+coupled cells; :mod:`solver.kernels.stepper` calls them where a scene has
+earth pressure.
+"""
+
+from numba import njit
+
+from solver.kernels.layout import W_EPA, W_TA, W_TB, W_TC, W_TR
+from solver.kernels.physics import JIT
+
+
+@njit(**JIT)
+def earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry):
+    """The earth-pressure ramp's stress, taken implicitly over a stage.
+
+    Inside the ramp (k_a < k < k_p, solver.kernels.physics.earth_k) the
+    longitudinal stress depends on the strain rate, d(sigma)/d(-v_x) = A =
+    g cos(th) (1 - lam) h^2 (k_p - k_a) / (2 EP_RATE): a diffusion of v with
+    coefficient A / h, 10-30 m2/s in the flume's deep part, 6-9 times beyond
+    what the explicit stage can take at the Courant step at 600 cells, and
+    more as dx falls (issue 8, item 7: outputs then depended on the time
+    step, and the two second-order schemes converged to different values).
+    The stage took the stress at k(v_x^n); this adds the change of k over the
+    stage by backward Euler, linearised:
+
+        hn u - dt / dx^2 [A_+ (u_+ - u) - A_- (u - u_-)] = hn u*,
+
+    u = v^new - v^n, u* = qn / hn - v^n (qn the stage's momentum before
+    friction and drag), A at a face the smaller of its two cells' (a film
+    beside a deep cell is not slaved to it).  A is weighted by
+    physics.ramp_window, continuous in the strain rate and 0 at rest.
+
+    The matrix is diag(hn) plus a graph Laplacian: each u is a convex
+    combination of the u*, so the step is stable at any dt and adds no
+    extremum; the face terms cancel in pairs, so momentum is conserved.  A
+    cell at or below h_dry is not coupled.  Solved run by run (ramp_run);
+    overwrites qn where a cell is coupled.  The linearisation and the window
+    add an error of order dt (backward Euler) where the ramp is active.
+    """
+    epa = w[W_EPA]
+    # Only faces with both cells in the ramp's window and wet couple anything; the
+    # system falls apart into runs of coupled cells, each solved on its own, and
+    # every other cell keeps its explicit momentum untouched (most cells, most steps:
+    # the solve then costs a scan).
+    i = a
+    while i < b:
+        if epa[i] > 0.0 and epa[i + 1] > 0.0 and hn[i] > h_dry and hn[i + 1] > h_dry:
+            e = i + 1
+            while e < b and epa[e + 1] > 0.0 and hn[e + 1] > h_dry:
+                e += 1
+            ramp_run(h, q, hn, qn, w, i, e, dt / (dx * dx), h_dry)
+            i = e + 1
+        else:
+            i += 1
+
+
+@njit(**JIT)
+def ramp_run(h, q, hn, qn, w, s, e, r2, h_dry):
+    """The implicit ramp step (earth_pressure_implicit) on one run s..e of coupled cells.
+
+    Every face inside the run couples its two cells; the faces at its ends
+    couple nothing.  Thomas algorithm (the matrix is diagonally dominant: no
+    pivoting); overwrites qn[s..e].
+    """
+    epa = w[W_EPA]
+    ta = w[W_TA]
+    tb = w[W_TB]
+    tc = w[W_TC]
+    tr = w[W_TR]
+    for i in range(s, e + 1):
+        hi_ = hn[i]
+        vn = q[i] / h[i] if h[i] > h_dry else 0.0
+        tr[i] = qn[i] - hi_ * vn
+        af = r2 * min(epa[i], epa[i + 1]) if i < e else 0.0
+        tc[i] = -af
+        tb[i] = hi_ + af
+        if i > s:
+            ta[i] = tc[i - 1]
+            tb[i] -= tc[i - 1]
+        else:
+            ta[i] = 0.0
+    for i in range(s + 1, e + 1):
+        f = ta[i] / tb[i - 1]
+        tb[i] -= f * tc[i - 1]
+        tr[i] -= f * tr[i - 1]
+    tr[e] /= tb[e]
+    for i in range(e - 1, s - 1, -1):
+        tr[i] = (tr[i] - tc[i] * tr[i + 1]) / tb[i]
+    for i in range(s, e + 1):
+        vn = q[i] / h[i] if h[i] > h_dry else 0.0
+        qn[i] = hn[i] * (vn + tr[i])

@@ -1,0 +1,808 @@
+"""The time stepper of Iverson's (1997) eq. (1), built for one scene's effects and scheme.
+
+:func:`make_stepper` is a factory: the effects a scene calls for, its scheme
+and its pore-pressure frame become frozen booleans (``BED_FRICTION``,
+``SECOND_ORDER``, ...) captured by the functions it defines, so ``if
+VISCOUS:`` tests a compile-time constant and numba drops the branch that is
+not taken: an effect that is off is not in the compiled code
+(tests/test_kernels.py reads the LLVM IR).  The code that runs is the code
+below; nothing is generated.
+
+How the pieces are compiled, and why (numba 0.68, measured): the two entry
+points, :func:`advance` and :func:`coefficients` of the returned
+:class:`Stepper`, are ``njit(cache=True)`` closures; numba's cache key holds
+a closure's bytecode and the pickled values it captures, so each choice of
+effects and scheme has its own cached machine code that a new process (a
+dask worker) loads.  The pieces they call are ``register_jitable`` closures,
+compiled into their caller: an njit closure that captured another njit
+closure never hit the cache (a dispatcher pickles with a per-process uuid),
+and first-class function arguments recompile in every process.  For the
+same reason the pieces reach module-level numba functions through their
+module (``physics.minmod``), which pickles by name.  numba's cache does not
+follow calls into other files, so :data:`SOURCE_DIGEST`, a hash of every
+kernel source file, is captured by the entry points: an edit of any of them
+is a new key.
+
+Discretisation (finite volumes on a uniform grid along the bed, two ghost
+cells at each end; index i = 2 .. n+1 are the real cells):
+
+* HLL face fluxes (``physics.hll_face``) on reconstructed depth and
+  velocity, piecewise constant (``hll1``) or minmod-limited linear (MUSCL),
+  advanced by one MUSCL-Hancock stage (van Leer 1984, doi:10.1137/0905001;
+  ``hll1`` and the default ``hll2``) or by two stages of SSP-RK2 (Shu &
+  Osher 1988, doi:10.1016/0021-9991(88)90177-5; ``hll2-rk2``).
+* The longitudinal stress -g cos(th) h [k d/dx((1 - lam) h) + d/dx(lam h)]
+  with k multiplying the gradient: each cell multiplies the difference of its
+  two faces' pressure weights by its own beta = g cos(th) (k (1 - lam) + lam);
+  the rest of the term, -g cos(th) (1 - k) h^2 dlam/dx, is a cell source
+  (lam_x from :func:`coefficients`, row W_DLAM), in the Hancock predictor too;
+  the one-stage MUSCL-Hancock update takes the sources' depth at mid-step.
+* The material-frame tracer lam h moves with the mass flux, lam at each face
+  from the same limited reconstruction as the depth (``lam_face``).
+* Faces between two cells at rest (q = 0 exactly on both sides) carry no mass
+  and no numerical diffusion (``physics.rest_face``), so a heap that friction
+  holds stays exactly at rest.
+* Inside the earth-pressure ramp (k between k_a and k_p) the stress's
+  response to the strain rate, a stiff diffusion of v, by linearised
+  backward Euler in every stage (:mod:`solver.kernels.ramp`), before friction.
+* Gravity explicit; Coulomb friction and viscous drag implicit in every stage
+  (``resistance``), after every other force of the stage.
+* Only cells within two of the wet region are updated.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from numba import njit
+from numba.extending import register_jitable
+
+from solver.kernels import grid, physics, ramp
+from solver.kernels.layout import (
+    B_COS, B_KAPPA, B_SIN, B_X, DEPTH, EXTENT_FRACTION, F_CLIP, F_DT, F_OUT, F_T,
+    G_ARRIVAL, G_NEW, G_PEAK, G_PREV, I_CELLS, I_FAIL, I_HI, I_HYD, I_LO, I_SNAP,
+    I_STATUS, I_STEPS, MOMENTUM, ST_EMPTY, ST_FAILED, ST_STEPS, ST_STOPPED, ST_TIME,
+    STAGE_NEGATIVE, STAGE_NONFINITE, STAGE_OK, TRACER, W_BETA, W_DLAM, W_EPA, W_FADV,
+    W_FH, W_FM, W_H1, W_H2, W_K, W_LAM, W_M1, W_M2, W_PW, W_Q1, W_Q2, W_S, W_V, W_VCAP,
+)
+from solver.kernels.options import EFFECTS, FRAMES, SCHEMES
+
+K_NEIGHBOUR = 1.0e-2      # a neighbour thinner than this fraction does not set k (ramp to 2x)
+NEG_TOL = 1.0e-14         # negative depths above -NEG_TOL * max h are round-off
+MAX_HALVINGS = 20         # a step whose stage gives a negative depth is halved at most this often
+
+#: the entry points' compile options; the pieces take the same, less the cache
+JIT = physics.JIT
+PIECE = {k: v for k, v in JIT.items() if k not in ("cache", "nogil")}
+piece = register_jitable(**PIECE)
+
+_HERE = Path(__file__).resolve().parent
+#: every file whose code is compiled into a stepper (see the module header)
+SOURCE_DIGEST = hashlib.sha256(b"".join(
+    (_HERE / f).read_bytes() for f in ("stepper.py", "physics.py", "ramp.py", "grid.py",
+                                       "layout.py"))).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Stepper:
+    """The compiled time stepper for one (effects, scheme, frame).
+
+    ``advance`` and ``coefficients`` are the compiled entry points (see
+    :func:`make_stepper`); ``fill_ghosts`` and ``gauge_depth`` are the
+    switch-free pieces of :mod:`solver.kernels.grid`.
+    """
+
+    effects: frozenset
+    scheme: str
+    frame: str
+    advance: object
+    coefficients: object
+    fill_ghosts: object = grid.fill_ghosts
+    gauge_depth: object = grid.gauge_depth
+
+
+_made: dict = {}
+
+
+def make_stepper(effects, scheme: str, frame: str = "flow") -> Stepper:
+    """The time stepper that computes exactly ``effects`` with ``scheme``.
+
+    Parameters
+    ----------
+    effects : iterable of str
+        Names from :data:`solver.kernels.options.EFFECTS`.
+    scheme : str
+        A key of :data:`solver.kernels.options.SCHEMES`.
+    frame : str
+        The pore-pressure frame, ``"flow"`` or ``"material"`` (ignored without
+        ``pore_pressure``).
+
+    Returns
+    -------
+    Stepper
+        Made once per process for each choice; numba compiles it on first use
+        or loads it from its cache.
+    """
+    effects = frozenset(effects)
+    unknown = effects.difference(EFFECTS)
+    if unknown:
+        raise ValueError(f"unknown effects {sorted(unknown)}; allowed: {list(EFFECTS)}")
+    if scheme not in SCHEMES:
+        raise ValueError(f"unknown scheme {scheme!r}; allowed: {list(SCHEMES)}")
+    if frame not in FRAMES:
+        raise ValueError(f"unknown pore-pressure frame {frame!r}; allowed: {list(FRAMES)}")
+    if "pore_pressure" not in effects:
+        frame = "flow"
+    key = (effects, scheme, frame)
+    if key not in _made:
+        _made[key] = _build(*key)
+    return _made[key]
+
+
+def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
+    # The choice, as the constants the pieces test (frozen: numba folds them).
+    BED_FRICTION = "bed_friction" in effects
+    PORE_PRESSURE = "pore_pressure" in effects
+    EARTH_PRESSURE = "earth_pressure" in effects
+    VISCOUS = "viscous" in effects
+    CURVATURE = "curvature" in effects
+    SECOND_ORDER, integrator = SCHEMES[scheme]
+    HANCOCK = integrator == "hancock"     # one MUSCL-Hancock stage; else SSP-RK2
+    MATERIAL_FRAME = PORE_PRESSURE and frame == "material"
+    FLOW_FRAME = PORE_PRESSURE and not MATERIAL_FRAME
+    DIGEST = SOURCE_DIGEST
+
+    # ------------------------------------------------------------ plug-ins
+
+    @piece
+    def slope(d_minus, d_plus):
+        """The limited slope (per cell) from the differences to the two neighbours."""
+        if SECOND_ORDER:
+            return physics.minmod(d_minus, d_plus)
+        return 0.0
+
+    @piece
+    def basal_friction(v, lam, cos_t, kappa, g, tan_phi):
+        """Coulomb friction's deceleration per unit depth, g_n (1 - lam) tan(phi_bed) (m/s2).
+
+        g_n = g cos(th) + kappa v^2 on a curved bed (the centripetal
+        acceleration adds to the normal stress), never below 0.
+        """
+        if not BED_FRICTION:
+            return 0.0
+        gn = g * cos_t
+        if CURVATURE:
+            gn = max(gn + kappa * v * v, 0.0)
+        if PORE_PRESSURE:
+            return gn * (1.0 - lam) * tan_phi
+        return gn * tan_phi
+
+    @piece
+    def resistance(qs, h, dt, v, lam, cos_t, kappa, g, tan_phi, nu):
+        """Momentum after friction and drag over dt (``physics.resist``, implicit).
+
+        ``qs`` is the momentum from every other force, ``h`` the depth it
+        divides by (1 for a velocity), ``v`` and ``lam`` the cell's velocity
+        and pore-pressure ratio at the step's start, ``nu`` the viscous
+        coefficient (m2/s; for a velocity, divided by h^2).
+        """
+        if not (BED_FRICTION or VISCOUS):
+            return qs
+        tau = basal_friction(v, lam, cos_t, kappa, g, tan_phi)
+        return physics.resist(qs, h, dt, tau, nu if VISCOUS else 0.0)
+
+    # ---------------------------------------------------------- face values
+
+    @piece
+    def reconstruct(h, v, i, h_dry):
+        """Limited-linear depth and velocity at the west and east faces of cell i.
+
+        Face depths lie between neighbouring cell depths, so they are never
+        negative; velocity slopes ignore dry neighbours.
+        """
+        sh = slope(h[i] - h[i - 1], h[i + 1] - h[i])
+        if h[i] > h_dry:
+            dl = v[i] - v[i - 1] if h[i - 1] > h_dry else 0.0
+            dr = v[i + 1] - v[i] if h[i + 1] > h_dry else 0.0
+            sv = slope(dl, dr)
+            return h[i] - 0.5 * sh, v[i] - 0.5 * sv, h[i] + 0.5 * sh, v[i] + 0.5 * sv
+        return h[i] - 0.5 * sh, 0.0, h[i] + 0.5 * sh, 0.0
+
+    @piece
+    def predict(h, v, w, bed, c, i, hdt, hdx):
+        """MUSCL-Hancock: face values of cell i advanced by half a step.
+
+        The primitive equations h_t = -(v h_x + h v_x), v_t = -(v v_x + beta h_x)
+        - g cos(th) (1 - k) h lam_x + g sin(th) move the limited-linear face
+        values by hdt = dt / 2 (the lam_x term, with earth and pore pressure, is
+        the update's cell source divided by h, with the same gradient); friction
+        and drag act on the predicted velocity as in the update (a projection),
+        so a cell that friction holds predicts no motion.  If a predicted face
+        depth would be negative the cell falls back to first order.
+        """
+        h_dry = c.h_dry
+        sh = slope(h[i] - h[i - 1], h[i + 1] - h[i])
+        hc = h[i]
+        if hc <= h_dry:
+            return hc - 0.5 * sh, 0.0, hc + 0.5 * sh, 0.0
+        vc = v[i]
+        dl = vc - v[i - 1] if h[i - 1] > h_dry else 0.0
+        dr = v[i + 1] - vc if h[i + 1] > h_dry else 0.0
+        sv = slope(dl, dr)
+        hs = hc - hdx * (vc * sh + hc * sv)
+        vs = vc - hdx * (vc * sv + w[W_BETA, i] * sh) + hdt * c.g * bed[B_SIN, i]
+        if EARTH_PRESSURE and PORE_PRESSURE:
+            vs -= hdx * c.g * bed[B_COS, i] * (1.0 - w[W_K, i]) * hc * 0.5 * w[W_DLAM, i]
+        vs = resistance(vs, 1.0, hdt, vc, w[W_LAM, i], bed[B_COS, i], bed[B_KAPPA, i],
+                        c.g, c.tan_phi, c.nu / (hc * hc))
+        hw = hs - 0.5 * sh
+        he = hs + 0.5 * sh
+        if hw < 0.0 or he < 0.0:
+            return hc, vc, hc, vc
+        return hw, vs - 0.5 * sv, he, vs + 0.5 * sv
+
+    @piece
+    def lam_face(h, v, lam, i, side, h_dry, hdx):
+        """The tracer's ratio lam at the east (side 1) or west (side -1) face of cell i.
+
+        The same limited-linear reconstruction as the depth (dry neighbours give
+        no slope, as for the velocity), moved half a step by lam_t = -v lam_x
+        in the Hancock step (hdx = dt / (2 dx); 0 for SSP-RK2): with |v| dt <= dx
+        the value lies between the cell's and its neighbour's, so in [0, 1], and
+        a dry head stays dry as long as its own cells are dry.
+        """
+        if h[i] <= h_dry:
+            return lam[i]
+        lc = lam[i]
+        dl = lc - lam[i - 1] if h[i - 1] > h_dry else 0.0
+        dr = lam[i + 1] - lc if h[i + 1] > h_dry else 0.0
+        sl = slope(dl, dr)
+        return lc + sl * (0.5 * side - hdx * v[i])
+
+    # ----------------------------------------------------------- the stage
+
+    @piece
+    def cell_coefficients(h, q, m, w, bed, c, a, b):
+        """Velocity, pore-pressure ratio and pressure coefficient of cells a-2..b+2.
+
+        Returns the largest cell speed |v| + sqrt(beta h) (m/s) with the
+        Hancock step (which needs it before the fluxes), else 0.
+        """
+        h_dry = c.h_dry
+        g = c.g
+        x = bed[B_X]
+        cos_t = bed[B_COS]
+        v = w[W_V]
+        lam = w[W_LAM]
+        beta = w[W_BETA]
+        kk = w[W_K]
+        dlam = w[W_DLAM]
+        epa = w[W_EPA]
+        lo = a - 2
+        hi = b + 2
+        for i in range(lo, hi + 1):
+            v[i] = physics.desingularise(h[i], q[i], h_dry)
+        if FLOW_FRAME:
+            # Pore pressure laid over the flow's current extent (Iverson 1997, flume run).
+            physics.flow_frame_profile(h, x, a, b, lo, hi, c.lam_head, c.lam_body,
+                                       c.head_fraction, c.ramp_fraction, h_dry,
+                                       EXTENT_FRACTION, lam)
+        if MATERIAL_FRAME:
+            # Pore pressure carried by the mass: lam = (lam h) / h.
+            for i in range(lo, hi + 1):
+                if h[i] > h_dry:
+                    lam[i] = min(max(m[i] / h[i], 0.0), 1.0)
+                else:
+                    lam[i] = 0.0
+        cmax = 0.0
+        inv2dx = 0.5 / (x[3] - x[2])
+        for i in range(lo + 1, hi):
+            if EARTH_PRESSURE:
+                # the strain rate from the neighbours, each weighted by its depth
+                hc = h[i]
+                vc = v[i]
+                wl = physics.neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
+                wr = physics.neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
+                dvl = (vc - v[i - 1]) * wl
+                dvr = (v[i + 1] - vc) * wr
+                if PORE_PRESSURE:
+                    # lam_x 2 dx for the pore-pressure source (predictor and
+                    # update), with the same weights
+                    if hc > h_dry:
+                        lc = lam[i]
+                        dlam[i] = (lc - lam[i - 1]) * wl + (lam[i + 1] - lc) * wr
+                    else:
+                        dlam[i] = 0.0
+                k = physics.earth_k((dvl + dvr) * inv2dx, physics.EP_RATE, c.k_a, c.k_p)
+                kk[i] = k
+                if PORE_PRESSURE:
+                    beta[i] = g * cos_t[i] * (k * (1.0 - lam[i]) + lam[i])
+                    solid = 1.0 - lam[i]
+                else:
+                    beta[i] = g * cos_t[i] * k
+                    solid = 1.0
+                # Inside the ramp the stress g cos(th) (1 - lam) k h^2 / 2 grows with
+                # the compression rate -v_x: a diffusion of v that the explicit step
+                # cannot take at the Courant step (solver.kernels.ramp), weighted by a
+                # window continuous in the strain rate and 0 at rest (ramp_window).
+                psi = physics.ramp_window((dvl + dvr) * inv2dx, physics.EP_RATE)
+                if psi > 0.0:
+                    epa[i] = (0.5 * g * cos_t[i] * solid * hc * hc * (c.k_p - c.k_a)
+                              / physics.EP_RATE * psi)
+                else:
+                    epa[i] = 0.0
+            else:
+                beta[i] = g * cos_t[i]
+            if HANCOCK:
+                cmax = max(cmax, abs(v[i]) + math.sqrt(beta[i] * h[i]))
+        return cmax
+
+    @piece
+    def fluxes(h, q, w, bed, c, a, b, dt):
+        """Face fluxes of cells a..b from the coefficients in w; returns the max face speed."""
+        h_dry = c.h_dry
+        v = w[W_V]
+        lam = w[W_LAM]
+        beta = w[W_BETA]
+        fhs = w[W_FH]
+        fad = w[W_FADV]
+        pws = w[W_PW]
+        spd = w[W_S]
+        fms = w[W_FM]
+        hdt = 0.5 * dt
+        hdx = 0.5 * dt / c.dx
+        # the tracer's face values move half a step with the Hancock step only
+        lhdx = hdx if HANCOCK else 0.0
+        if HANCOCK:
+            _, _, hl_next, vl_next = predict(h, v, w, bed, c, a - 1, hdt, hdx)
+        else:
+            _, _, hl_next, vl_next = reconstruct(h, v, a - 1, h_dry)
+        for f in range(a, b + 2):
+            hl = hl_next
+            vl = vl_next
+            if HANCOCK:
+                hr, vr, hl_next, vl_next = predict(h, v, w, bed, c, f, hdt, hdx)
+            else:
+                hr, vr, hl_next, vl_next = reconstruct(h, v, f, h_dry)
+            bf = max(beta[f - 1], beta[f])
+            if q[f - 1] == 0.0 and q[f] == 0.0:
+                fh, fa, pw, s = physics.rest_face(hl, hr, bf, h_dry)
+            else:
+                fh, fa, pw, s = physics.hll_face(hl, vl, hr, vr, bf, h_dry)
+            fhs[f] = fh
+            fad[f] = fa
+            pws[f] = pw
+            spd[f] = s
+            if MATERIAL_FRAME:
+                if fh > 0.0:
+                    fms[f] = fh * lam_face(h, v, lam, f - 1, 1.0, h_dry, lhdx)
+                else:
+                    fms[f] = fh * lam_face(h, v, lam, f, -1.0, h_dry, lhdx)
+        if a == 2:
+            # The upslope wall: nothing crosses it.
+            fhs[2] = 0.0
+            if MATERIAL_FRAME:
+                fms[2] = 0.0
+        smax = 0.0
+        for f in range(a, b + 2):
+            smax = max(smax, spd[f])
+        return smax
+
+    @piece
+    def faces(h, q, m, w, bed, c, a, b, dt):
+        """Cell coefficients and face fluxes for cells a..b; returns the max face speed."""
+        cell_coefficients(h, q, m, w, bed, c, a, b)
+        return fluxes(h, q, w, bed, c, a, b, dt)
+
+    @piece
+    def update(h, q, m, hn, qn, mn, w, bed, c, a, b, dt, h_scale):
+        """One forward-Euler stage for cells a..b into (hn, qn, mn).
+
+        The explicit fluxes and sources give each cell's new depth and its
+        momentum before resistance; with earth pressure the ramp's stress is then
+        taken implicitly over the whole range (solver.kernels.ramp), in a
+        second pass; friction, drag and the speed cap (resist_cell) act last, per
+        cell.  Friction comes last so that it sees every force of the stage: a
+        cell the forces do not move stays exactly at rest, and a resting cell
+        beside a moving one is treated as the friction law says, not cut out of
+        the stress (a cut switched on and off between neighbouring inputs).
+
+        Returns
+        -------
+        code : int
+            STAGE_OK, STAGE_NEGATIVE (a negative depth: the caller halves dt)
+            or STAGE_NONFINITE.
+        cell : int
+            The first bad cell (ghosted index), -1 if none.
+        clipped : float
+            Depth (m) set to 0 from round-off negatives, summed over cells.
+        """
+        h_dry = c.h_dry
+        g = c.g
+        sin_t = bed[B_SIN]
+        cos_t = bed[B_COS]
+        v = w[W_V]
+        beta = w[W_BETA]
+        fhs = w[W_FH]
+        fad = w[W_FADV]
+        pws = w[W_PW]
+        kk = w[W_K]
+        dlam = w[W_DLAM]
+        fms = w[W_FM]
+        vcaps = w[W_VCAP]
+        r = dt / c.dx
+        neg = -NEG_TOL * h_scale
+        clipped = 0.0
+        for i in range(a, b + 1):
+            hi_ = h[i] - r * (fhs[i + 1] - fhs[i])
+            if hi_ < 0.0:
+                if hi_ < neg:
+                    return STAGE_NEGATIVE, i, clipped
+                clipped -= hi_
+                hi_ = 0.0
+            if HANCOCK and SECOND_ORDER:
+                # The one-stage MUSCL-Hancock step takes the sources' depth at
+                # mid-step, (h^n + h^(n+1)) / 2 (the trapezoid; h^(n+1) needs no
+                # source): with h^n, gravity's g sin th h was first order in time
+                # (measured on a smooth hump on 20 deg, tests/test_order.py).
+                hm = 0.5 * (h[i] + hi_)
+            else:
+                hm = h[i]
+            qs = (q[i] - r * ((fad[i + 1] - fad[i]) + beta[i] * (pws[i + 1] - pws[i]))
+                  + dt * g * sin_t[i] * hm)
+            acc_i = g * abs(sin_t[i])
+            if EARTH_PRESSURE and PORE_PRESSURE:
+                # The part of the longitudinal stress from the pore-pressure gradient
+                # that the face pressure (with lam fixed per cell) does not carry.
+                if h[i] > h_dry:
+                    src = g * cos_t[i] * (1.0 - kk[i]) * hm * dlam[i] * (0.5 / c.dx)
+                    qs -= dt * src * hm
+                    acc_i += abs(src)
+            # No cell may move faster than the fastest signal that can reach it:
+            # |v| <= max over i-1..i+1 of (|v_j| + 2 sqrt(beta_j h_j)) at the stage's
+            # start, plus what gravity and the pore-pressure source add in dt
+            # (the dam-break front speed v + 2c: Ritter 1892; the bound of the
+            # region {u + 2c <= M} that the shallow-water equations keep).  It
+            # acts only where a cell's depth comes from a tiny difference of mass
+            # fluxes while its momentum gets a full update (a draining tail
+            # or a film at a front: issue 8 measured 2.3 m/s beyond free fall
+            # in a 1.6e-9 m cell): a cap on q = h v, mass untouched, kinetic
+            # energy only lowered, continuous in the state.
+            cj = 0.0
+            for j in range(i - 1, i + 2):
+                cj = max(cj, abs(v[j]) + 2.0 * math.sqrt(beta[j] * max(h[j], 0.0)))
+            vcap = dt * acc_i + cj
+            hn[i] = hi_
+            if EARTH_PRESSURE:
+                # friction and drag wait for the ramp's implicit step (below)
+                qn[i] = qs
+                vcaps[i] = vcap
+            else:
+                qq = resist_cell(qs, hi_, vcap, i, w, bed, c, dt)
+                if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
+                    return STAGE_NONFINITE, i, clipped
+                qn[i] = qq
+            if MATERIAL_FRAME:
+                mm = m[i] - r * (fms[i + 1] - fms[i])
+                mn[i] = min(max(mm, 0.0), hi_)
+        if EARTH_PRESSURE:
+            ramp.earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, c.dx, h_dry)
+            for i in range(a, b + 1):
+                hi_ = hn[i]
+                qq = resist_cell(qn[i], hi_, vcaps[i], i, w, bed, c, dt)
+                if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
+                    return STAGE_NONFINITE, i, clipped
+                qn[i] = qq
+        return STAGE_OK, -1, clipped
+
+    @piece
+    def resist_cell(qs, hn, vcap, i, w, bed, c, dt):
+        """Momentum (m2/s) of cell i, of new depth hn, after friction, drag and the speed cap.
+
+        qs is its momentum from every other force of the stage; vcap its speed
+        cap (m/s, update).  0 in a cell at or below h_dry.
+        """
+        if hn <= c.h_dry:
+            return 0.0
+        qq = resistance(qs, hn, dt, w[W_V, i], w[W_LAM, i], bed[B_COS, i], bed[B_KAPPA, i],
+                        c.g, c.tan_phi, c.nu)
+        if abs(qq) > vcap * hn:
+            qq = vcap * hn if qq > 0.0 else -vcap * hn
+        return qq
+
+    # ---------------------------------------------------------- bookkeeping
+
+    @piece
+    def observe(h, q, m, t, dt, a, b, gauge_i, gauge_w, gst, hyd, hyd_dt, threshold,
+                snap_t, snap, st_i):
+        """Record what the step from t to t + dt crossed: snapshots, gauges, hydrographs.
+
+        Snapshots: the state at each ``snap_t`` inside the step, interpolated
+        linearly between its start (which :func:`commit` left in ``snap``)
+        and its end, so the time steps never depend on what is written out.
+        Gauges: arrival interpolated within the step, peak over every step.
+        Hydrographs: every sample inside the step, interpolated.
+        """
+        t_new = t + dt
+        ks0 = st_i[I_SNAP]
+        ks1 = ks0
+        while ks1 < snap_t.shape[0] and snap_t[ks1] <= t_new:
+            ks1 += 1
+        for ks in range(ks0, ks1):
+            fr = (snap_t[ks] - t) / dt
+            for i in range(a, b + 1):
+                s_h = snap[DEPTH, ks, i]
+                s_q = snap[MOMENTUM, ks, i]
+                s_m = snap[TRACER, ks, i]
+                snap[DEPTH, ks, i] = s_h + fr * (h[i] - s_h)
+                snap[MOMENTUM, ks, i] = s_q + fr * (q[i] - s_q)
+                snap[TRACER, ks, i] = s_m + fr * (m[i] - s_m)
+        st_i[I_SNAP] = ks1
+        gprev = gst[G_PREV]
+        gnew = gst[G_NEW]
+        for k in range(gauge_i.shape[0]):
+            d = grid.gauge_depth(h, gauge_i[k], gauge_w[k])
+            gnew[k] = d
+            if d > threshold and math.isnan(gst[G_ARRIVAL, k]):
+                gst[G_ARRIVAL, k] = t + dt * (threshold - gprev[k]) / (d - gprev[k])
+            if d > gst[G_PEAK, k]:
+                gst[G_PEAK, k] = d
+        kh = st_i[I_HYD]
+        while kh < hyd.shape[1] and kh * hyd_dt <= t_new * (1.0 + 1.0e-12):
+            frac = (kh * hyd_dt - t) / dt
+            frac = min(max(frac, 0.0), 1.0)
+            for k in range(gauge_i.shape[0]):
+                hyd[k, kh] = gprev[k] + frac * (gnew[k] - gprev[k])
+            kh += 1
+        st_i[I_HYD] = kh
+        for k in range(gauge_i.shape[0]):
+            gprev[k] = gnew[k]
+
+    @piece
+    def commit(h, q, m, hn, qn, mn, h2, q2, m2, two, a, b, t_new, h_dry, snap_t, snap, st_i):
+        """Make the step's result the state, and find what the next step needs.
+
+        With two stages (SSP-RK2, or a one-stage scheme's step from rest) the
+        state is the average of the start and stage 2 (hn, qn, mn); with one,
+        stage 1 (h2, q2, m2).  The start of every snapshot the step crosses is
+        kept in ``snap`` for :func:`observe`.
+
+        Returns (moving, changed, nlo, nhi, h_scale): whether any cell moves,
+        whether any depth changed, the new wet range (it can grow by at most one
+        cell a step, CFL <= 1), and the largest depth.
+        """
+        ks0 = st_i[I_SNAP]
+        ks = ks0
+        while ks < snap_t.shape[0] and snap_t[ks] <= t_new:
+            for i in range(a, b + 1):
+                snap[DEPTH, ks, i] = h[i]
+                snap[MOMENTUM, ks, i] = q[i]
+                snap[TRACER, ks, i] = m[i]
+            ks += 1
+        moving = False
+        changed = False
+        nlo = b + 1
+        nhi = a - 1
+        h_scale = 0.0
+        for i in range(a, b + 1):
+            h_old = h[i]
+            if two:
+                hh = 0.5 * (h[i] + hn[i])
+                # Friction stopped the cell in both stages, the first of them
+                # a whole step from q^n: it stops within this step.  (Averaging
+                # would only halve q each step and never reach 0.)  An averaged
+                # depth at or below h_dry is dry and carries no momentum.
+                if (q2[i] == 0.0 and qn[i] == 0.0) or hh <= h_dry:
+                    qq = 0.0
+                else:
+                    qq = 0.5 * (q[i] + qn[i])
+                if MATERIAL_FRAME:
+                    m[i] = 0.5 * (m[i] + mn[i])
+            else:
+                hh = h2[i]
+                qq = q2[i]
+                if MATERIAL_FRAME:
+                    m[i] = m2[i]
+            if hh != h_old:
+                changed = True
+            h[i] = hh
+            q[i] = qq
+            if qq != 0.0:
+                moving = True
+            if hh > 0.0:
+                nlo = min(nlo, i)
+                nhi = max(nhi, i)
+            h_scale = max(h_scale, hh)
+        return moving, changed, nlo, nhi, h_scale
+
+    # ----------------------------------------------------- the entry points
+
+    @njit(**JIT)
+    def coefficients(u, w, bed, c, a, b):
+        """The cell coefficients of cells a-2..b+2 of state u into w (W_V, W_LAM, W_BETA, ...).
+
+        What :func:`solver.simulate.Problem.lambda_field` reads the
+        pore-pressure ratio from.  Returns the largest cell speed (m/s) with
+        the Hancock step, else 0.
+        """
+        DIGEST  # noqa: B018  (in the cache key: see the module header)
+        return cell_coefficients(u[DEPTH], u[MOMENTUM], u[TRACER], w, bed, c, a, b)
+
+    @njit(**JIT)
+    def advance(u, w, bed, c, t_stop, max_steps, gauge_i, gauge_w, gst, hyd, snap_t, snap,
+                st_i, st_f):
+        """Advance the state u in place from st_f[F_T] to t_stop.
+
+        Parameters
+        ----------
+        u : ndarray (NVAR, n + 4)
+            Depth (m), momentum (m2/s) and pore-pressure tracer lam h (m) in rows
+            DEPTH, MOMENTUM, TRACER, with two ghost cells at each end.
+        w : ndarray (NWORK, n + 4)
+            Work rows (solver.kernels.layout).
+        bed : ndarray (NBED, n + 4)
+            Cell centres (m), bed slope sine and cosine, curvature (1/m).
+        c : Constants
+            The scene's numbers (solver.kernels.layout.Constants).
+        t_stop : float
+            End time of this call (s).
+        max_steps : int
+            Step budget of this call.
+        gauge_i, gauge_w : ndarray (n_gauges,)
+            Gauge cell (ghosted, the cell that holds the gauge) and the gauge's
+            offset from its centre in cells (grid.gauge_depth).
+        gst : ndarray (NGAUGE, n_gauges)
+            Arrival times (s, NaN until reached), peak depths (m), the depths at
+            the last step and a buffer (rows G_*).
+        hyd : ndarray (n_gauges, n_samples)
+            Hydrographs (m), filled up to the current time.
+        snap_t, snap : ndarray
+            Snapshot times (s, sorted) and the state at them, (NVAR, n_snap, n + 4),
+            zero where dry.
+        st_i, st_f : ndarray
+            Integer and float status (slots I_* and F_*), read and written.
+        """
+        DIGEST  # noqa: B018  (in the cache key: see the module header)
+        h = u[DEPTH]
+        q = u[MOMENTUM]
+        m = u[TRACER]
+        n = h.shape[0] - 4
+        dx = c.dx
+        cfl = c.cfl
+        h_dry = c.h_dry
+        hn = w[W_H1]
+        qn = w[W_Q1]
+        mn = w[W_M1]
+        h2 = w[W_H2]
+        q2 = w[W_Q2]
+        m2 = w[W_M2]
+        t = st_f[F_T]
+        lo = st_i[I_LO]
+        hi = st_i[I_HI]
+        steps = 0
+        cells = 0
+        status = ST_TIME
+        at_rest = True
+        h_scale = 0.0
+        s_prev = 0.0
+        for i in range(max(2, lo - 2), min(n + 1, hi + 2) + 1):
+            if q[i] != 0.0:
+                at_rest = False
+            h_scale = max(h_scale, h[i])
+        # Gravity alone moves material by (g sin th) dt^2 / 2 in a step, whatever
+        # the wave speeds: a layer micrometres deep has c ~ 4 mm/s, so the wave
+        # CFL allowed dt ~ 15 s from rest, gravity made 70 m/s in one stage and the
+        # step fell to negative depths and halvings (issue 8, micrometre-layer-flume).
+        # So dt is also at most sqrt(cfl dx / a_max), a_max = g max |sin th|: then a
+        # step moves nothing by more than cfl dx through gravity.  Inactive in
+        # ordinary runs (the flume: 0.13 s against ~0.008 s from the waves).
+        acc = 0.0
+        for i in range(2, n + 2):
+            acc = max(acc, c.g * abs(bed[B_SIN, i]))
+        dt_acc = math.sqrt(cfl * dx / acc) if acc > 0.0 else math.inf
+        while t < t_stop:
+            if steps >= max_steps:
+                status = ST_STEPS
+                break
+            a = max(2, lo - 2)
+            b = min(n + 1, hi + 2)
+            grid.fill_ghosts(h, q, m, n)
+            if HANCOCK:
+                # The predictor needs dt before the fluxes: estimate it from the cell
+                # speeds and the last step's face speeds, and redo the fluxes if the
+                # estimate was far off.
+                cmax = cell_coefficients(h, q, m, w, bed, c, a, b)
+                sest = max(cmax, s_prev)
+                dt = t_stop - t if sest <= 0.0 else min(cfl * dx / sest, dt_acc, t_stop - t)
+                smax = fluxes(h, q, w, bed, c, a, b, dt)
+                if smax * dt > 1.5 * cfl * dx:
+                    dt = min(cfl * dx / smax, dt_acc)
+                    smax = fluxes(h, q, w, bed, c, a, b, dt)
+                s_prev = smax
+            else:
+                smax = faces(h, q, m, w, bed, c, a, b, 0.0)
+                if smax <= 0.0:
+                    dt = t_stop - t
+                else:
+                    dt = min(cfl * dx / smax, dt_acc, t_stop - t)
+            if not (smax < 1.0e300):
+                st_i[I_FAIL] = a
+                status = ST_FAILED
+                break
+            if smax <= 0.0 and c.early_stop:
+                # Every face has both sides at or below h_dry: no wave can move
+                # anything, ever; the state is final (only dry films are left).
+                status = ST_STOPPED
+                break
+            # One-stage schemes take a step from complete rest with two stages
+            # (Heun): from rest every face is a rest face, so a single stage would
+            # accelerate cells without moving mass (energy up by O(dt^2)); the
+            # second stage moves it.  Rest that friction holds stays exact.
+            two = (not HANCOCK) or at_rest
+            out = 0.0
+            tries = 0
+            while True:
+                if HANCOCK and tries > 0:
+                    fluxes(h, q, w, bed, c, a, b, dt)
+                code, bad, clip = update(h, q, m, h2, q2, m2, w, bed, c, a, b, dt, h_scale)
+                out = w[W_FH, n + 2] if b == n + 1 else 0.0
+                if code == STAGE_OK and two:
+                    # The two cells beside the range on each side are dry (or
+                    # ghosts); give stage 2 their values.
+                    for i in (a - 2, a - 1, b + 1, b + 2):
+                        h2[i] = h[i]
+                        q2[i] = q[i]
+                        m2[i] = m[i]
+                    grid.fill_ghosts(h2, q2, m2, n)
+                    faces(h2, q2, m2, w, bed, c, a, b, dt)
+                    code, bad, clip2 = update(h2, q2, m2, hn, qn, mn, w, bed, c, a, b, dt,
+                                              h_scale)
+                    clip = 0.5 * (clip + clip2)
+                    if b == n + 1:
+                        out = 0.5 * (out + w[W_FH, n + 2])
+                if code == STAGE_NEGATIVE and tries < MAX_HALVINGS:
+                    # A negative depth: the wave-speed estimate was too small.
+                    dt *= 0.5
+                    tries += 1
+                    continue
+                break
+            if code != STAGE_OK:
+                st_i[I_FAIL] = bad
+                status = ST_FAILED
+                break
+            t_new = t + dt
+            moving, changed, nlo, nhi, h_scale = commit(
+                h, q, m, hn, qn, mn, h2, q2, m2, two, a, b, t_new, h_dry, snap_t, snap, st_i)
+            st_f[F_OUT] += dt * out
+            st_f[F_CLIP] += dx * clip
+            st_f[F_DT] = dt
+            steps += 1
+            cells += b - a + 1
+            observe(h, q, m, t, dt, a, b, gauge_i, gauge_w, gst, hyd, c.hyd_dt, c.threshold,
+                    snap_t, snap, st_i)
+            t = t_new
+            if nhi < nlo:
+                status = ST_EMPTY
+                lo = 2
+                hi = 2
+                break
+            lo = nlo
+            hi = nhi
+            if c.early_stop and at_rest and not moving and not changed:
+                # This step started and ended with every cell at rest and moved no
+                # mass: friction held every cell, and the next step would repeat
+                # it exactly.  The state is final.
+                status = ST_STOPPED
+                break
+            at_rest = not moving
+        st_f[F_T] = t
+        st_i[I_STEPS] = steps
+        st_i[I_CELLS] = cells
+        st_i[I_STATUS] = status
+        st_i[I_LO] = lo
+        st_i[I_HI] = hi
+
+    return Stepper(effects, scheme, frame, advance, coefficients)
