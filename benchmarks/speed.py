@@ -22,7 +22,7 @@ import sys
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 # This file is named like the package: keep its own folder off the import path.
 
-from solver.kernels.build import SCHEMES
+from solver.kernels.options import SCHEMES
 from solver.scene import load_scene
 from solver.simulate import run
 

@@ -16,7 +16,7 @@ import pytest
 from solver import accuracy as acc
 from solver.cli import main
 from solver.errors import InputError
-from solver.kernels.build import SCHEMES
+from solver.kernels.options import SCHEMES
 from solver.scene import load_scene
 from solver.simulate import run
 

@@ -2,7 +2,7 @@
 
 Every case is a scene from ``config/scenes`` with ``--set``-style overrides
 (CASES below, with what each tests), run with ``numerics.early_stop=false``,
-100 snapshots and every scheme of :data:`solver.kernels.build.SCHEMES` (the
+100 snapshots and every scheme of :data:`solver.kernels.options.SCHEMES` (the
 16,000-cell flume: the default scheme only); the 32 corners of the default
 study's parameter box (read from ``config/config.yaml``) are cases too.  The
 solver's own state is logged after every time step (:func:`per_step`), so the
@@ -52,6 +52,7 @@ and a fix turns the mark into a failure that asks for its removal.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import itertools
 import math
@@ -64,8 +65,9 @@ import yaml
 
 from solver import simulate
 from solver.bounds import earliest_arrival, speed_bound
-from solver.kernels import template as T
-from solver.kernels.build import DEFAULT_SCHEME, SCHEMES, build_kernel
+from solver.kernels import layout as T
+from solver.kernels.options import DEFAULT_SCHEME, SCHEMES
+from solver.kernels.stepper import make_stepper
 from solver.scene import load_scene
 
 pytestmark = pytest.mark.slow
@@ -233,28 +235,27 @@ CASE = {c.id: c for c in CASES}
 def per_step(scene, record):
     """Call ``record(h, q, t)`` with the solver's state after every time step.
 
-    Wraps the compiled kernel's ``advance`` and makes :func:`solver.simulate.run`
-    call it one step at a time (``simulate.CHUNK_STEPS = 1``); ``run`` looks
-    both up when it runs.  The caller checks that it saw ``steps + 1`` states
+    Hands :func:`solver.simulate.run` a stepper whose ``advance`` is wrapped
+    (``simulate.make_stepper``) and makes it call it one step at a time
+    (``simulate.CHUNK_STEPS = 1``); ``run`` looks both up when it runs.  The caller checks that it saw ``steps + 1`` states
     (the zero-step warm-up call gives the initial state), so a change of that
     plumbing fails loudly instead of checking nothing.
     """
     d = scene.data
-    mod = build_kernel(scene.effects, d["numerics"]["scheme"], d["pore_pressure"]["frame"])
-    real = mod.advance
+    real = make_stepper(scene.effects, d["numerics"]["scheme"], d["pore_pressure"]["frame"])
 
     def wrapped(*args):
-        real(*args)  # (h, q, m, ..., st_i, st_f): template.advance
-        record(args[0], args[1], float(args[-1][T.F_T]))
+        real.advance(*args)  # (u, w, ..., st_i, st_f): stepper.advance
+        u = args[0]
+        record(u[T.DEPTH], u[T.MOMENTUM], float(args[-1][T.F_T]))
 
-    old = simulate.CHUNK_STEPS
-    mod.advance = wrapped
+    old = simulate.CHUNK_STEPS, simulate.make_stepper
+    simulate.make_stepper = lambda *a, **k: dataclasses.replace(real, advance=wrapped)
     simulate.CHUNK_STEPS = 1
     try:
         yield
     finally:
-        mod.advance = real
-        simulate.CHUNK_STEPS = old
+        simulate.CHUNK_STEPS, simulate.make_stepper = old
 
 
 def energy_model(scene):

@@ -14,7 +14,6 @@ import pytest
 
 import solver.accuracy.cli
 import solver.accuracy.study
-import solver.kernels.build
 import solver.simulate
 from solver.cli import main
 from solver.errors import ECHO_LIMIT, InputError, short_repr
@@ -64,7 +63,7 @@ def no_compute(monkeypatch):
     # where the accuracy study looks them up (solver/accuracy/study.py, cli.py)
     monkeypatch.setattr(solver.accuracy.study, "run", _computed)
     monkeypatch.setattr(solver.accuracy.cli, "accuracy_study", _computed)
-    monkeypatch.setattr(solver.kernels.build, "build_kernel", _computed)
+    monkeypatch.setattr(solver.simulate, "make_stepper", _computed)
 
 
 def refused(argv, words, capsys):

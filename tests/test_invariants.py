@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from solver.kernels.build import SCHEMES
+from solver.kernels.options import SCHEMES
 from solver.scene import list_scenes, load_scene
 from solver.simulate import run
 

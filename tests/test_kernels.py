@@ -5,11 +5,13 @@ import math
 import numpy as np
 import pytest
 
+import drive
 import reference as ref
 from solver.earth import earth_pressure_coefficients
 from solver.kernels import physics as ph
-from solver.kernels import template as T
-from solver.kernels.build import SCHEMES, render
+from solver.kernels import layout as T
+from solver.kernels.options import SCHEMES
+from solver.kernels.stepper import make_stepper
 from solver.scene import load_scene
 from solver.simulate import Problem
 
@@ -36,8 +38,9 @@ def random_state(n, seed, h_dry):
 
 
 def params(p, scheme, effects, frame):
-    order2, lim, stepper = SCHEMES[scheme]
-    return dict(hancock=stepper == "hancock", g=p.g, dx=p.grid.dx, h_dry=p.h_dry, cfl=p.cfl, k_a=p.k_a, k_p=p.k_p,
+    order2, integrator = SCHEMES[scheme]
+    lim = "minmod" if order2 else "zero"
+    return dict(hancock=integrator == "hancock", g=p.g, dx=p.grid.dx, h_dry=p.h_dry, cfl=p.cfl, k_a=p.k_a, k_p=p.k_p,
                 tan_phi=p.tan_phi, nu=p.nu, lam=p.lam, cos_t=p.cos_t, sin_t=p.sin_t,
                 kappa=p.kappa, order2=order2, limiter=lim, frame=frame,
                 pore="pore_pressure" in effects, earth="earth_pressure" in effects,
@@ -46,20 +49,7 @@ def params(p, scheme, effects, frame):
 
 
 def one_step(p, h, q, m):  # noqa: D103  (one kernel step from a given state)
-    w = p.new_work()
-    ng = 1
-    st_i = np.zeros(T.NI, dtype=np.int64)
-    st_f = np.zeros(T.NF)
-    wet = np.nonzero(h[2:-2] > 0)[0]
-    st_i[T.I_LO], st_i[T.I_HI] = wet[0] + 2, wet[-1] + 2
-    st_i[T.I_HYD] = 1
-    hyd = np.zeros((ng, 1))
-    p.kernel.advance(h, q, m, w, p.x, p.sin_t, p.cos_t, p.kappa, p.grid.dx, p.g, p.tan_phi,
-                     p.k_a, p.k_p, p.nu, *p.lam, p.h_dry, p.cfl, 1e9, 1, 0,
-                     np.array([10], dtype=np.int64), np.zeros(1), 0.01, np.full(1, np.nan),
-                     np.zeros(1), np.zeros(1), np.zeros(1), 1.0, hyd, np.zeros(0),
-                     np.zeros((0, p.n + 4)), np.zeros((0, p.n + 4)), np.zeros((0, p.n + 4)),
-                     st_i, st_f)
+    _, st_i, st_f = drive.advance(p, h, q, m, 1e9, 1)
     return st_f[T.F_DT], st_i
 
 
@@ -97,20 +87,69 @@ def test_step_matches_numpy_reference(scheme, effects, frame):
     assert np.all(qk[s][hk[s] <= p.h_dry] == 0.0)
 
 
-def test_effects_not_compiled_in():
-    """An effect that is off is cut out of the kernel source, not multiplied by zero."""
-    src = render([], "hll2")
-    for word in ("resist(", "tan_phi *", "kappa[i] * v", "earth_k(", "flow_frame_lambda(",
-                 "nu = nu_c", "fms["):
-        assert word not in src, word
-    full = render(ALL, "hll2", "material")
-    for word in ("resist(", "kappa[i] * v", "earth_k(", "nu = nu_c", "fms["):
-        assert word in full, word
-    assert "minmod(h[i]" in render([], "hll2")
-    assert "LIMITER(" not in render([], "hll2") and "vanleer(" not in render([], "hll2")
-    assert "always_two = False" in render([], "hll1") and "always_two = True" in render([], "hll2-rk2")
-    assert "zero(h[i]" in render([], "hll1")
-    assert "predict(" in render([], "hll2") and "predict(" not in render([], "hll2-rk2")
+# What only each effect or scheme calls: a piece of the stepper or a plug-in.  With
+# LLVM's optimisation off (NUMBA_OPT=0) nothing is inlined, so the compiled module
+# holds every function the kernel calls, and only those numba kept after it dropped
+# the branches of the effects that are off.
+OWNED = {
+    "bed_friction": ["physics7coulomb", "basal_friction"],
+    "viscous": ["physics12viscous_drag"],
+    "curvature": ["physics19normal_acceleration"],
+    "earth_pressure": ["physics7earth_k", "physics11ramp_window", "physics16neighbour_weight",
+                       "ramp23earth_pressure_implicit", "ramp8ramp_run"],
+    "flow_frame": ["physics18flow_frame_profile"],
+    "material_frame": ["lam_face"],
+    "hancock": ["predict"],
+    "rk2": ["reconstruct"],
+}
+IR_CASES = [([], "hll2", "flow"), (ALL, "hll2", "material"), (ALL, "hll2-rk2", "flow"),
+            (["viscous"], "hll1", "flow"), (["bed_friction", "pore_pressure"], "hll2", "flow"),
+            (["bed_friction", "curvature", "earth_pressure"], "hll2-rk2", "flow")]
+IR_SCRIPT = """
+import json, re, sys
+from solver.scene import load_scene
+from solver.simulate import run
+from solver.kernels.stepper import make_stepper
+out = []
+for eff, scheme, frame in json.loads(sys.argv[1]):
+    ov = [("effects", eff), ("numerics.scheme", scheme), ("pore_pressure.frame", frame),
+          ("numerics.t_end", 0.05), ("output.times", [0.05]), ("material.fluid_viscosity", 0.5)]
+    run(load_scene("surge-runout", ov), progress=lambda m: None)
+    adv = make_stepper(eff, scheme, frame).advance
+    ir = adv.inspect_llvm(adv.signatures[0])
+    out.append(sorted(set(re.findall(r'(?:define|declare)[^@]*@"?([^"(]+)', ir))))
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.slow
+def test_effects_not_compiled_in(tmp_path):
+    """An effect that is off is not in the compiled kernel: its functions are not in the IR.
+
+    Read from the LLVM IR of the whole compiled stepper, compiled afresh without
+    optimisation, for effect sets and schemes that switch each effect both ways.
+    """
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_OPT="0", NUMBA_CACHE_DIR=str(tmp_path))
+    res = subprocess.run([sys.executable, "-c", IR_SCRIPT, json.dumps(IR_CASES)], env=env,
+                         capture_output=True, text=True, check=True)
+    for (effects, scheme, frame), names in zip(IR_CASES, json.loads(res.stdout)):
+        pore = "pore_pressure" in effects
+        on = set(effects) | {"hancock" if SCHEMES[scheme][1] == "hancock" else "rk2"}
+        if pore:
+            on.add("material_frame" if frame == "material" else "flow_frame")
+        if "bed_friction" not in effects:
+            on.discard("curvature")  # curvature acts through friction's normal stress only
+        ours = [n for n in names if "solver7kernels" in n]
+        assert any("advance" in n for n in ours) and any("hll_face" in n for n in ours)
+        for what, marks in OWNED.items():
+            for mark in marks:
+                found = any(mark in n for n in ours)
+                assert found == (what in on), (effects, scheme, frame, what, mark, found)
 
 
 @pytest.mark.parametrize("phi_int,phi_bed,ka,kp", [(45, 25, 0.50, 5.5), (40, 30, 0.82, 4.0),
@@ -134,15 +173,17 @@ def test_earth_k_ignores_noise():
 
 
 def test_resist_projection_never_reverses():
+    """Coulomb friction then drag: never reverses, never speeds up, the closed form."""
     rng = np.random.default_rng(3)
     for _ in range(2000):
         qs, h, dt, tau, nu = rng.normal(0, 1), rng.uniform(1e-9, 1), rng.uniform(1e-5, 0.1), \
             rng.uniform(0, 10), rng.uniform(0, 1)
-        r = ph.resist(qs, h, dt, tau, nu)
+        r = ph.viscous_drag(ph.coulomb(qs, h, dt, tau), h, dt, nu)
         assert r * qs >= 0.0 and abs(r) <= abs(qs)
         expect = 0.0 if abs(qs) <= dt * tau * h else \
             math.copysign(abs(qs) - dt * tau * h, qs) / (1 + dt * nu / h ** 2)
         assert r == pytest.approx(expect, rel=1e-12, abs=1e-300)
+    assert ph.coulomb(0.3, 0.5, 0.01, 0.0) == 0.3 and ph.viscous_drag(0.3, 0.5, 0.01, 0.0) == 0.3
 
 
 def test_hll_face_against_formula_and_dry_sides():
@@ -243,11 +284,16 @@ def test_fresh_compile_equals_cached_kernel(tmp_path):
     import sys
 
     code = ("import json; from solver.scene import load_scene; from solver.simulate import run; "
-            "r = run(load_scene('usgs-flume-1995', ['material.phi_bed_deg=26.3', "
-            "'pore_pressure.body=0.77', 'numerics.cells=300']), progress=lambda m: None); "
+            "from solver.kernels.stepper import make_stepper; "
+            "s = load_scene('usgs-flume-1995', ['material.phi_bed_deg=26.3', "
+            "'pore_pressure.body=0.77', 'numerics.cells=300']); "
+            "r = run(s, progress=lambda m: None); "
+            "st = make_stepper(s.effects, 'hll2', 'flow').advance.stats; "
+            "print(json.dumps([sum(st.cache_hits.values()), sum(st.cache_misses.values())])); "
             "print(json.dumps([r.arrival.tolist(), r.peak.tolist(), r.depth.sum()]))")
-    env = dict(os.environ, DEBRISFLOW_CACHE_DIR=str(tmp_path), NUMBA_CACHE_DIR=str(tmp_path / "nb"))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
     runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                           check=True).stdout for _ in range(2)]
-    assert any(tmp_path.glob("kernels/*.py"))  # the first run compiled into the fresh cache
-    assert runs[0] == runs[1]
+                           check=True).stdout.splitlines() for _ in range(2)]
+    assert runs[0][0] == "[0, 1]"  # the first process compiled the kernel into the fresh cache
+    assert runs[1][0] == "[1, 0]"  # the second loaded it
+    assert runs[0][1] == runs[1][1]

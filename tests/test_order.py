@@ -14,7 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from solver.kernels import template as T
+import drive
+from solver.kernels import layout as T
 from solver.scene import load_scene
 from solver.simulate import Problem
 
@@ -61,18 +62,7 @@ def evolve(p, lam0=None):
     h[2:-2] = cell_average(hump, xs, dx)
     if lam0 is not None:
         m[2:-2] = cell_average(lambda x: hump(x) * lam0(x), xs, dx)
-    w = p.new_work()
-    st_i = np.zeros(T.NI, dtype=np.int64)
-    st_f = np.zeros(T.NF)
-    st_i[T.I_LO], st_i[T.I_HI] = 2, n + 1
-    hyd = np.zeros((1, 1))
-    st_i[T.I_HYD] = 1
-    p.kernel.advance(h, q, m, w, p.x, p.sin_t, p.cos_t, p.kappa, dx, p.g, p.tan_phi,
-                     p.k_a, p.k_p, p.nu, *p.lam, p.h_dry, p.cfl, T_END, 10 ** 7, 0,
-                     np.array([10], dtype=np.int64), np.zeros(1), 0.01, np.full(1, np.nan),
-                     np.zeros(1), np.zeros(1), np.zeros(1), 1.0, hyd, np.zeros(0),
-                     np.zeros((0, n + 4)), np.zeros((0, n + 4)), np.zeros((0, n + 4)),
-                     st_i, st_f)
+    _, st_i, st_f = drive.advance(p, h, q, m, T_END, 10 ** 7)
     assert st_i[T.I_STATUS] == T.ST_TIME and st_f[T.F_T] == pytest.approx(T_END)
     return x0, dx, h[2:-2].copy(), m[2:-2].copy()
 

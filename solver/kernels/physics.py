@@ -1,9 +1,9 @@
-"""Point-wise physics plug-ins called by the generated time-stepping kernels.
+"""Point-wise physics plug-ins called by the time stepper.
 
-Each function works on plain floats and is compiled by numba; the generated
-kernel (see :mod:`solver.kernels.template`) calls only the plug-ins for the
-effects a scene calls for.  Plug-ins of one family share one signature so the
-kernel generator can pick them by name:
+Each function works on plain floats (or fills one array) and is compiled by
+numba; the stepper (:mod:`solver.kernels.stepper`) calls only the plug-ins
+for the effects a scene calls for.  Plug-ins of one family share one
+signature:
 
 * limiters ``limiter(d_minus, d_plus) -> slope``: :func:`zero` (first order),
   :func:`minmod`, :func:`vanleer`, :func:`mc`;
@@ -12,9 +12,13 @@ kernel generator can pick them by name:
   that each cell can multiply the pressure gradient by its own coefficient
   (Iverson 1997, eq. 1b: the earth-pressure coefficient multiplies the
   gradient and is not differentiated);
-* the resistance :func:`resist`: Coulomb friction as a projection (it can stop
-  a flow but never reverse it) together with the implicit viscous drag
-  ``nu q / h^2`` (stable as h -> 0).
+* the resistance: :func:`coulomb`, Coulomb friction as a projection (it can
+  stop a flow but never reverse it), with the bed-normal acceleration
+  :func:`normal_acceleration` of a curved bed, and :func:`viscous_drag`, the
+  implicit viscous drag ``nu q / h^2`` (stable as h -> 0);
+* the earth-pressure coefficient :func:`earth_k` and the weights of the
+  ramp's implicit step and of gradients beside thin cells;
+* the flow-frame pore-pressure profile :func:`flow_frame_profile`.
 
 All quantities are SI: depth h (m), velocity v (m/s), momentum q = h v (m2/s).
 """
@@ -211,33 +215,50 @@ def rest_face(hl, hr, beta, h_dry):
 
 
 @njit(**JIT)
-def resist(qs, h, dt, tau, nu):
-    """Implicit Coulomb friction and viscous drag on one cell.
+def normal_acceleration(g, cos_t, kappa, v):
+    """The bed-normal acceleration g cos(th) + kappa v^2 on a curved bed (m/s2), never below 0.
 
-    Solves ``q (1 + dt nu / h^2) = q* - dt tau h sign(q*)`` with the Coulomb
-    part as a projection, ``max(0, |q*| - dt tau h)``: friction stops a flow
-    but never reverses it, and a cell whose driving force is below the
-    friction threshold stays exactly at rest.
+    The centripetal acceleration of flow along a bed of curvature kappa =
+    -d(theta)/dx adds to the normal stress, and with it to Coulomb friction
+    (Savage & Hutter 1991; Iverson 1997, eq. 1: g_n).
+    """
+    return max(g * cos_t + kappa * v * v, 0.0)
+
+
+@njit(**JIT)
+def coulomb(qs, h, dt, tau):
+    """Coulomb friction over dt as a projection: ``sign(q*) max(0, |q*| - dt tau h)``.
+
+    Friction stops a flow but never reverses it, and a cell whose driving
+    force is below the friction threshold stays exactly at rest.
 
     Parameters
     ----------
     qs : float
-        Momentum after the explicit update (m2/s).
+        Momentum after every other force of the stage (m2/s); a velocity with h = 1.
     h : float
         Depth after the update (m), > 0.
     dt : float
         Time step (s).
     tau : float
         Friction deceleration per unit depth, g_n (1 - lam) tan(phi_bed) (m/s2).
-    nu : float
-        Viscous coefficient v_f (m + 2) mu / rho (m2/s); 0 for no drag.
     """
     a = abs(qs) - dt * tau * h
     if a <= 0.0:
         return 0.0
     if qs < 0.0:
         a = -a
-    return a / (1.0 + dt * nu / (h * h))
+    return a
+
+
+@njit(**JIT)
+def viscous_drag(q, h, dt, nu):
+    """Implicit viscous drag ``nu q / h^2`` over dt: ``q / (1 + dt nu / h^2)``.
+
+    Backward Euler, so stable as h -> 0 (a thin film is slowed, never
+    reversed).  ``nu`` is v_f (m + 2) mu / rho (m2/s), Iverson 1997, eq. 1b.
+    """
+    return q / (1.0 + dt * nu / (h * h))
 
 
 @njit(**JIT)

@@ -47,6 +47,8 @@ cells at each end; index i = 2 .. n+1 are the real cells):
   backward Euler in every stage (:mod:`solver.kernels.ramp`), before friction.
 * Gravity explicit; Coulomb friction and viscous drag implicit in every stage
   (``resistance``), after every other force of the stage.
+* Curvature (``physics.normal_acceleration``) enters the normal stress of
+  the friction only, not the pressure's g cos(th) (README, the model's limits).
 * Only cells within two of the wet region are updated.
 """
 
@@ -166,33 +168,30 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
 
     @piece
     def basal_friction(v, lam, cos_t, kappa, g, tan_phi):
-        """Coulomb friction's deceleration per unit depth, g_n (1 - lam) tan(phi_bed) (m/s2).
-
-        g_n = g cos(th) + kappa v^2 on a curved bed (the centripetal
-        acceleration adds to the normal stress), never below 0.
-        """
-        if not BED_FRICTION:
-            return 0.0
-        gn = g * cos_t
+        """Coulomb friction's deceleration per unit depth, g_n (1 - lam) tan(phi_bed) (m/s2)."""
         if CURVATURE:
-            gn = max(gn + kappa * v * v, 0.0)
+            gn = physics.normal_acceleration(g, cos_t, kappa, v)
+        else:
+            gn = g * cos_t
         if PORE_PRESSURE:
             return gn * (1.0 - lam) * tan_phi
         return gn * tan_phi
 
     @piece
     def resistance(qs, h, dt, v, lam, cos_t, kappa, g, tan_phi, nu):
-        """Momentum after friction and drag over dt (``physics.resist``, implicit).
+        """Momentum after friction and drag over dt, both implicit (physics.coulomb, viscous_drag).
 
         ``qs`` is the momentum from every other force, ``h`` the depth it
         divides by (1 for a velocity), ``v`` and ``lam`` the cell's velocity
         and pore-pressure ratio at the step's start, ``nu`` the viscous
         coefficient (m2/s; for a velocity, divided by h^2).
         """
-        if not (BED_FRICTION or VISCOUS):
-            return qs
-        tau = basal_friction(v, lam, cos_t, kappa, g, tan_phi)
-        return physics.resist(qs, h, dt, tau, nu if VISCOUS else 0.0)
+        qq = qs
+        if BED_FRICTION:
+            qq = physics.coulomb(qq, h, dt, basal_friction(v, lam, cos_t, kappa, g, tan_phi))
+        if VISCOUS:
+            qq = physics.viscous_drag(qq, h, dt, nu)
+        return qq
 
     # ---------------------------------------------------------- face values
 
@@ -212,7 +211,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         return h[i] - 0.5 * sh, 0.0, h[i] + 0.5 * sh, 0.0
 
     @piece
-    def predict(h, v, w, bed, c, i, hdt, hdx):
+    def predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx):
         """MUSCL-Hancock: face values of cell i advanced by half a step.
 
         The primitive equations h_t = -(v h_x + h v_x), v_t = -(v v_x + beta h_x)
@@ -233,10 +232,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         dr = v[i + 1] - vc if h[i + 1] > h_dry else 0.0
         sv = slope(dl, dr)
         hs = hc - hdx * (vc * sh + hc * sv)
-        vs = vc - hdx * (vc * sv + w[W_BETA, i] * sh) + hdt * c.g * bed[B_SIN, i]
+        vs = vc - hdx * (vc * sv + beta[i] * sh) + hdt * c.g * sin_t[i]
         if EARTH_PRESSURE and PORE_PRESSURE:
-            vs -= hdx * c.g * bed[B_COS, i] * (1.0 - w[W_K, i]) * hc * 0.5 * w[W_DLAM, i]
-        vs = resistance(vs, 1.0, hdt, vc, w[W_LAM, i], bed[B_COS, i], bed[B_KAPPA, i],
+            vs -= hdx * c.g * cos_t[i] * (1.0 - kk[i]) * hc * 0.5 * dlam[i]
+        vs = resistance(vs, 1.0, hdt, vc, lam[i], cos_t[i], kappa[i],
                         c.g, c.tan_phi, c.nu / (hc * hc))
         hw = hs - 0.5 * sh
         he = hs + 0.5 * sh
@@ -352,19 +351,26 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         pws = w[W_PW]
         spd = w[W_S]
         fms = w[W_FM]
+        kk = w[W_K]
+        dlam = w[W_DLAM]
+        sin_t = bed[B_SIN]
+        cos_t = bed[B_COS]
+        kappa = bed[B_KAPPA]
         hdt = 0.5 * dt
         hdx = 0.5 * dt / c.dx
         # the tracer's face values move half a step with the Hancock step only
         lhdx = hdx if HANCOCK else 0.0
         if HANCOCK:
-            _, _, hl_next, vl_next = predict(h, v, w, bed, c, a - 1, hdt, hdx)
+            _, _, hl_next, vl_next = predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c,
+                                           a - 1, hdt, hdx)
         else:
             _, _, hl_next, vl_next = reconstruct(h, v, a - 1, h_dry)
         for f in range(a, b + 2):
             hl = hl_next
             vl = vl_next
             if HANCOCK:
-                hr, vr, hl_next, vl_next = predict(h, v, w, bed, c, f, hdt, hdx)
+                hr, vr, hl_next, vl_next = predict(h, v, beta, lam, kk, dlam, sin_t, cos_t,
+                                                   kappa, c, f, hdt, hdx)
             else:
                 hr, vr, hl_next, vl_next = reconstruct(h, v, f, h_dry)
             bf = max(beta[f - 1], beta[f])
