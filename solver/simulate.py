@@ -60,7 +60,7 @@ def run_bytes(data: dict) -> dict:
 
     ``hydrographs``: ``gauge_depth`` and its times, (gauges + 1) x
     (t_end / hydrograph_dt + 1) floats; ``snapshots``: the state at each of
-    ``output.times`` (h, q, m with ghost cells) and the depth, velocity and
+    ``output.times`` (h, q, lh with ghost cells) and the depth, velocity and
     pore-pressure ratio built from them, with their temporaries, about 8 x
     times x cells floats; ``work``: the state, the work array and the grid,
     (NWORK + 16) x (cells + 4) floats, with the cells the grid really has
@@ -197,30 +197,30 @@ class Problem:
         """The state u[NVAR, n + 4] at t = 0 (ghost cells not yet filled)."""
         n = self.n
         u = np.zeros((T.NVAR, n + 4))
-        h, q, m = u[T.DEPTH], u[T.MOMENTUM], u[T.TRACER]
+        h, q, lh = u[T.DEPTH], u[T.MOMENTUM], u[T.TRACER]
         h[2:-2] = self.scene.initial_depth(self.grid)
         q[2:-2] = h[2:-2] * self.scene.data["release"]["velocity"]
         if "pore_pressure" in self.effects and self.scene.data["pore_pressure"]["frame"] == "material":
-            m[2:-2] = h[2:-2] * self.lambda_field(h, q, m)[2:-2]
+            lh[2:-2] = h[2:-2] * self.lambda_field(h, q, lh)[2:-2]
         return u
 
     def new_work(self):
         return np.zeros((T.NWORK, self.n + 4))
 
-    def lambda_field(self, h, q, m, w=None):
-        """The pore-pressure ratio in every cell for the state (h, q, m)."""
+    def lambda_field(self, h, q, lh, w=None):
+        """The pore-pressure ratio in every cell for the state (h, q, lh); lh = lam h, the tracer."""
         if "pore_pressure" not in self.effects:
             return np.zeros_like(h)
         w = self.new_work() if w is None else w
-        u2 = np.array([h, q, m], dtype=float)
-        h2, q2, m2 = u2[T.DEPTH], u2[T.MOMENTUM], u2[T.TRACER]
+        u2 = np.array([h, q, lh], dtype=float)
+        h2, q2, lh2 = u2[T.DEPTH], u2[T.MOMENTUM], u2[T.TRACER]
         wet = np.nonzero(h2[2:-2] > 0)[0]
         if wet.size == 0:
             return np.zeros_like(h)
         a = max(2, wet[0] + 2 - 2)
         b = min(self.n + 1, wet[-1] + 2 + 2)
-        self.kernel.fill_ghosts(h2, q2, m2, self.n)
-        if self.scene.data["pore_pressure"]["frame"] == "material" and not np.any(m2):
+        self.kernel.fill_ghosts(h2, q2, lh2, self.n)
+        if self.scene.data["pore_pressure"]["frame"] == "material" and not np.any(lh2):
             # The initial material-frame lambda: the flow-frame profile on the release.
             flow_frame_profile(h2, self.x, a, b, a, b, *self.lam, self.h_dry,
                                T.EXTENT_FRACTION, w[T.W_LAM])
@@ -251,7 +251,7 @@ def run(scene: Scene, progress=None) -> Result:
     if progress is None:
         progress = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
     u = p.initial_state()
-    h, q, m = u[T.DEPTH], u[T.MOMENTUM], u[T.TRACER]
+    h, q, lh = u[T.DEPTH], u[T.MOMENTUM], u[T.TRACER]
     w = p.new_work()
     n, dx = p.n, p.grid.dx
     mass0 = float(h[2:-2].sum() * dx)
@@ -259,7 +259,7 @@ def run(scene: Scene, progress=None) -> Result:
     gst = np.zeros((T.NGAUGE, ng))
     arrival, peak, gprev = gst[T.G_ARRIVAL], gst[T.G_PEAK], gst[T.G_PREV]
     arrival[:] = np.nan
-    p.kernel.fill_ghosts(h, q, m, n)
+    p.kernel.fill_ghosts(h, q, lh, n)
     gprev[:] = [p.kernel.gauge_depth(h, int(j), float(wk)) for j, wk in zip(p.gauge_i, p.gauge_w)]
     peak[:] = gprev
     for k in range(ng):
@@ -320,14 +320,14 @@ def run(scene: Scene, progress=None) -> Result:
     # A stopped or emptied state is final: later snapshots and samples equal it.
     ks = int(st_i[T.I_SNAP])
     snap[:, ks:] = u[:, None, :]
-    snap_h, snap_q, snap_m = snap[T.DEPTH], snap[T.MOMENTUM], snap[T.TRACER]
+    snap_h, snap_q, snap_lh = snap[T.DEPTH], snap[T.MOMENTUM], snap[T.TRACER]
     kh = int(st_i[T.I_HYD])
     if kh < nh:
         hyd[:, kh:] = gprev[:, None]
     depth = snap_h[:, 2:-2].copy()
     with np.errstate(divide="ignore", invalid="ignore"):
         vel = np.where(depth > p.h_dry, snap_q[:, 2:-2] / depth, 0.0)
-    lamf = np.array([p.lambda_field(snap_h[k], snap_q[k], snap_m[k])[2:-2] for k in range(nt)])
+    lamf = np.array([p.lambda_field(snap_h[k], snap_q[k], snap_lh[k])[2:-2] for k in range(nt)])
     lamf = lamf.reshape(nt, n)
     t_stop = float(st_f[T.F_T])
     mass1 = float(h[2:-2].sum() * dx)

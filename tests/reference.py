@@ -1,6 +1,6 @@
 """A slow, vectorised NumPy re-implementation of one kernel step, for testing.
 
-It follows the discretisation described in :mod:`solver.kernels.template`
+It follows the discretisation described in :mod:`solver.kernels.stepper`
 (HLL faces on reconstructed depth and velocity, rest faces between resting
 cells, per-cell pressure coefficient, the earth-pressure ramp's stress by
 linearised backward Euler, implicit friction and drag, the signal-speed cap
@@ -29,7 +29,7 @@ def limiter(name, a, b):
     if name == "minmod":
         out = np.where(np.abs(a) < np.abs(b), a, b)
     elif name == "vanleer":
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             out = 2 * a * b / (a + b)
     else:  # mc
         c = 0.5 * (a + b)
@@ -49,7 +49,7 @@ def lam_field(h, m, x, P, a, b):
     if not P["pore"]:
         return np.zeros_like(h)
     if P["frame"] == "material":
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             lam = np.where(h > P["h_dry"], np.clip(m / h, 0, 1), 0.0)
         return lam
     # the extent: EXTENT_FRACTION of the mass lies behind the tail and as much
@@ -83,7 +83,7 @@ def stage(h, q, m, dt, x, P, a, b):
     hd = P["h_dry"]
     g = P["g"]
     N = h.size
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         v = np.where(h > hd, q / h, 0.0)
     lam = lam_field(h, m, x, P, a, b)
     # earth pressure coefficient per cell: a linear ramp from k_a (strain rate
@@ -128,7 +128,7 @@ def stage(h, q, m, dt, x, P, a, b):
                 gn = np.maximum(gn + P["kappa"] * v ** 2, 0.0)
             tau = gn * (1 - lam) * P["tan_phi"] if P["friction"] else 0.0 * h
             nu = P["nu"] if P["viscous"] else 0.0
-            with np.errstate(divide="ignore", invalid="ignore"):
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 amag = np.abs(vs) - 0.5 * dt * tau
                 vs = np.where(amag <= 0, 0.0, np.sign(vs) * amag / (1 + 0.5 * dt * nu / h ** 2))
             pw_, pe_ = hs - 0.5 * sh, hs + 0.5 * sh
@@ -150,7 +150,7 @@ def stage(h, q, m, dt, x, P, a, b):
     sl = np.where(~wr, vl_ - cl, np.where(~wl, vr_ - 2 * cr, np.minimum(vl_ - cl, vr_ - cr)))
     sr = np.where(~wr, vl_ + 2 * cl, np.where(~wl, vr_ + cr, np.maximum(vl_ + cl, vr_ + cr)))
     ql, qr = hl * vl_, hr * vr_
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         inv = 1.0 / (sr - sl)
         fh = np.where(sl >= 0, ql, np.where(sr <= 0, qr, (sr * ql - sl * qr + sl * sr * (hr - hl)) * inv))
         fa = np.where(sl >= 0, ql * vl_, np.where(sr <= 0, qr * vr_,
@@ -202,7 +202,7 @@ def stage(h, q, m, dt, x, P, a, b):
         gn = np.maximum(gn + P["kappa"][i] * v[i] ** 2, 0.0)
     tau = gn * (1 - lam[i]) * P["tan_phi"] if P["friction"] else np.zeros(i.size)
     nu = P["nu"] if P["viscous"] else 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         amag = np.abs(qs) - dt * tau * hn
         qq = np.where(amag <= 0, 0.0, np.sign(qs) * amag / (1 + dt * nu / hn ** 2))
     # the signal-speed cap: |v| <= max over i-1..i+1 of |v| + 2 sqrt(beta h), plus acc dt
@@ -236,7 +236,7 @@ def earth_pressure_implicit(h, q, hn, qn, vx, lam, cos_t, P, dt):
     if not np.any(A > 0):
         return qn
     live = hn > hd
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         vn = np.where(h > hd, q / h, 0.0)
     af = dt / P["dx"] ** 2 * np.minimum(A[:-1], A[1:]) * (live[:-1] & live[1:])
     M = np.diag(np.where(live, hn, 1.0))

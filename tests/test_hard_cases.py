@@ -428,10 +428,10 @@ def test_hard_case(case_id, scheme):
 # passed): a thin cell beside a deep one at a rest face got the deep column's
 # pressure without mass (volume-0.01m3: 200.9 m/s after the first step, bound
 # 3.34 m/s), a micrometre layer's wave CFL let gravity make
-# 67 m/s in one stage (template.advance: dt_acc), draining and film cells
-# exceeded free fall (template.update: the signal-speed cap caught all three), and gauges read
+# 67 m/s in one stage (stepper.advance: dt_acc), draining and film cells
+# exceeded free fall (stepper.update: the signal-speed cap caught all three), and gauges read
 # depth beyond a wet cell's front (volume-10000m3: 2 m reached at 0.016 s,
-# bound 0.0218 s; template.gauge_depth), hll2 films at h ~ 1e-9..1e-8 m that
+# bound 0.0218 s; grid.gauge_depth), hll2 films at h ~ 1e-9..1e-8 m that
 # sat at the signal-speed cap as it grew by 2 c_film a step (eps-0.001-flume
 # 42.51 against 42.36 m/s at 7.62 s, micrometre-layer-flume, volume-0.01m3;
 # gone with the update's gravity at the mid-step depth, (h^n + h^(n+1)) / 2,
@@ -484,7 +484,7 @@ def test_no_momentum_in_dry_cells(case_id, scheme):
 def test_rest_is_final(case_id, scheme):
     """A step that starts and ends with every cell at rest and moves no mass is final.
 
-    This is what the early stop relies on (template.advance): nothing may change
+    This is what the early stop relies on (stepper.advance): nothing may change
     after it, ever.  Checked on the solver's own state, step by step, with the
     early stop off.
     """

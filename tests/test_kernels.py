@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 import drive
 import reference as ref
@@ -11,7 +13,6 @@ from solver.earth import earth_pressure_coefficients
 from solver.kernels import physics as ph
 from solver.kernels import layout as T
 from solver.kernels.options import SCHEMES
-from solver.kernels.stepper import make_stepper
 from solver.scene import load_scene
 from solver.simulate import Problem
 
@@ -20,21 +21,22 @@ EFFECT_SETS = [[], ["bed_friction"], ["pore_pressure"], ["earth_pressure"],
                ["bed_friction", "pore_pressure", "earth_pressure"], ALL]
 
 
-def random_state(n, seed, h_dry):
-    rng = np.random.default_rng(seed)
+@st.composite
+def nearly_dry_states(draw, n, h_dry):
+    """(h, q, lh) with ghost cells: dry cells, cells just below, at and above h_dry, deep
+    cells beside them, cells at rest, a dry stretch at the wall and one wet cell at least."""
+    depth = st.one_of(st.sampled_from([0.0, 0.5 * h_dry, h_dry, 10.0 * h_dry]),
+                      st.floats(0.0, 0.5))
     h = np.zeros(n + 4)
-    h[2:-2] = rng.uniform(0.0, 0.5, n)
-    # dry cells, nearly dry cells just above and just below the dry depth
-    h[2:-2][rng.random(n) < 0.15] = 0.0
-    h[2:-2][rng.random(n) < 0.1] = 10 * h_dry
-    h[2:-2][rng.random(n) < 0.05] = 0.5 * h_dry
-    h[2:6] = 0.0  # a dry stretch at the wall end
-    v = rng.uniform(-3.0, 3.0, n + 4)
-    v[rng.random(n + 4) < 0.2] = 0.0  # cells at rest
+    h[2:-2] = draw(st.lists(depth, min_size=n, max_size=n))
+    h[2:6] = 0.0
+    k = draw(st.integers(6, n + 1))
+    h[k] = max(h[k], draw(st.floats(1.0e-3, 0.5)))
+    v = np.array(draw(st.lists(st.one_of(st.just(0.0), st.floats(-3.0, 3.0)),
+                               min_size=n + 4, max_size=n + 4)))
+    lam = np.array(draw(st.lists(st.floats(0.0, 1.0), min_size=n + 4, max_size=n + 4)))
     q = np.where(h > h_dry, h * v, 0.0)
-    lam = rng.uniform(0.0, 1.0, n + 4)
-    m = h * lam
-    return h, q, m
+    return h, q, h * lam
 
 
 def params(p, scheme, effects, frame):
@@ -60,22 +62,34 @@ CASES = ([(s, ALL, "flow") for s in SCHEMES] + [("hll1", ALL, "material")]
          + [("hll2", ALL, "material"), ("hll2-rk2", ALL, "material")])
 
 
+_problems: dict = {}
+
+
+def problem(scheme, effects, frame):
+    """The Problem of the reference comparison's scene for one kernel (made once)."""
+    key = (scheme, tuple(effects), frame)
+    if key not in _problems:
+        _problems[key] = Problem(load_scene("surge-runout", [
+            f"numerics.scheme={scheme}", f"effects={effects}", f"pore_pressure.frame={frame}",
+            "numerics.cells=60", "material.fluid_viscosity=0.5"]))
+    return _problems[key]
+
+
 @pytest.mark.parametrize("scheme,effects,frame", CASES,
                          ids=lambda c: c if isinstance(c, str) else "+".join(c) or "none")
 @pytest.mark.slow
-def test_step_matches_numpy_reference(scheme, effects, frame):
-    scene = load_scene("surge-runout", [f"numerics.scheme={scheme}", f"effects={effects}",
-                                        f"pore_pressure.frame={frame}", "numerics.cells=120",
-                                        "material.fluid_viscosity=0.5"])
-    p = Problem(scene)
-    h, q, m = random_state(p.n, seed=len(effects) + 7 * len(scheme), h_dry=p.h_dry)
+@given(data=st.data())
+def test_step_matches_numpy_reference(scheme, effects, frame, data):
+    """One step of the compiled kernel equals the NumPy reference on any nearly dry state."""
+    p = problem(scheme, effects, frame)
+    h, q, lh = data.draw(nearly_dry_states(p.n, p.h_dry), label="state")
     P = params(p, scheme, effects, frame)
     wet = np.nonzero(h[2:-2] > 0)[0]
     a, b = max(2, wet[0] + 2 - 2), min(p.n + 1, wet[-1] + 2 + 2)
-    he, qe, me, dte = ref.step(h, q, m, p.x, P, a, b)
-    hk, qk, mk = h.copy(), q.copy(), m.copy()
-    dtk, st = one_step(p, hk, qk, mk)
-    assert st[T.I_STATUS] != T.ST_FAILED
+    he, qe, me, dte = ref.step(h, q, lh, p.x, P, a, b)
+    hk, qk, mk = h.copy(), q.copy(), lh.copy()
+    dtk, st_i = one_step(p, hk, qk, mk)
+    assert st_i[T.I_STATUS] != T.ST_FAILED
     assert dtk == pytest.approx(dte, rel=1e-12)
     s = slice(2, -2)
     np.testing.assert_allclose(hk[s], he[s], rtol=1e-11, atol=1e-14)
@@ -109,7 +123,6 @@ IR_SCRIPT = """
 import json, re, sys
 from solver.scene import load_scene
 from solver.simulate import run
-from solver.kernels.stepper import make_stepper
 out = []
 for eff, scheme, frame in json.loads(sys.argv[1]):
     ov = [("effects", eff), ("numerics.scheme", scheme), ("pore_pressure.frame", frame),

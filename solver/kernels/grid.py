@@ -10,20 +10,20 @@ from solver.kernels.physics import JIT, minmod
 
 
 @njit(**JIT)
-def fill_ghosts(h, q, m, n):
+def fill_ghosts(h, q, lh, n):
     """Wall at the upslope end (mirror), open (copy) at the downslope end."""
     h[1] = h[2]
     h[0] = h[3]
     q[1] = -q[2]
     q[0] = -q[3]
-    m[1] = m[2]
-    m[0] = m[3]
+    lh[1] = lh[2]
+    lh[0] = lh[3]
     h[n + 2] = h[n + 1]
     h[n + 3] = h[n + 1]
     q[n + 2] = q[n + 1]
     q[n + 3] = q[n + 1]
-    m[n + 2] = m[n + 1]
-    m[n + 3] = m[n + 1]
+    lh[n + 2] = lh[n + 1]
+    lh[n + 3] = lh[n + 1]
 
 
 @njit(**JIT)

@@ -115,7 +115,7 @@ def ramp_window(vx, rate):
     """Weight (0..1) of a cell in the earth-pressure ramp's implicit step.
 
     The ramp's stress responds to the strain rate only for 0 < -vx < rate
-    (earth_k); the implicit step (template.earth_pressure_implicit) takes
+    (earth_k); the implicit step (solver.kernels.ramp) takes
     that response with this weight: 0 at rest, in extension (vx >= 0) and
     beyond the ramp (k = k_p), rising to 1 over the ramp's first EP_ONSET and
     falling to 0 over its last.  Continuous, so the coupling never switches

@@ -264,7 +264,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
     # ----------------------------------------------------------- the stage
 
     @piece
-    def cell_coefficients(h, q, m, w, bed, c, a, b):
+    def cell_coefficients(h, q, lh, w, bed, c, a, b):
         """Velocity, pore-pressure ratio and pressure coefficient of cells a-2..b+2.
 
         Returns the largest cell speed |v| + sqrt(beta h) (m/s) with the
@@ -293,7 +293,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             # Pore pressure carried by the mass: lam = (lam h) / h.
             for i in range(lo, hi + 1):
                 if h[i] > h_dry:
-                    lam[i] = min(max(m[i] / h[i], 0.0), 1.0)
+                    lam[i] = min(max(lh[i] / h[i], 0.0), 1.0)
                 else:
                     lam[i] = 0.0
         cmax = 0.0
@@ -398,14 +398,14 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         return smax
 
     @piece
-    def faces(h, q, m, w, bed, c, a, b, dt):
+    def faces(h, q, lh, w, bed, c, a, b, dt):
         """Cell coefficients and face fluxes for cells a..b; returns the max face speed."""
-        cell_coefficients(h, q, m, w, bed, c, a, b)
+        cell_coefficients(h, q, lh, w, bed, c, a, b)
         return fluxes(h, q, w, bed, c, a, b, dt)
 
     @piece
-    def update(h, q, m, hn, qn, mn, w, bed, c, a, b, dt, h_scale):
-        """One forward-Euler stage for cells a..b into (hn, qn, mn).
+    def update(h, q, lh, hn, qn, lhn, w, bed, c, a, b, dt, h_scale):
+        """One forward-Euler stage for cells a..b into (hn, qn, lhn).
 
         The explicit fluxes and sources give each cell's new depth and its
         momentum before resistance; with earth pressure the ramp's stress is then
@@ -492,8 +492,8 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                     return STAGE_NONFINITE, i, clipped
                 qn[i] = qq
             if MATERIAL_FRAME:
-                mm = m[i] - r * (fms[i + 1] - fms[i])
-                mn[i] = min(max(mm, 0.0), hi_)
+                lhs = lh[i] - r * (fms[i + 1] - fms[i])
+                lhn[i] = min(max(lhs, 0.0), hi_)
         if EARTH_PRESSURE:
             ramp.earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, c.dx, h_dry)
             for i in range(a, b + 1):
@@ -522,7 +522,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
     # ---------------------------------------------------------- bookkeeping
 
     @piece
-    def observe(h, q, m, t, dt, a, b, gauge_i, gauge_w, gst, hyd, hyd_dt, threshold,
+    def observe(h, q, lh, t, dt, a, b, gauge_i, gauge_w, gst, hyd, hyd_dt, threshold,
                 snap_t, snap, st_i):
         """Record what the step from t to t + dt crossed: snapshots, gauges, hydrographs.
 
@@ -542,10 +542,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             for i in range(a, b + 1):
                 s_h = snap[DEPTH, ks, i]
                 s_q = snap[MOMENTUM, ks, i]
-                s_m = snap[TRACER, ks, i]
+                s_lh = snap[TRACER, ks, i]
                 snap[DEPTH, ks, i] = s_h + fr * (h[i] - s_h)
                 snap[MOMENTUM, ks, i] = s_q + fr * (q[i] - s_q)
-                snap[TRACER, ks, i] = s_m + fr * (m[i] - s_m)
+                snap[TRACER, ks, i] = s_lh + fr * (lh[i] - s_lh)
         st_i[I_SNAP] = ks1
         gprev = gst[G_PREV]
         gnew = gst[G_NEW]
@@ -568,12 +568,12 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             gprev[k] = gnew[k]
 
     @piece
-    def commit(h, q, m, hn, qn, mn, h2, q2, m2, two, a, b, t_new, h_dry, snap_t, snap, st_i):
+    def commit(h, q, lh, hn, qn, lhn, h2, q2, lh2, two, a, b, t_new, h_dry, snap_t, snap, st_i):
         """Make the step's result the state, and find what the next step needs.
 
         With two stages (SSP-RK2, or a one-stage scheme's step from rest) the
-        state is the average of the start and stage 2 (hn, qn, mn); with one,
-        stage 1 (h2, q2, m2).  The start of every snapshot the step crosses is
+        state is the average of the start and stage 2 (hn, qn, lhn); with one,
+        stage 1 (h2, q2, lh2).  The start of every snapshot the step crosses is
         kept in ``snap`` for :func:`observe`.
 
         Returns (moving, changed, nlo, nhi, h_scale): whether any cell moves,
@@ -586,7 +586,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             for i in range(a, b + 1):
                 snap[DEPTH, ks, i] = h[i]
                 snap[MOMENTUM, ks, i] = q[i]
-                snap[TRACER, ks, i] = m[i]
+                snap[TRACER, ks, i] = lh[i]
             ks += 1
         moving = False
         changed = False
@@ -606,12 +606,12 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 else:
                     qq = 0.5 * (q[i] + qn[i])
                 if MATERIAL_FRAME:
-                    m[i] = 0.5 * (m[i] + mn[i])
+                    lh[i] = 0.5 * (lh[i] + lhn[i])
             else:
                 hh = h2[i]
                 qq = q2[i]
                 if MATERIAL_FRAME:
-                    m[i] = m2[i]
+                    lh[i] = lh2[i]
             if hh != h_old:
                 changed = True
             h[i] = hh
@@ -674,17 +674,17 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         DIGEST  # noqa: B018  (in the cache key: see the module header)
         h = u[DEPTH]
         q = u[MOMENTUM]
-        m = u[TRACER]
+        lh = u[TRACER]
         n = h.shape[0] - 4
         dx = c.dx
         cfl = c.cfl
         h_dry = c.h_dry
         hn = w[W_H1]
         qn = w[W_Q1]
-        mn = w[W_M1]
+        lhn = w[W_M1]
         h2 = w[W_H2]
         q2 = w[W_Q2]
-        m2 = w[W_M2]
+        lh2 = w[W_M2]
         t = st_f[F_T]
         lo = st_i[I_LO]
         hi = st_i[I_HI]
@@ -715,12 +715,12 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 break
             a = max(2, lo - 2)
             b = min(n + 1, hi + 2)
-            grid.fill_ghosts(h, q, m, n)
+            grid.fill_ghosts(h, q, lh, n)
             if HANCOCK:
                 # The predictor needs dt before the fluxes: estimate it from the cell
                 # speeds and the last step's face speeds, and redo the fluxes if the
                 # estimate was far off.
-                cmax = cell_coefficients(h, q, m, w, bed, c, a, b)
+                cmax = cell_coefficients(h, q, lh, w, bed, c, a, b)
                 sest = max(cmax, s_prev)
                 dt = t_stop - t if sest <= 0.0 else min(cfl * dx / sest, dt_acc, t_stop - t)
                 smax = fluxes(h, q, w, bed, c, a, b, dt)
@@ -729,7 +729,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                     smax = fluxes(h, q, w, bed, c, a, b, dt)
                 s_prev = smax
             else:
-                smax = faces(h, q, m, w, bed, c, a, b, 0.0)
+                smax = faces(h, q, lh, w, bed, c, a, b, 0.0)
                 if smax <= 0.0:
                     dt = t_stop - t
                 else:
@@ -753,7 +753,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             while True:
                 if HANCOCK and tries > 0:
                     fluxes(h, q, w, bed, c, a, b, dt)
-                code, bad, clip = update(h, q, m, h2, q2, m2, w, bed, c, a, b, dt, h_scale)
+                code, bad, clip = update(h, q, lh, h2, q2, lh2, w, bed, c, a, b, dt, h_scale)
                 out = w[W_FH, n + 2] if b == n + 1 else 0.0
                 if code == STAGE_OK and two:
                     # The two cells beside the range on each side are dry (or
@@ -761,10 +761,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                     for i in (a - 2, a - 1, b + 1, b + 2):
                         h2[i] = h[i]
                         q2[i] = q[i]
-                        m2[i] = m[i]
-                    grid.fill_ghosts(h2, q2, m2, n)
-                    faces(h2, q2, m2, w, bed, c, a, b, dt)
-                    code, bad, clip2 = update(h2, q2, m2, hn, qn, mn, w, bed, c, a, b, dt,
+                        lh2[i] = lh[i]
+                    grid.fill_ghosts(h2, q2, lh2, n)
+                    faces(h2, q2, lh2, w, bed, c, a, b, dt)
+                    code, bad, clip2 = update(h2, q2, lh2, hn, qn, lhn, w, bed, c, a, b, dt,
                                               h_scale)
                     clip = 0.5 * (clip + clip2)
                     if b == n + 1:
@@ -781,13 +781,13 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 break
             t_new = t + dt
             moving, changed, nlo, nhi, h_scale = commit(
-                h, q, m, hn, qn, mn, h2, q2, m2, two, a, b, t_new, h_dry, snap_t, snap, st_i)
+                h, q, lh, hn, qn, lhn, h2, q2, lh2, two, a, b, t_new, h_dry, snap_t, snap, st_i)
             st_f[F_OUT] += dt * out
             st_f[F_CLIP] += dx * clip
             st_f[F_DT] = dt
             steps += 1
             cells += b - a + 1
-            observe(h, q, m, t, dt, a, b, gauge_i, gauge_w, gst, hyd, c.hyd_dt, c.threshold,
+            observe(h, q, lh, t, dt, a, b, gauge_i, gauge_w, gst, hyd, c.hyd_dt, c.threshold,
                     snap_t, snap, st_i)
             t = t_new
             if nhi < nlo:
