@@ -107,9 +107,10 @@ def test_numerical_failure_exit_3(monkeypatch, capsys):
     orig = simulate.Problem.initial_state
 
     def poisoned(self):
-        h, q, m = orig(self)
+        u = orig(self)
+        h, q = u[simulate.T.DEPTH], u[simulate.T.MOMENTUM]
         q[h > 0.5 * h.max()] = np.nan  # a NaN momentum in the release
-        return h, q, m
+        return u
 
     monkeypatch.setattr(simulate.Problem, "initial_state", poisoned)
     assert main(["run", "dambreak"]) == 3
