@@ -65,8 +65,8 @@ def main(argv=None):
     p.add_argument("--fine-cfl", type=float, default=0.05)
     p.add_argument("--plot", default="docs/figures/flume_convergence.png")
     a = p.parse_args(argv)
-    cfl0 = float(load_scene(SCENE).data["numerics"]["cfl"])
-    gauges = [float(g) for g in load_scene(SCENE).data["gauges"]]
+    cfl0 = float(load_scene(SCENE).numerics.cfl)
+    gauges = [float(g) for g in load_scene(SCENE).gauges]
     cells = [c for c in (400, 800, 1600, 3200, 6400, 12800, 25600) if c <= a.max_cells]
     series = {}
     cases = [(s, cfl, ()) for s in ("hll2", "hll2-rk2") for cfl in (cfl0, a.fine_cfl)]

@@ -21,38 +21,32 @@ from __future__ import annotations
 
 import math
 
-from solver.earth import earth_pressure_coefficients
 
 
 def _k_max(scene) -> float:
     if "earth_pressure" not in scene.effects:
         return 1.0
-    m = scene.data["material"]
-    return max(1.0, earth_pressure_coefficients(m["phi_int_deg"], m["phi_bed_deg"])[1])
+    return max(1.0, scene.material.earth_pressure_k[1])
 
 
 def _slopes(scene):
-    from solver.scene import bed_profile
-
-    b = scene.data["bed"]
-    th = [math.radians(b["slope_deg"])]
-    for _, _, t0, t1 in bed_profile(b["slope_deg"], b["segments"]):
+    th = [math.radians(scene.bed.slope_deg)]
+    for _, _, t0, t1 in scene.bed.profile:
         th += [t0, t1]
     return th
 
 
 def wave_speed(scene) -> float:
     """|v0| + 2 c0 (m/s): the dam-break front speed of the release at t = 0."""
-    d = scene.data
-    g = d["material"]["gravity"]
-    th0 = math.radians(d["bed"]["slope_deg"])
+    g = scene.material.gravity
+    th0 = math.radians(scene.bed.slope_deg)
     c0 = math.sqrt(_k_max(scene) * g * math.cos(th0) * scene.release_height)
-    return abs(d["release"].get("velocity", 0.0)) + 2.0 * c0
+    return abs(scene.release.velocity) + 2.0 * c0
 
 
 def max_acceleration(scene) -> float:
     """g sin(theta_max) (m/s2), the largest downslope pull of gravity on the bed."""
-    g = scene.data["material"]["gravity"]
+    g = scene.material.gravity
     return g * max(0.0, max(math.sin(t) for t in _slopes(scene)))
 
 

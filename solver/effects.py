@@ -24,28 +24,26 @@ from solver.kernels.options import EFFECTS
 VISCOUS_RATIO = 1.0e-2
 
 
-def scales(data: dict, release_length: float, release_height: float) -> dict:
+def scales(scene) -> dict:
     """The dimensionless weights of the friction, viscous and longitudinal terms."""
-    m, pp = data["material"], data["pore_pressure"]
-    g = m["gravity"]
-    L, H = release_length, release_height
-    th = math.radians(data["bed"]["slope_deg"])
-    lam_min = min(pp["head"], pp["body"])
-    mu_star = m["fluid_viscosity"] * math.sqrt(g * L) / (m["density"] * g * H * H)
+    m, pp = scene.material, scene.pore_pressure
+    g = m.gravity
+    L, H = scene.release_length, scene.release_height
+    th = math.radians(scene.bed.slope_deg)
+    mu_star = m.fluid_viscosity * math.sqrt(g * L) / (m.density * g * H * H)
     return {
-        "friction": math.cos(th) * (1.0 - lam_min) * math.tan(math.radians(m["phi_bed_deg"])),
-        "viscous": m["fluid_fraction"] * (m["profile_m"] + 2.0) * mu_star,
+        "friction": math.cos(th) * (1.0 - pp.lam_min) * m.tan_phi_bed,
+        "viscous": m.fluid_fraction * (m.profile_m + 2.0) * mu_star,
         "longitudinal": H / L,
     }
 
 
-def choose(data: dict, scene) -> tuple:
-    """Return (effects, reasons, term_scales) for a validated scene."""
-    sc = scales(data, scene.release_length, scene.release_height)
-    pp, m = data["pore_pressure"], data["material"]
-    lam_max = max(pp["head"], pp["body"])
-    lam_min = min(pp["head"], pp["body"])
-    requested = data["effects"]
+def choose(scene) -> tuple:
+    """Return (effects, reasons, term_scales) for a scene (:class:`solver.scene.Scene`)."""
+    sc = scales(scene)
+    pp, m = scene.pore_pressure, scene.material
+    lam_max, lam_min = pp.lam_max, pp.lam_min
+    requested = scene.spec.effects
     if requested != "auto":
         reasons = {e: "listed in the scene" if e in requested else "not listed in the scene"
                    for e in EFFECTS}
@@ -59,16 +57,16 @@ def choose(data: dict, scene) -> tuple:
 
     decide("pore_pressure", lam_max > 0.0, f"lambda reaches {lam_max:g}",
            "lambda is 0 everywhere")
-    decide("bed_friction", lam_min < 1.0 and m["phi_bed_deg"] > 0.0,
+    decide("bed_friction", lam_min < 1.0 and m.phi_bed_deg > 0.0,
            f"friction scale {sc['friction']:.3g}",
            "lambda = 1 everywhere or phi_bed = 0: no basal friction")
     decide("earth_pressure", lam_min < 1.0, f"longitudinal scale eps = {sc['longitudinal']:.3g}",
            "lambda = 1 everywhere makes K = 1")
     ref = max(sc["friction"] if "bed_friction" in on else 0.0, sc["longitudinal"])
-    visc_on = m["fluid_viscosity"] > 0 and sc["viscous"] >= VISCOUS_RATIO * ref
+    visc_on = m.fluid_viscosity > 0 and sc["viscous"] >= VISCOUS_RATIO * ref
     decide("viscous", visc_on,
            f"v_f (m+2) mu* = {sc['viscous']:.3g} >= {VISCOUS_RATIO:g} x {ref:.3g}",
            f"v_f (m+2) mu* = {sc['viscous']:.3g} < {VISCOUS_RATIO:g} x {ref:.3g}"
-           if m["fluid_viscosity"] > 0 else "fluid_viscosity is 0")
+           if m.fluid_viscosity > 0 else "fluid_viscosity is 0")
     decide("curvature", scene.has_bend, "the bed bends", "the bed has no bend")
     return tuple(e for e in EFFECTS if e in on), reasons, sc

@@ -10,6 +10,7 @@ compute (:mod:`solver.effects`).  Nothing is computed before validation ends.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import re
 from dataclasses import dataclass, field
@@ -21,8 +22,8 @@ import yaml
 
 from solver import effects as fx
 from solver.errors import InputError
-from solver.schema import (MAX_DOMAIN_LENGTH, MAX_RELEASE_HEIGHT, check_friction_angles,
-                           validate)
+from solver.schema import (MAX_DOMAIN_LENGTH, MAX_RELEASE_HEIGHT, SceneSpec,
+                           check_friction_angles, typed, validate)
 
 #: the named scenes: package data (``solver/data/scenes``, which ``config/scenes`` of a
 #: checkout links to), so a plain install finds them from any folder
@@ -330,30 +331,7 @@ def load_scene(scene, overrides=()) -> "Scene":
     checked = validate(data)
     if checked.get("name") is None:
         checked["name"] = default_name
-    return Scene(checked)
-
-
-def bed_profile(slope_deg, segments):
-    """Piecewise description of the bed downslope of the gate.
-
-    Returns a list of (x_start, x_end, theta_start, theta_end) in m and rad;
-    straight segments have theta_start == theta_end, bends vary linearly.
-    """
-    out = []
-    x = 0.0
-    th = math.radians(slope_deg)
-    for seg in segments:
-        th1 = math.radians(seg["slope_deg"])
-        if seg["length"] is not None:
-            L = seg["length"]
-            out.append((x, x + L, th1, th1))
-        else:
-            L = seg["bend_radius"] * abs(th1 - th)
-            if L > 0:
-                out.append((x, x + L, th, th1))
-        x += L
-        th = th1
-    return out
+    return Scene(typed(checked))
 
 
 @dataclass
@@ -370,21 +348,25 @@ class Grid:
 
 @dataclass
 class Scene:
-    """A validated scene and what follows from it."""
+    """A validated scene (:class:`solver.schema.SceneSpec`, frozen) and what follows from it.
 
-    data: dict
+    The sections are attributes (``scene.material.phi_bed_deg``); ``effects``,
+    ``reasons`` and ``term_scales`` are what :mod:`solver.effects` chose.
+    """
+
+    spec: SceneSpec
     effects: tuple = field(init=False)
     reasons: dict = field(init=False)
     term_scales: dict = field(init=False)
 
     def __post_init__(self):
-        d = self.data
-        self.release_length, self.release_height = release_size(d["release"])
+        s = self.spec
+        self.release_length, self.release_height = s.release.size()
         self._check_extent()
-        self.effects, self.reasons, self.term_scales = fx.choose(d, self)
-        check_friction_angles(d["material"], "earth_pressure" in self.effects)
+        self.effects, self.reasons, self.term_scales = fx.choose(self)
+        check_friction_angles(s.material, "earth_pressure" in self.effects)
         x0, x1 = -self.release_length, self.bed_end
-        for i, gx in enumerate(d["gauges"]):
+        for i, gx in enumerate(s.gauges):
             if not (x0 <= gx <= x1):
                 raise InputError(f"gauges[{i}]", gx, f"a position in [{x0:g}, {x1:g}] m "
                                  "(the bed, from the back of the release to its end)")
@@ -399,55 +381,64 @@ class Scene:
         there is nothing to simulate), and the memory the run will allocate
         (:func:`solver.simulate.check_memory`).
         """
-        d = self.data
-        r = d["release"]
+        r = self.release
         L, H = self.release_length, self.release_height
-        combo = (f"release.volume = {r['volume']:g} m3, release.width = {r['width']:g} m and "
-                 f"release.aspect_ratio = {r['aspect_ratio']:g} make a {r['shape']} "
+        combo = (f"release.volume = {r.volume:g} m3, release.width = {r.width:g} m and "
+                 f"release.aspect_ratio = {r.aspect_ratio:g} make a {r.shape} "
                  f"{L:.3g} m long and {H:.3g} m high")
         if not L <= MAX_DOMAIN_LENGTH:
-            raise InputError("release.volume", r["volume"], f"a release at most "
+            raise InputError("release.volume", r.volume, f"a release at most "
                              f"{MAX_DOMAIN_LENGTH:g} m long", combo)
         if not H <= MAX_RELEASE_HEIGHT:
-            raise InputError("release.volume", r["volume"], f"a release at most "
+            raise InputError("release.volume", r.volume, f"a release at most "
                              f"{MAX_RELEASE_HEIGHT:g} m high", combo)
-        b = d["bed"]
+        b = self.bed
         end = self.bed_end
         if not end <= MAX_DOMAIN_LENGTH:
-            key = "bed.segments" if b["segments"] else "bed.length"
-            raise InputError(key, b["segments"] or b["length"], f"a bed at most "
+            if b.segments:
+                key, value = "bed.segments", [dataclasses.asdict(g) for g in b.segments]
+            else:
+                key, value = "bed.length", b.length
+            raise InputError(key, value, f"a bed at most "
                              f"{MAX_DOMAIN_LENGTH:g} m long downslope of the gate",
                              f"this one is {end:.3g} m long")
         from solver.simulate import check_memory  # noqa: PLC0415  (simulate imports scene)
 
-        check_memory(d)
+        check_memory(self.spec)
         grid = self.grid()
         deepest = float(np.max(self.initial_depth(grid)))
-        h_dry = d["numerics"]["h_dry"]
+        h_dry = self.numerics.h_dry
         if not deepest > h_dry:
-            raise InputError("release.volume", r["volume"],
+            raise InputError("release.volume", r.volume,
                              f"a release deeper than numerics.h_dry = {h_dry:g} m in at least "
                              f"one of the {grid.x.size} cells",
                              f"{combo}; its deepest cell average is {deepest:.3g} m on cells of "
                              f"{grid.dx:.3g} m: raise the volume or numerics.cells")
 
-    @property
-    def name(self) -> str:
-        return self.data["name"]
+    # the scene's sections, read by attribute
+    name = property(lambda self: self.spec.name)
+    bed = property(lambda self: self.spec.bed)
+    material = property(lambda self: self.spec.material)
+    pore_pressure = property(lambda self: self.spec.pore_pressure)
+    release = property(lambda self: self.spec.release)
+    gauges = property(lambda self: self.spec.gauges)
+    numerics = property(lambda self: self.spec.numerics)
+    output = property(lambda self: self.spec.output)
 
     @property
     def bed_end(self) -> float:
-        b = self.data["bed"]
-        prof = bed_profile(b["slope_deg"], b["segments"])
-        return prof[-1][1] if prof else b["length"]
+        return self.bed.end
 
     @property
     def has_bend(self) -> bool:
-        b = self.data["bed"]
-        return any(t0 != t1 for _, _, t0, t1 in bed_profile(b["slope_deg"], b["segments"]))
+        return self.bed.has_bend
+
+    def to_dict(self) -> dict:
+        """The scene as plain data (what a scene file holds, defaults filled in)."""
+        return self.spec.to_dict()
 
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.data, sort_keys=False)
+        return yaml.safe_dump(self.to_dict(), sort_keys=False)
 
     def grid(self) -> Grid:
         """The grid, laid from the gate with a cell size that the aspect ratio does not set.
@@ -458,18 +449,17 @@ class Scene:
         needs, so the cells, the gate and the gauges stay where they are while
         a study moves ``release.aspect_ratio``.
         """
-        d = self.data
-        n_r, n_b, dx = grid_layout(d, self.release_length, self.bed_end)
+        n_r, n_b, dx = grid_layout(self.spec, self.release_length, self.bed_end)
         x_max = self.bed_end
         if n_r is None:  # laid from the wall at the release's back
             n, x_min = n_b, -self.release_length
         else:
             n, x_min = n_r + n_b, -n_r * dx
         x = x_min + dx * (np.arange(n) + 0.5)
-        th0 = math.radians(d["bed"]["slope_deg"])
+        th0 = math.radians(self.bed.slope_deg)
         theta = np.full(n, th0)
         kappa = np.zeros(n)
-        for xs, xe, ts, te in bed_profile(d["bed"]["slope_deg"], d["bed"]["segments"]):
+        for xs, xe, ts, te in self.bed.profile:
             sel = (x >= xs) & (x < xe)
             if ts == te:
                 theta[sel] = ts
@@ -481,11 +471,10 @@ class Scene:
 
     def initial_depth(self, grid: Grid) -> np.ndarray:
         """Cell averages of the release shape (exact integrals of the shape)."""
-        r = self.data["release"]
         L, H = self.release_length, self.release_height
         xl = grid.x - 0.5 * grid.dx
         xr = grid.x + 0.5 * grid.dx
-        shape = r["shape"]
+        shape = self.release.shape
 
         def prim(xx):
             s = np.clip(xx, -L, 0.0) + L  # 0 at the back, L at the gate
@@ -499,15 +488,6 @@ class Scene:
         return (prim(xr) - prim(xl)) / grid.dx
 
 
-def release_size(release: dict):
-    """(length L, height H) in m of the release from its volume, width and eps = H / L."""
-    area = release["volume"] / release["width"]
-    eps = release["aspect_ratio"]
-    factor = {"rectangle": 1.0, "wedge": 0.5, "parabola": 2.0 / 3.0}[release["shape"]]
-    L = math.sqrt(area / (factor * eps))
-    return L, eps * L
-
-
 #: the aspect ratio of the release that sets the cell size (the flume heap's
 #: eps ~ 0.3, Iverson 1997): the grid of a scene at this ratio is the grid of
 #: numerics.cells cells over release and bed that the project always used
@@ -518,7 +498,7 @@ REF_ASPECT = 0.3
 COVER_ASPECT = 0.1
 
 
-def grid_layout(data: dict, release_length: float, bed_end: float):
+def grid_layout(spec: SceneSpec, release_length: float, bed_end: float):
     """(cells behind the gate, cells on the bed, dx in m) of a scene's grid.
 
     Issue 8: a grid laid from the release's back wall moves its faces
@@ -546,26 +526,21 @@ def grid_layout(data: dict, release_length: float, bed_end: float):
     release's back, ``numerics.cells`` cells over release and bed, returned
     as ``(None, cells, dx)``; they are not swept by the default study.
     """
-    n = int(data["numerics"]["cells"])
-    rel = data["release"]
-    if rel["shape"] != "wedge":
+    n = int(spec.numerics.cells)
+    rel = spec.release
+    if rel.shape != "wedge":
         # the wall exactly at the release's back: the n cells over release and bed
         return None, n, (release_length + bed_end) / n
-    l_ref = release_size(dict(rel, aspect_ratio=REF_ASPECT))[0]
+    l_ref = rel.size(REF_ASPECT)[0]
     n_ref = int(round(n * l_ref / (l_ref + bed_end)))
     n_b = max(1, n - min(max(n_ref, 1), n - 1))
     dx = bed_end / n_b
-    length = release_length
-    if rel["shape"] == "wedge":
-        length = max(length, release_size(dict(rel, aspect_ratio=COVER_ASPECT))[0])
+    length = max(release_length, rel.size(COVER_ASPECT)[0])
     n_r = max(1, int(math.ceil(length / dx * (1.0 - 1e-12))))
     return n_r, n_b, dx
 
 
-def grid_cells(data: dict) -> int:
-    """The number of grid cells a validated scene dict makes (:func:`grid_layout`)."""
-    b = data["bed"]
-    prof = bed_profile(b["slope_deg"], b["segments"])
-    end = prof[-1][1] if prof else b["length"]
-    n_r, n_b, _ = grid_layout(data, release_size(data["release"])[0], end)
+def grid_cells(spec: SceneSpec) -> int:
+    """The number of grid cells a validated scene makes (:func:`grid_layout`)."""
+    n_r, n_b, _ = grid_layout(spec, spec.release.size()[0], spec.bed.end)
     return n_b if n_r is None else n_r + n_b

@@ -9,11 +9,13 @@ allowed.  Unknown keys are errors, not ignored.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from typing import Any
 
+from solver.earth import earth_pressure_coefficients
 from solver.errors import InputError
 from solver.kernels.options import DEFAULT_SCHEME, EFFECTS, FRAMES, SCHEMES
 
@@ -168,86 +170,252 @@ LENGTH = dict(lo=1.0e-3, hi=1.0e6)
 MAX_DOMAIN_LENGTH = 1.0e6
 MAX_RELEASE_HEIGHT = 1.0e4
 
-SEGMENT = {
-    "length": Num(None, "m", "length of a straight segment", **LENGTH),
-    "bend_radius": Num(None, "m", "radius of a circular bend to slope_deg", **LENGTH),
-    "slope_deg": Num(REQUIRED, "deg", "slope of the segment (at the end of a bend)",
-                     lo=-45.0, hi=80.0),
-}
+def key(spec):
+    """A scene key: a dataclass field whose metadata holds its spec (type, range, units, default)."""
+    return field(metadata={"spec": spec})
 
-SCHEMA = {
-    "name": Name(None, "scene name (a plain name); defaults to the file name"),
-    "description": Text("", "one line"),
-    "effects": None,  # "auto" or a list of effect names: checked in validate()
-    "bed": {
-        "slope_deg": Num(REQUIRED, "deg", "slope under the release and of the first segment",
-                         lo=-45.0, hi=80.0),
-        "segments": None,  # list of SEGMENT dicts: checked in validate()
-        "length": Num(None, "m", "bed length downslope of the gate when there are no segments",
-                      **LENGTH),
-    },
-    "material": {
-        "phi_bed_deg": Num(REQUIRED, "deg", "bed friction angle", **ANGLE_BED),
-        "phi_int_deg": Num(REQUIRED, "deg", "internal friction angle", lo=0.0, hi=90.0,
-                           lo_open=True, hi_open=True),
-        # from dry snow (~100) to far denser than any rock (~3000)
-        "density": Num(2000.0, "kg/m3", "bulk density", lo=100.0, hi=1.0e4),
-        # water 1e-3; muddy pore fluid 0.1-1; 1e4 Pa s: a stiff clay paste
-        "fluid_viscosity": Num(0.001, "Pa s", "pore-fluid viscosity", lo=0.0, hi=1.0e4),
-        "fluid_fraction": Num(0.3, "-", "volume fraction of pore fluid v_f", lo=0.0, hi=1.0),
-        # m = 1 in the paper; m -> large is plug flow
-        "profile_m": Num(1.0, "-", "velocity-profile shape m (the drag is v_f (m + 2) mu v / h^2)",
-                         lo=0.0, hi=100.0),
-        # from Ceres (0.28) to 10 g
-        "gravity": Num(9.81, "m/s2", "gravitational acceleration", lo=0.1, hi=100.0),
-    },
-    "pore_pressure": {
-        "frame": Choice("flow", FRAMES,
-                        "flow: laid over the flow's current extent; material: carried by the mass"),
-        "head": Num(0.0, "-", "lambda in the leading head_fraction", lo=0.0, hi=1.0),
-        "body": Num(0.0, "-", "lambda behind the ramp", lo=0.0, hi=1.0),
-        "head_fraction": Num(0.05, "-", "fraction of the flow length at the head value",
-                             lo=0.0, hi=1.0),
-        "ramp_fraction": Num(0.35, "-", "fraction over which lambda ramps to the body value",
-                             lo=0.0, hi=1.0),
-    },
-    "release": {
-        "shape": Choice("wedge", ("wedge", "rectangle", "parabola"), "shape of the static mass"),
-        # 1 mm3 (a droplet of slurry on a bench) to 100 km3, beyond the largest known
-        # volcanic debris avalanches (Mount Shasta, ~26 km3)
-        "volume": Num(REQUIRED, "m3", "released volume", lo=1.0e-9, hi=1.0e11),
-        # a 1 mm laboratory channel to a 10 km wide valley floor
-        "width": Num(REQUIRED, "m", "channel width", lo=1.0e-3, hi=1.0e4),
-        # with volume and width these fix the release's length and height, which
-        # are checked too (MAX_DOMAIN_LENGTH, MAX_RELEASE_HEIGHT, numerics.h_dry)
-        "aspect_ratio": Num(REQUIRED, "-", "epsilon = H / L of the release", lo=1.0e-9, hi=10.0),
-        # the fastest rock avalanches reach about 100 m/s
-        "velocity": Num(0.0, "m/s", "initial velocity of the release (0: released from rest)",
-                        lo=-100.0, hi=100.0),
-    },
-    "gauges": NumList([], Num(None, "m", "gauge position"), "gauges, m downslope of the gate"),
-    "numerics": {
-        "scheme": Choice(DEFAULT_SCHEME, tuple(SCHEMES), "finite-volume scheme"),
-        "cells": Num(600, "-", "grid cells over the whole bed", lo=10, hi=2_000_000,
-                     integer=True),
-        "cfl": Num(0.45, "-", "Courant number", lo=0.0, hi=1.0, lo_open=True),
-        # 1e6 s (11.6 days): any surge is long at rest; the memory the run's
-        # arrays need is checked too (solver.simulate.check_memory)
-        "t_end": Num(REQUIRED, "s", "simulated time", lo=0.0, lo_open=True, hi=1.0e6),
-        "h_dry": Num(1.0e-9, "m", "depth at or below which a cell is dry", lo=0.0, lo_open=True,
-                     hi=1.0e-3),
-        "early_stop": Flag(True, "end the run once every cell is at rest for good"),
-    },
-    "output": {
-        "times": NumList([], Num(None, "s", "snapshot time", lo=0.0), "snapshot times, s"),
-        "depth_threshold": Num(0.01, "m", "depth whose first crossing at a gauge is the arrival",
-                               lo=0.0, lo_open=True, hi=1.0e3),
-        # 1 us (far below any time step; samples are interpolated) to 1e6 s; the
-        # number of samples, t_end / hydrograph_dt per gauge, is checked with the memory
-        "hydrograph_dt": Num(0.05, "s", "sampling interval of the stored hydrographs",
-                             lo=1.0e-6, hi=1.0e6),
-    },
-}
+
+def section(cls):
+    """A scene section: a field holding another of the dataclasses below."""
+    return field(metadata={"section": cls})
+
+
+# The scene, typed and frozen.  These dataclasses are the schema: each field's spec
+# says what a scene may hold there; :data:`SCHEMA` is read off them, :func:`validate`
+# checks a parsed scene against it and :func:`typed` builds the frozen scene that
+# every consumer reads by attribute.  Quantities that follow from one section are
+# its properties, written once here.
+
+@dataclass(frozen=True)
+class Segment:
+    """One piece of the bed downslope of the gate: straight, or a circular bend."""
+
+    length: float | None = key(Num(None, "m", "length of a straight segment", **LENGTH))
+    bend_radius: float | None = key(Num(None, "m", "radius of a circular bend to slope_deg",
+                                        **LENGTH))
+    slope_deg: float = key(Num(REQUIRED, "deg", "slope of the segment (at the end of a bend)",
+                               lo=-45.0, hi=80.0))
+
+
+@dataclass(frozen=True)
+class Bed:
+    """The bed: its slope under the release, then segments, or a straight length."""
+
+    slope_deg: float = key(Num(REQUIRED, "deg", "slope under the release and of the first "
+                               "segment", lo=-45.0, hi=80.0))
+    segments: tuple = key(None)  # of Segment; checked in validate()
+    length: float | None = key(Num(None, "m", "bed length downslope of the gate when there "
+                                   "are no segments", **LENGTH))
+
+    @property
+    def profile(self) -> list:
+        """[(x_start, x_end, theta_start, theta_end)] (m, rad) downslope of the gate.
+
+        Straight segments have theta_start == theta_end; bends vary linearly.
+        """
+        out = []
+        x = 0.0
+        th = math.radians(self.slope_deg)
+        for seg in self.segments:
+            th1 = math.radians(seg.slope_deg)
+            if seg.length is not None:
+                L = seg.length
+                out.append((x, x + L, th1, th1))
+            else:
+                L = seg.bend_radius * abs(th1 - th)
+                if L > 0:
+                    out.append((x, x + L, th, th1))
+            x += L
+            th = th1
+        return out
+
+    @property
+    def end(self) -> float:
+        """The bed's end, m downslope of the gate."""
+        prof = self.profile
+        return prof[-1][1] if prof else self.length
+
+    @property
+    def has_bend(self) -> bool:
+        return any(t0 != t1 for _, _, t0, t1 in self.profile)
+
+
+@dataclass(frozen=True)
+class Material:
+    """The debris and its pore fluid (Iverson 1997, Table 1)."""
+
+    phi_bed_deg: float = key(Num(REQUIRED, "deg", "bed friction angle", **ANGLE_BED))
+    phi_int_deg: float = key(Num(REQUIRED, "deg", "internal friction angle", lo=0.0, hi=90.0,
+                                 lo_open=True, hi_open=True))
+    # from dry snow (~100) to far denser than any rock (~3000)
+    density: float = key(Num(2000.0, "kg/m3", "bulk density", lo=100.0, hi=1.0e4))
+    # water 1e-3; muddy pore fluid 0.1-1; 1e4 Pa s: a stiff clay paste
+    fluid_viscosity: float = key(Num(0.001, "Pa s", "pore-fluid viscosity", lo=0.0, hi=1.0e4))
+    fluid_fraction: float = key(Num(0.3, "-", "volume fraction of pore fluid v_f",
+                                    lo=0.0, hi=1.0))
+    # m = 1 in the paper; m -> large is plug flow
+    profile_m: float = key(Num(1.0, "-", "velocity-profile shape m (the drag is "
+                               "v_f (m + 2) mu v / h^2)", lo=0.0, hi=100.0))
+    # from Ceres (0.28) to 10 g
+    gravity: float = key(Num(9.81, "m/s2", "gravitational acceleration", lo=0.1, hi=100.0))
+
+    @property
+    def tan_phi_bed(self) -> float:
+        """tan(phi_bed) (-)."""
+        return math.tan(math.radians(self.phi_bed_deg))
+
+    @property
+    def earth_pressure_k(self) -> tuple:
+        """(k_a, k_p), the active and passive coefficients of eq. (1c) (:mod:`solver.earth`)."""
+        return earth_pressure_coefficients(self.phi_int_deg, self.phi_bed_deg)
+
+    @property
+    def viscous_coefficient(self) -> float:
+        """v_f (m + 2) mu / rho (m2/s): the drag is this times v / h^2 (Iverson 1997, eq. 1b)."""
+        return self.fluid_fraction * (self.profile_m + 2.0) * self.fluid_viscosity / self.density
+
+
+@dataclass(frozen=True)
+class PorePressure:
+    """The basal pore-pressure ratio lam = p_bed / (rho g h cos th): its profile and frame."""
+
+    frame: str = key(Choice("flow", FRAMES, "flow: laid over the flow's current extent; "
+                            "material: carried by the mass"))
+    head: float = key(Num(0.0, "-", "lambda in the leading head_fraction", lo=0.0, hi=1.0))
+    body: float = key(Num(0.0, "-", "lambda behind the ramp", lo=0.0, hi=1.0))
+    head_fraction: float = key(Num(0.05, "-", "fraction of the flow length at the head value",
+                                   lo=0.0, hi=1.0))
+    ramp_fraction: float = key(Num(0.35, "-", "fraction over which lambda ramps to the body "
+                                   "value", lo=0.0, hi=1.0))
+
+    @property
+    def lam_min(self) -> float:
+        return min(self.head, self.body)
+
+    @property
+    def lam_max(self) -> float:
+        return max(self.head, self.body)
+
+
+#: the release shape's area over its bounding rectangle's (L H)
+SHAPE_FACTOR = {"rectangle": 1.0, "wedge": 0.5, "parabola": 2.0 / 3.0}
+
+
+@dataclass(frozen=True)
+class Release:
+    """The static mass behind the gate at t = 0."""
+
+    shape: str = key(Choice("wedge", tuple(SHAPE_FACTOR), "shape of the static mass"))
+    # 1 mm3 (a droplet of slurry on a bench) to 100 km3, beyond the largest known
+    # volcanic debris avalanches (Mount Shasta, ~26 km3)
+    volume: float = key(Num(REQUIRED, "m3", "released volume", lo=1.0e-9, hi=1.0e11))
+    # a 1 mm laboratory channel to a 10 km wide valley floor
+    width: float = key(Num(REQUIRED, "m", "channel width", lo=1.0e-3, hi=1.0e4))
+    # with volume and width these fix the release's length and height, which
+    # are checked too (MAX_DOMAIN_LENGTH, MAX_RELEASE_HEIGHT, numerics.h_dry)
+    aspect_ratio: float = key(Num(REQUIRED, "-", "epsilon = H / L of the release",
+                                  lo=1.0e-9, hi=10.0))
+    # the fastest rock avalanches reach about 100 m/s
+    velocity: float = key(Num(0.0, "m/s", "initial velocity of the release (0: released from "
+                              "rest)", lo=-100.0, hi=100.0))
+
+    def size(self, aspect_ratio: float | None = None) -> tuple:
+        """(length L, height H) in m from the volume, width and eps = H / L.
+
+        ``aspect_ratio`` replaces the release's own eps (the grid is laid for
+        reference ratios, solver.scene.grid_layout).
+        """
+        eps = self.aspect_ratio if aspect_ratio is None else aspect_ratio
+        L = math.sqrt(self.volume / self.width / (SHAPE_FACTOR[self.shape] * eps))
+        return L, eps * L
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """How the equations are solved."""
+
+    scheme: str = key(Choice(DEFAULT_SCHEME, tuple(SCHEMES), "finite-volume scheme"))
+    cells: int = key(Num(600, "-", "grid cells over the whole bed", lo=10, hi=2_000_000,
+                         integer=True))
+    cfl: float = key(Num(0.45, "-", "Courant number", lo=0.0, hi=1.0, lo_open=True))
+    # 1e6 s (11.6 days): any surge is long at rest; the memory the run's
+    # arrays need is checked too (solver.simulate.check_memory)
+    t_end: float = key(Num(REQUIRED, "s", "simulated time", lo=0.0, lo_open=True, hi=1.0e6))
+    h_dry: float = key(Num(1.0e-9, "m", "depth at or below which a cell is dry", lo=0.0,
+                           lo_open=True, hi=1.0e-3))
+    early_stop: bool = key(Flag(True, "end the run once every cell is at rest for good"))
+
+
+@dataclass(frozen=True)
+class Output:
+    """What a run writes out besides its summary."""
+
+    times: tuple = key(NumList([], Num(None, "s", "snapshot time", lo=0.0), "snapshot times, s"))
+    depth_threshold: float = key(Num(0.01, "m", "depth whose first crossing at a gauge is the "
+                                     "arrival", lo=0.0, lo_open=True, hi=1.0e3))
+    # 1 us (far below any time step; samples are interpolated) to 1e6 s; the
+    # number of samples, t_end / hydrograph_dt per gauge, is checked with the memory
+    hydrograph_dt: float = key(Num(0.05, "s", "sampling interval of the stored hydrographs",
+                                   lo=1.0e-6, hi=1.0e6))
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """A whole scene, validated: what docs/interface.md calls the scene keys."""
+
+    name: str | None = key(Name(None, "scene name (a plain name); defaults to the file name"))
+    description: str = key(Text("", "one line"))
+    effects: object = key(None)  # "auto" or a tuple of effect names: checked in validate()
+    bed: Bed = section(Bed)
+    material: Material = section(Material)
+    pore_pressure: PorePressure = section(PorePressure)
+    release: Release = section(Release)
+    gauges: tuple = key(NumList([], Num(None, "m", "gauge position"),
+                                "gauges, m downslope of the gate"))
+    numerics: Numerics = section(Numerics)
+    output: Output = section(Output)
+
+    @property
+    def hydrograph_samples(self) -> int:
+        """Samples per stored hydrograph: t = 0, hydrograph_dt, ... up to t_end."""
+        return math.floor(self.numerics.t_end / self.output.hydrograph_dt + 1e-9) + 1
+
+    def to_dict(self) -> dict:
+        """The scene as plain YAML-able data (lists, not tuples), keys in schema order."""
+        return _plain(self)
+
+
+def _plain(obj):
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _plain(getattr(obj, f.name)) for f in fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+def _specs(cls) -> dict:
+    return {f.name: _specs(f.metadata["section"]) if "section" in f.metadata
+            else f.metadata["spec"] for f in fields(cls)}
+
+
+#: every key a scene may hold, with its spec, read off the dataclasses (nested dicts)
+SCHEMA = _specs(SceneSpec)
+SEGMENT = _specs(Segment)
+
+
+def typed(data: dict, cls=SceneSpec):
+    """The frozen :class:`SceneSpec` of a scene dict that :func:`validate` returned."""
+    kw = {}
+    for f in fields(cls):
+        v = data[f.name]
+        if "section" in f.metadata:
+            v = typed(v, f.metadata["section"])
+        elif cls is Bed and f.name == "segments":
+            v = tuple(typed(s, Segment) for s in v)
+        elif isinstance(v, list):
+            v = tuple(v)
+        kw[f.name] = v
+    return cls(**kw)
 
 
 def _walk(schema, data, prefix, out):
@@ -340,11 +508,11 @@ def validate(data: dict) -> dict:
     return out
 
 
-def check_friction_angles(material: dict, earth_on: bool):
+def check_friction_angles(material: Material, earth_on: bool):
     """Eq. (1c) is undefined when phi_bed > phi_int: an error when k is needed."""
-    if earth_on and material["phi_bed_deg"] > material["phi_int_deg"]:
+    if earth_on and material.phi_bed_deg > material.phi_int_deg:
         raise InputError(
-            "material.phi_bed_deg", material["phi_bed_deg"],
-            f"at most material.phi_int_deg = {material['phi_int_deg']:g} deg",
+            "material.phi_bed_deg", material.phi_bed_deg,
+            f"at most material.phi_int_deg = {material.phi_int_deg:g} deg",
             "eq. (1c) for k_a/k_p has no real value when phi_bed > phi_int; "
             "turn earth_pressure off to run without it")

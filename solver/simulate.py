@@ -24,12 +24,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from solver.earth import earth_pressure_coefficients
 from solver.errors import InputError, SimulationError
 from solver.kernels import layout as T
 from solver.kernels.physics import flow_frame_profile
 from solver.kernels.stepper import make_stepper
 from solver.scene import Scene, grid_cells
+from solver.schema import SceneSpec
 
 UNITS = {
     "x": "m", "arrival_time": "s", "peak_depth": "m", "runout": "m", "t_end": "s",
@@ -55,8 +55,8 @@ def memory_limit() -> int:
     return min(MAX_RUN_BYTES, phys // 2) if phys > 0 else MAX_RUN_BYTES
 
 
-def run_bytes(data: dict) -> dict:
-    """The bytes the big arrays of :func:`run` take for a validated scene dict, by part.
+def run_bytes(spec: SceneSpec) -> dict:
+    """The bytes the big arrays of :func:`run` take for a validated scene, by part.
 
     ``hydrographs``: ``gauge_depth`` and its times, (gauges + 1) x
     (t_end / hydrograph_dt + 1) floats; ``snapshots``: the state at each of
@@ -67,41 +67,41 @@ def run_bytes(data: dict) -> dict:
     (:func:`solver.scene.grid_layout`: a long release adds cells).  Computed in floats, so absurd inputs
     give a large number rather than an overflow.
     """
-    n = float(grid_cells(data))
-    nt = float(len(data["output"]["times"]))
-    ng = float(len(data["gauges"]))
-    nh = math.floor(data["numerics"]["t_end"] / data["output"]["hydrograph_dt"] + 1e-9) + 1.0
+    n = float(grid_cells(spec))
+    nt = float(len(spec.output.times))
+    ng = float(len(spec.gauges))
+    nh = float(spec.hydrograph_samples)
     return {"hydrographs": 8.0 * (ng + 1.0) * nh,
             "snapshots": 8.0 * nt * (3.0 * (n + 4.0) + 5.0 * n),
             "work": 8.0 * (T.NWORK + 16.0) * (n + 4.0)}
 
 
-def check_memory(data: dict, limit=None):
+def check_memory(spec: SceneSpec, limit=None):
     """Refuse (InputError, exit 2) a run whose arrays need more than ``limit`` bytes.
 
     Names the keys that make the largest part and the figure in GiB; called
     when a scene is loaded, before anything is allocated.
     """
     limit = memory_limit() if limit is None else limit
-    parts = run_bytes(data)
+    parts = run_bytes(spec)
     need = sum(parts.values())
     if need <= limit:
         return need
-    num, out = data["numerics"], data["output"]
+    num, out, ng = spec.numerics, spec.output, len(spec.gauges)
     big = max(parts, key=parts.get)
     if big == "hydrographs":
         key = "numerics.t_end, output.hydrograph_dt"
-        value = f"t_end {num['t_end']:g} s, hydrograph_dt {out['hydrograph_dt']:g} s"
-        what = (f"{len(data['gauges'])} gauges x {parts[big] / 8 / (len(data['gauges']) + 1):.3g}"
+        value = f"t_end {num.t_end:g} s, hydrograph_dt {out.hydrograph_dt:g} s"
+        what = (f"{ng} gauges x {parts[big] / 8 / (ng + 1):.3g}"
                 " hydrograph samples (numerics.t_end / output.hydrograph_dt)")
     elif big == "snapshots":
         key = "output.times, numerics.cells"
-        value = f"{len(out['times'])} times, {num['cells']} cells"
-        what = f"{len(out['times'])} snapshots x {num['cells']} cells"
+        value = f"{len(out.times)} times, {num.cells} cells"
+        what = f"{len(out.times)} snapshots x {num.cells} cells"
     else:
         key = "numerics.cells"
-        value = num["cells"]
-        what = f"{grid_cells(data)} cells (numerics.cells and the release's length set them)"
+        value = num.cells
+        what = f"{grid_cells(spec)} cells (numerics.cells and the release's length set them)"
     raise InputError(key, value, f"a run whose arrays fit in {limit / GIB:.3g} GiB",
                      f"this one needs {need / GIB:.3g} GiB, for {what}")
 
@@ -133,11 +133,10 @@ class Problem:
     """
 
     def __init__(self, scene: Scene):
-        d = scene.data
         self.scene = scene
         self.effects = scene.effects
-        num, mat, pp, out = d["numerics"], d["material"], d["pore_pressure"], d["output"]
-        self.kernel = make_stepper(self.effects, num["scheme"], pp["frame"])
+        num, mat, pp, out = scene.numerics, scene.material, scene.pore_pressure, scene.output
+        self.kernel = make_stepper(self.effects, num.scheme, pp.frame)
         grid = scene.grid()
         self.grid = grid
         n = grid.x.size
@@ -151,24 +150,23 @@ class Problem:
         self.cos_t = pad(np.cos(grid.theta))
         kap = grid.kappa if "curvature" in self.effects else np.zeros(n)
         self.kappa = pad(kap)
-        self.g = mat["gravity"]
-        self.tan_phi = math.tan(math.radians(mat["phi_bed_deg"]))
+        self.g = mat.gravity
+        self.tan_phi = mat.tan_phi_bed
         if "earth_pressure" in self.effects:
-            self.k_a, self.k_p = earth_pressure_coefficients(mat["phi_int_deg"], mat["phi_bed_deg"])
+            self.k_a, self.k_p = mat.earth_pressure_k
         else:
             self.k_a = self.k_p = 1.0
-        self.nu = (mat["fluid_fraction"] * (mat["profile_m"] + 2.0)
-                   * mat["fluid_viscosity"] / mat["density"])
+        self.nu = mat.viscous_coefficient
         pore = "pore_pressure" in self.effects
-        self.lam = (pp["head"], pp["body"], pp["head_fraction"], pp["ramp_fraction"]) if pore \
+        self.lam = (pp.head, pp.body, pp.head_fraction, pp.ramp_fraction) if pore \
             else (0.0, 0.0, 0.0, 0.0)
-        self.h_dry = num["h_dry"]
-        self.cfl = num["cfl"]
-        self.t_end = num["t_end"]
-        self.early_stop = 1 if num["early_stop"] else 0
-        self.threshold = out["depth_threshold"]
-        self.hyd_dt = out["hydrograph_dt"]
-        gx = np.asarray(d["gauges"], dtype=float)
+        self.h_dry = num.h_dry
+        self.cfl = num.cfl
+        self.t_end = num.t_end
+        self.early_stop = 1 if num.early_stop else 0
+        self.threshold = out.depth_threshold
+        self.hyd_dt = out.hydrograph_dt
+        gx = np.asarray(scene.gauges, dtype=float)
         self.gauges = gx
         # Each gauge reads the cell that contains it, at its offset from the cell's
         # centre (-0.5..0.5 cells) on the minmod-limited linear reconstruction
@@ -179,7 +177,7 @@ class Problem:
         j = np.clip(np.floor((gx - grid.x_min) / dx).astype(np.int64), 0, max(n - 1, 0))
         self.gauge_i = j + 2
         self.gauge_w = np.clip((gx - grid.x[j]) / dx, -0.5, 0.5)
-        self.times = np.array(sorted(out["times"]), dtype=float)
+        self.times = np.array(sorted(out.times), dtype=float)
         self.bed = np.zeros((T.NBED, n + 4))
         self.bed[T.B_X] = self.x
         self.bed[T.B_SIN] = self.sin_t
@@ -199,8 +197,8 @@ class Problem:
         u = np.zeros((T.NVAR, n + 4))
         h, q, lh = u[T.DEPTH], u[T.MOMENTUM], u[T.TRACER]
         h[2:-2] = self.scene.initial_depth(self.grid)
-        q[2:-2] = h[2:-2] * self.scene.data["release"]["velocity"]
-        if "pore_pressure" in self.effects and self.scene.data["pore_pressure"]["frame"] == "material":
+        q[2:-2] = h[2:-2] * self.scene.release.velocity
+        if "pore_pressure" in self.effects and self.scene.pore_pressure.frame == "material":
             lh[2:-2] = h[2:-2] * self.lambda_field(h, q, lh)[2:-2]
         return u
 
@@ -220,7 +218,7 @@ class Problem:
         a = max(2, wet[0] + 2 - 2)
         b = min(self.n + 1, wet[-1] + 2 + 2)
         self.kernel.fill_ghosts(h2, q2, lh2, self.n)
-        if self.scene.data["pore_pressure"]["frame"] == "material" and not np.any(lh2):
+        if self.scene.pore_pressure.frame == "material" and not np.any(lh2):
             # The initial material-frame lambda: the flow-frame profile on the release.
             flow_frame_profile(h2, self.x, a, b, a, b, *self.lam, self.h_dry,
                                T.EXTENT_FRACTION, w[T.W_LAM])
@@ -265,14 +263,14 @@ def run(scene: Scene, progress=None) -> Result:
     for k in range(ng):
         if gprev[k] > p.threshold:
             arrival[k] = 0.0
-    nh = int(math.floor(p.t_end / p.hyd_dt + 1e-9)) + 1
+    nh = scene.spec.hydrograph_samples
     gauge_time = p.hyd_dt * np.arange(nh)
     hyd = np.full((ng, nh), np.nan)
     if nh:
         hyd[:, 0] = gprev
     wet = np.nonzero(h[2:-2] > 0)[0]
     if wet.size == 0:  # Scene checks this on loading; a scene built some other way
-        raise InputError("release.volume", scene.data["release"]["volume"],
+        raise InputError("release.volume", scene.release.volume,
                          "a release deeper than numerics.h_dry in at least one cell",
                          "the initial depth is zero everywhere")
     st_i = np.zeros(T.NI, dtype=np.int64)
@@ -350,7 +348,7 @@ def run(scene: Scene, progress=None) -> Result:
         "mass": {"initial": mass0, "final": mass1, "outflow": outflow,
                  "clipped": float(st_f[T.F_CLIP]),
                  "relative_error": abs(mass1 + outflow - mass0) / mass0},
-        "scheme": scene.data["numerics"]["scheme"],
+        "scheme": scene.numerics.scheme,
         "cells": n,
         "steps": steps,
         "t_end": p.t_end,

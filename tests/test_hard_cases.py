@@ -206,7 +206,7 @@ def corner_case(corner):
     Run to 1.5 t_end so that the deposits of the slower corners are seen at rest.
     """
     ov = CORNER_FIXED + [(k, float(BOX[k][c])) for k, c in zip(BOX, corner)]
-    t_end = load_scene(CORNER_SCENE, ov).data["numerics"]["t_end"]
+    t_end = load_scene(CORNER_SCENE, ov).numerics.t_end
     label = ", ".join(f"{k.split('.')[-1]} {BOX[k][c]:g}" for k, c in zip(BOX, corner))
     return Case("corner-" + "".join(map(str, corner)), CORNER_SCENE,
                 tuple(ov + [("numerics.t_end", 1.5 * t_end)]),
@@ -241,8 +241,7 @@ def per_step(scene, record):
     (the zero-step warm-up call gives the initial state), so a change of that
     plumbing fails loudly instead of checking nothing.
     """
-    d = scene.data
-    real = make_stepper(scene.effects, d["numerics"]["scheme"], d["pore_pressure"]["frame"])
+    real = make_stepper(scene.effects, scene.numerics.scheme, scene.pore_pressure.frame)
 
     def wrapped(*args):
         real.advance(*args)  # (u, w, ..., st_i, st_f): stepper.advance
@@ -260,19 +259,18 @@ def per_step(scene, record):
 
 def energy_model(scene):
     """(beta, g sin th, x, dx) of a straight bed with uniform K; asserts the case allows it."""
-    d = scene.data
-    assert not d["bed"]["segments"], "energy check on a straight bed only"
+    assert not scene.bed.segments, "energy check on a straight bed only"
     assert "curvature" not in scene.effects
     p = simulate.Problem(scene)
     assert p.k_a == p.k_p or "earth_pressure" not in scene.effects, "K must be uniform"
-    pp = d["pore_pressure"]
+    pp = scene.pore_pressure
     if "pore_pressure" in scene.effects:
-        assert pp["head"] == pp["body"], "lambda must be uniform"
-        lam = pp["head"]
+        assert pp.head == pp.body, "lambda must be uniform"
+        lam = pp.head
     else:
         lam = 0.0
-    g = d["material"]["gravity"]
-    th = math.radians(d["bed"]["slope_deg"])
+    g = scene.material.gravity
+    th = math.radians(scene.bed.slope_deg)
     beta = g * math.cos(th) * (p.k_a * (1.0 - lam) + lam)
     return beta, g * math.sin(th), p.grid.x, p.grid.dx
 
@@ -358,11 +356,11 @@ def simulate_case(case_id, scheme):
     """
     c = CASE[case_id]
     base = load_scene(c.scene, list(c.overrides))
-    t_end = base.data["numerics"]["t_end"]
+    t_end = base.numerics.t_end
     scene = load_scene(c.scene, list(c.overrides) + [
         ("numerics.scheme", scheme), ("numerics.early_stop", False),
         ("output.times", times_for(t_end, c.snapshots))])
-    log = StepLog(scene.data["numerics"]["h_dry"], energy_model(scene) if c.energy else None,
+    log = StepLog(scene.numerics.h_dry, energy_model(scene) if c.energy else None,
                   functools.partial(speed_bound, scene))
     with per_step(scene, log):
         r = simulate.run(scene, progress=lambda m: None)

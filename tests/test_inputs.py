@@ -1,11 +1,14 @@
 """Bad input: exit 2, a message naming the key, the value and what is allowed; no traceback."""
 
+import math
 import subprocess
 import sys
 
 import pytest
+import yaml
 
 from solver.cli import main
+from solver.scene import load_scene
 
 CASES = [
     # (overrides, words the message must contain)
@@ -107,9 +110,10 @@ def test_numerical_failure_exit_3(monkeypatch, capsys):
     orig = simulate.Problem.initial_state
 
     def poisoned(self):
-        h, q, m = orig(self)
+        u = orig(self)
+        h, q = u[simulate.T.DEPTH], u[simulate.T.MOMENTUM]
         q[h > 0.5 * h.max()] = np.nan  # a NaN momentum in the release
-        return h, q, m
+        return u
 
     monkeypatch.setattr(simulate.Problem, "initial_state", poisoned)
     assert main(["run", "dambreak"]) == 3
@@ -128,3 +132,24 @@ def test_json_is_one_object(capsys):
                 "scheme", "cells", "steps", "t_end", "wall_time", "cell_updates_per_second"):
         assert key in d
     assert d["gauges"][0]["arrival_time"] is None
+
+
+def test_scene_is_typed_and_frozen():
+    """A loaded scene is a frozen dataclass tree; its YAML loads back to the same scene."""
+    import dataclasses
+
+    from solver.schema import SCHEMA, Material, SceneSpec
+
+    s = load_scene("usgs-flume-1995", ["material.phi_bed_deg=29.5", "gauges=[2, 33]"])
+    assert isinstance(s.spec, SceneSpec) and isinstance(s.material, Material)
+    assert s.material.phi_bed_deg == 29.5 and s.gauges == (2.0, 33.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.material.phi_bed_deg = 30.0
+    # the schema is read off the dataclasses: the same keys, in the same order
+    assert list(SCHEMA) == [f.name for f in dataclasses.fields(SceneSpec)]
+    assert list(SCHEMA["material"]) == [f.name for f in dataclasses.fields(Material)]
+    again = load_scene(yaml.safe_load(s.to_yaml()))
+    assert again.spec == s.spec
+    # derived quantities, once
+    assert s.material.tan_phi_bed == pytest.approx(math.tan(math.radians(29.5)))
+    assert s.spec.hydrograph_samples == 401  # t = 0, 0.05, ..., 20 s

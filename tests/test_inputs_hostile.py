@@ -311,7 +311,7 @@ def test_run_too_large(overrides, words, capsys, no_compute):
 
 def test_memory_estimate():
     """The estimate counts the arrays run() allocates; the shipped scenes need little."""
-    d = load_scene("usgs-flume-1995").data
+    d = load_scene("usgs-flume-1995").spec
     parts = run_bytes(d)
     # the cells the grid really has: numerics.cells = 600 plus the fixed domain behind
     # the gate that covers the release at the study's lowest aspect ratio (scene.grid_layout)
@@ -324,7 +324,7 @@ def test_memory_estimate():
         check_memory(d, limit=1000)
     assert "GiB" in str(e.value)
     for name, _ in list_scenes():
-        assert sum(run_bytes(load_scene(name).data).values()) < 2 ** 26
+        assert sum(run_bytes(load_scene(name).spec).values()) < 2 ** 26
 
 
 # --------------------------------------------------------------------------- --out

@@ -77,20 +77,17 @@ def test_off_equals_neutral_viscous():
     np.testing.assert_allclose(a.velocity, b.velocity, rtol=0, atol=1e-12)
 
 
-def test_off_equals_neutral_earth_pressure():
+def test_off_equals_neutral_earth_pressure(monkeypatch):
     """earth_pressure off equals k_a = k_p = 1, to round-off."""
-    from solver import simulate
+    from solver import schema
 
     off = run(load_scene("usgs-flume-1995", ["effects=[bed_friction, pore_pressure]"]),
               progress=lambda m: None)
     scene_on = load_scene("usgs-flume-1995", ["effects=[bed_friction, pore_pressure, "
                                               "earth_pressure]"])
-    orig = simulate.earth_pressure_coefficients
-    simulate.earth_pressure_coefficients = lambda pi, pb: (1.0, 1.0)
-    try:
-        on = run(scene_on, progress=lambda m: None)
-    finally:
-        simulate.earth_pressure_coefficients = orig
+    # the scene's k_a, k_p (Material.earth_pressure_k) come from here
+    monkeypatch.setattr(schema, "earth_pressure_coefficients", lambda pi, pb: (1.0, 1.0))
+    on = run(scene_on, progress=lambda m: None)
     assert on.summary["k_a"] == 1.0
     np.testing.assert_allclose(on.depth, off.depth, rtol=0, atol=1e-10)
     np.testing.assert_allclose(on.arrival, off.arrival, rtol=1e-10)

@@ -175,8 +175,8 @@ def test_failed_sample_is_recorded_not_dropped(monkeypatch, tiny):
     names = spec["problem"]["names"]
 
     def flaky(scene, progress=None):
-        d = scene.data
-        if [d[k.split(".")[0]][k.split(".")[1]] for k in names] == list(X[2]):
+        if [getattr(getattr(scene, k.split(".")[0]), k.split(".")[1]) for k in names] \
+                == list(X[2]):
             raise SimulationError("the solution became non-finite at t = 0.5 s, x = 3 m")
         return real(scene, progress)
 

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from solver.earth import earth_pressure_coefficients
 from solver.exact import dambreak_depth
 from solver.scene import Scene
 
@@ -82,28 +81,25 @@ def exact_solution_for(scene: Scene):
     -------
     ExactSolution or None
     """
-    d = scene.data
     eff = set(scene.effects)
-    rel, bed, mat, pp = d["release"], d["bed"], d["material"], d["pore_pressure"]
-    if rel["shape"] != "rectangle" or rel["velocity"] != 0.0:
+    rel, bed, mat, pp = scene.release, scene.bed, scene.material, scene.pore_pressure
+    if rel.shape != "rectangle" or rel.velocity != 0.0:
         return None
     if "viscous" in eff or "curvature" in eff:
         return None
-    if any(seg["slope_deg"] != bed["slope_deg"] for seg in bed["segments"]):
+    if any(seg.slope_deg != bed.slope_deg for seg in bed.segments):
         return None
     if "pore_pressure" in eff:
-        if pp["head"] != pp["body"]:
+        if pp.head != pp.body:
             return None
-        lam = pp["head"]
+        lam = pp.head
     else:
         lam = 0.0
-    k_a = earth_pressure_coefficients(mat["phi_int_deg"], mat["phi_bed_deg"])[0] \
-        if "earth_pressure" in eff else 1.0
+    k_a = mat.earth_pressure_k[0] if "earth_pressure" in eff else 1.0
     K = k_a * (1.0 - lam) + lam
-    g = mat["gravity"]
-    theta = math.radians(bed["slope_deg"])
-    tan_eff = (1.0 - lam) * math.tan(math.radians(mat["phi_bed_deg"])) \
-        if "bed_friction" in eff else 0.0
+    g = mat.gravity
+    theta = math.radians(bed.slope_deg)
+    tan_eff = (1.0 - lam) * mat.tan_phi_bed if "bed_friction" in eff else 0.0
     gc = g * math.cos(theta)
     a = g * math.sin(theta) - gc * tan_eff
     if a < 0.0 or K <= 0.0 or gc <= 0.0:
@@ -116,7 +112,7 @@ def exact_solution_for(scene: Scene):
     t_front = (end / (2.0 * c0) if a == 0.0
                else (-2.0 * c0 + math.sqrt(4.0 * c0 * c0 + 2.0 * a * end)) / a)
     t_valid = min(t_back, t_front)
-    t_end = d["numerics"]["t_end"]
+    t_end = scene.numerics.t_end
     t = t_end if t_end < t_valid else 0.9 * t_valid
     name = ("Ritter dam break" if theta == 0.0 and tan_eff == 0.0 and K == 1.0
             else "generalised Mangeney dam break")

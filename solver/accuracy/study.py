@@ -108,7 +108,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
         # Run exactly to the comparison time, with that one snapshot.
         extra = [("numerics.t_end", exact.t), ("output.times", [exact.t])]
         base = load_scene(scene, overrides + extra)
-    scheme0 = base.data["numerics"]["scheme"]
+    scheme0 = base.numerics.scheme
     ref_cells = reference_factor * cells[-1]
     if exact is None and ref_cells > MAX_CELLS:
         raise InputError("--cells", ",".join(map(str, cells)),
@@ -118,7 +118,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
     scenes = {(s, c): load_scene(scene, overrides + extra + [("numerics.scheme", s),
                                                              ("numerics.cells", c)])
               for s in schemes for c in cells}
-    gauges = [float(g) for g in base.data["gauges"]]
+    gauges = [float(g) for g in base.gauges]
     labels = [gauge_label(g) for g in gauges]
     meta = {"scene": name, "overrides": overrides, "cells": cells, "schemes": schemes,
             "units": {"cells": "-", "dx": "m", "steps": "-", "wall_time": "s",
@@ -147,7 +147,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
         progress(f"[{name}] reference check: {scheme0} at {half_cells} cells ...")
         half = run(half_scene, progress=progress)
         ca, cp = gauge_errors(half.arrival, half.peak, ref.arrival, ref.peak)
-        cfl0 = float(base.data["numerics"]["cfl"])
+        cfl0 = float(base.numerics.cfl)
         cfl_fine = cfl0 / TIME_STEP_FACTOR
         progress(f"[{name}] time-step check: {scheme0} at {cells[-1]} cells, cfl {cfl0:g} and "
                  f"{cfl_fine:g} ...")

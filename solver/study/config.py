@@ -494,17 +494,16 @@ def _check_scene_for_study(scene, cfg: dict) -> None:
     """The resolved scene has what the study measures: gauges, and hydrographs that fit."""
     st = cfg["study"]
     ov = st.get("scene_overrides") or {}
-    d = scene.data
-    gauges = d.get("gauges") or []
+    gauges = scene.gauges
     where = ("config study.scene_overrides.gauges" if "gauges" in ov
              else f"config study.scene ({st['scene']}) gauges")
     if len(gauges) == 0:
-        raise InputError(where, d.get("gauges"),
+        raise InputError(where, list(gauges),
                          "at least one gauge position (m downslope of the gate)",
                          "the study's outputs (" + ", ".join(st["outputs"])
                          + ") are measured at the gauges")
     runs = n_runs(st["samples"], len(st["parameters"]), st["second_order"])
-    nh = int(d["numerics"]["t_end"] / d["output"]["hydrograph_dt"] + 1e-9) + 1
+    nh = scene.spec.hydrograph_samples
     need = runs * len(gauges) * nh * 4
     if need > MAX_HYDROGRAPH_BYTES:
         raise InputError(
@@ -553,7 +552,7 @@ def check_study(cfg: dict):
     check_dask(cfg)
     scene = base_scene(cfg)
     _check_scene_for_study(scene, cfg)
-    data = scene.data
+    data = scene.to_dict()
     params = st["parameters"]
     for key, (lo, hi) in params.items():
         where = f"config study.parameters.{key}"
@@ -594,18 +593,19 @@ def check_study(cfg: dict):
 
 def _check_friction_ranges(scene, params):
     """phi_bed's range must lie below phi_int's where earth pressure is computed."""
-    data = scene.data
-    if data["effects"] != "auto" and "earth_pressure" not in data["effects"]:
+    requested = scene.spec.effects
+    if requested != "auto" and "earth_pressure" not in requested:
         return
-    if data["effects"] == "auto":
+    if requested == "auto":
         # earth pressure is on unless lambda = 1 everywhere; check with the
         # lowest head/body lambda any sample can have
-        lam_min = min(min(params.get(f"pore_pressure.{k}", [data["pore_pressure"][k]] * 2))
+        pp = scene.pore_pressure
+        lam_min = min(min(params.get(f"pore_pressure.{k}", [getattr(pp, k)] * 2))
                       for k in ("head", "body"))
         if lam_min >= 1.0:
             return
-    pb = params.get("material.phi_bed_deg", [data["material"]["phi_bed_deg"]] * 2)
-    pi = params.get("material.phi_int_deg", [data["material"]["phi_int_deg"]] * 2)
+    pb = params.get("material.phi_bed_deg", [scene.material.phi_bed_deg] * 2)
+    pi = params.get("material.phi_int_deg", [scene.material.phi_int_deg] * 2)
     if pb[1] > pi[0]:
         raise InputError(
             "config study.parameters.material.phi_bed_deg", pb,

@@ -62,11 +62,12 @@ def scene_for(scene_yaml: str, names, row):
 
 def gauge_layout(scene_yaml: str):
     """(gauges in m, hydrograph times in s, t_end in s) of the base scene."""
-    d = yaml.safe_load(scene_yaml)
-    t_end = float(d["numerics"]["t_end"])
-    dt = float(d["output"]["hydrograph_dt"])
-    nh = int(math.floor(t_end / dt + 1e-9)) + 1
-    return np.asarray(d["gauges"], dtype=float), dt * np.arange(nh), t_end
+    from solver.scene import load_scene
+
+    spec = load_scene(_parsed(scene_yaml)).spec
+    dt = spec.output.hydrograph_dt
+    return (np.asarray(spec.gauges, dtype=float), dt * np.arange(spec.hydrograph_samples),
+            float(spec.numerics.t_end))
 
 
 def _empty(n, ng, nh):
@@ -168,7 +169,7 @@ def warm_up(model: str, scene_yaml: str) -> dict:
         from solver.scene import load_scene
 
         scene = load_scene(_parsed(scene_yaml))
-        _run_short(_short_run_yaml(scene.data))
+        _run_short(_short_run_yaml(scene.to_dict()))
     from solver.provenance import code_hash, versions
 
     return {"pid": os.getpid(), "warm_up_s": time.perf_counter() - t0, "code_hash": code_hash(),
