@@ -148,7 +148,7 @@ def test_hunt_terminal_velocity():
     h = s.release_height
     vt = hunt_velocity(h, math.radians(10), m.fluid_viscosity, m.density, m.fluid_fraction,
                        m.profile_m)
-    nu = m["fluid_fraction"] * (m["profile_m"] + 2) * m["fluid_viscosity"] / m["density"]
+    nu = m.fluid_fraction * (m.profile_m + 2) * m.fluid_viscosity / m.density
     tau = h * h / nu  # the relaxation time, 0.3 s
     j = np.argmin(np.abs(r.x + s.release_length / 2))  # mid-layer, still uniform at 4 s
     v = r.velocity[:, j]
