@@ -138,11 +138,20 @@ def neighbour_weight(hn, hc, fraction, h_dry):
     twice that, linear between: a nearly dry neighbour does not set a deep
     cell's gradient, and a neighbour that fills up enters it continuously.
     """
-    r = hn / max(fraction * hc, h_dry) - 1.0
+    d = max(fraction * hc, h_dry)
+    if d > 0.0:
+        # Outside (d, 2 d) the weight is 0 or 1 without the division, exactly as
+        # the division gives it (rounding is monotone and 1, 2 are exact): most
+        # cells' neighbours are deep, and a division costs as much as the rest.
+        if hn >= 2.0 * d:
+            return 1.0
+        if hn <= d:
+            return 0.0
+    r = hn / d - 1.0
     return min(max(r, 0.0), 1.0)
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def hll_face(hl, vl, hr, vr, beta, h_dry):
     """HLL flux at one face, split for a non-conservative pressure term.
 

@@ -10,12 +10,12 @@ earth pressure.
 
 from numba import njit
 
-from solver.kernels.layout import W_EPA, W_TA, W_TB, W_TC, W_TR
+from solver.kernels.layout import W_EPA, W_TA, W_TB, W_TC, W_TR, W_V
 from solver.kernels.physics import JIT
 
 
 @njit(**JIT)
-def earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry):
+def earth_pressure_implicit(hn, qn, w, a, b, dt, dx, h_dry):
     """The earth-pressure ramp's stress, taken implicitly over a stage.
 
     Inside the ramp (k_a < k < k_p, solver.kernels.physics.earth_k) the
@@ -31,7 +31,8 @@ def earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry):
         hn u - dt / dx^2 [A_+ (u_+ - u) - A_- (u - u_-)] = hn u*,
 
     u = v^new - v^n, u* = qn / hn - v^n (qn the stage's momentum before
-    friction and drag), A at a face the smaller of its two cells' (a film
+    friction and drag, v^n the stage's starting velocity, which the
+    stepper's cell coefficients leave in row W_V of w), A at a face the smaller of its two cells' (a film
     beside a deep cell is not slaved to it).  A is weighted by
     physics.ramp_window, continuous in the strain rate and 0 at rest.
 
@@ -53,14 +54,14 @@ def earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, dx, h_dry):
             e = i + 1
             while e < b and epa[e + 1] > 0.0 and hn[e + 1] > h_dry:
                 e += 1
-            ramp_run(h, q, hn, qn, w, i, e, dt / (dx * dx), h_dry)
+            ramp_run(hn, qn, w, i, e, dt / (dx * dx))
             i = e + 1
         else:
             i += 1
 
 
 @njit(**JIT)
-def ramp_run(h, q, hn, qn, w, s, e, r2, h_dry):
+def ramp_run(hn, qn, w, s, e, r2):
     """The implicit ramp step (earth_pressure_implicit) on one run s..e of coupled cells.
 
     Every face inside the run couples its two cells; the faces at its ends
@@ -68,29 +69,30 @@ def ramp_run(h, q, hn, qn, w, s, e, r2, h_dry):
     pivoting); overwrites qn[s..e].
     """
     epa = w[W_EPA]
+    v = w[W_V]
     ta = w[W_TA]
     tb = w[W_TB]
     tc = w[W_TC]
     tr = w[W_TR]
+    # v^n is the stage's velocity q / h (0 where dry: physics.desingularise),
+    # which the stepper's cell coefficients left in W_V.  The matrix is set up
+    # and eliminated in one sweep (row i needs only row i - 1).
     for i in range(s, e + 1):
         hi_ = hn[i]
-        vn = q[i] / h[i] if h[i] > h_dry else 0.0
-        tr[i] = qn[i] - hi_ * vn
+        tr[i] = qn[i] - hi_ * v[i]
         af = r2 * min(epa[i], epa[i + 1]) if i < e else 0.0
         tc[i] = -af
         tb[i] = hi_ + af
         if i > s:
             ta[i] = tc[i - 1]
             tb[i] -= tc[i - 1]
+            f = ta[i] / tb[i - 1]
+            tb[i] -= f * tc[i - 1]
+            tr[i] -= f * tr[i - 1]
         else:
             ta[i] = 0.0
-    for i in range(s + 1, e + 1):
-        f = ta[i] / tb[i - 1]
-        tb[i] -= f * tc[i - 1]
-        tr[i] -= f * tr[i - 1]
     tr[e] /= tb[e]
     for i in range(e - 1, s - 1, -1):
         tr[i] = (tr[i] - tc[i] * tr[i + 1]) / tb[i]
     for i in range(s, e + 1):
-        vn = q[i] / h[i] if h[i] > h_dry else 0.0
-        qn[i] = hn[i] * (vn + tr[i])
+        qn[i] = hn[i] * (v[i] + tr[i])

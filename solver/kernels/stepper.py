@@ -68,7 +68,7 @@ from solver.kernels.layout import (
     G_ARRIVAL, G_NEW, G_PEAK, G_PREV, I_CELLS, I_FAIL, I_HI, I_HYD, I_LO, I_SNAP,
     I_STATUS, I_STEPS, MOMENTUM, ST_EMPTY, ST_FAILED, ST_STEPS, ST_STOPPED, ST_TIME,
     STAGE_NEGATIVE, STAGE_NONFINITE, STAGE_OK, TRACER, W_BETA, W_DLAM, W_EPA, W_FADV,
-    W_FH, W_FM, W_H1, W_H2, W_K, W_LAM, W_M1, W_M2, W_PW, W_Q1, W_Q2, W_S, W_V, W_VCAP,
+    W_FH, W_FM, W_H1, W_H2, W_K, W_LAM, W_M1, W_M2, W_PW, W_Q1, W_Q2, W_C, W_V, W_VCAP,
 )
 from solver.kernels.options import EFFECTS, FRAMES, SCHEMES
 
@@ -267,8 +267,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
     def cell_coefficients(h, q, lh, w, bed, c, a, b):
         """Velocity, pore-pressure ratio and pressure coefficient of cells a-2..b+2.
 
-        Returns the largest cell speed |v| + sqrt(beta h) (m/s) with the
-        Hancock step (which needs it before the fluxes), else 0.
+        Also each cell's signal speed |v| + 2 sqrt(beta h) (row W_C, cells
+        a-1..b+1) for the update's speed cap.  Returns the largest cell speed
+        |v| + sqrt(beta h) (m/s) with the Hancock step (which needs it before
+        the fluxes), else 0.
         """
         h_dry = c.h_dry
         g = c.g
@@ -280,6 +282,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         kk = w[W_K]
         dlam = w[W_DLAM]
         epa = w[W_EPA]
+        csig = w[W_C]
         lo = a - 2
         hi = b + 2
         for i in range(lo, hi + 1):
@@ -335,174 +338,204 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                     epa[i] = 0.0
             else:
                 beta[i] = g * cos_t[i]
+            # one sqrt per cell for the wave speed and the speed cap (h >= 0:
+            # a stage clips negative depths to 0)
+            ci = math.sqrt(beta[i] * h[i])
+            csig[i] = abs(v[i]) + 2.0 * ci
             if HANCOCK:
-                cmax = max(cmax, abs(v[i]) + math.sqrt(beta[i] * h[i]))
+                cmax = max(cmax, abs(v[i]) + ci)
         return cmax
 
     @piece
-    def fluxes(h, q, w, bed, c, a, b, dt):
-        """Face fluxes of cells a..b from the coefficients in w; returns the max face speed."""
-        h_dry = c.h_dry
-        v = w[W_V]
-        lam = w[W_LAM]
-        beta = w[W_BETA]
-        fhs = w[W_FH]
-        fad = w[W_FADV]
-        pws = w[W_PW]
-        spd = w[W_S]
-        fms = w[W_FM]
-        kk = w[W_K]
-        dlam = w[W_DLAM]
-        sin_t = bed[B_SIN]
-        cos_t = bed[B_COS]
-        kappa = bed[B_KAPPA]
-        hdt = 0.5 * dt
-        hdx = 0.5 * dt / c.dx
-        # the tracer's face values move half a step with the Hancock step only
-        lhdx = hdx if HANCOCK else 0.0
+    def cell_faces(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx):
+        """Depth and velocity at the west and east faces of cell i (predict or reconstruct)."""
         if HANCOCK:
-            _, _, hl_next, vl_next = predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c,
-                                           a - 1, hdt, hdx)
-        else:
-            _, _, hl_next, vl_next = reconstruct(h, v, a - 1, h_dry)
-        for f in range(a, b + 2):
-            hl = hl_next
-            vl = vl_next
-            if HANCOCK:
-                hr, vr, hl_next, vl_next = predict(h, v, beta, lam, kk, dlam, sin_t, cos_t,
-                                                   kappa, c, f, hdt, hdx)
-            else:
-                hr, vr, hl_next, vl_next = reconstruct(h, v, f, h_dry)
-            bf = max(beta[f - 1], beta[f])
-            if q[f - 1] == 0.0 and q[f] == 0.0:
-                fh, fa, pw, s = physics.rest_face(hl, hr, bf, h_dry)
-            else:
-                fh, fa, pw, s = physics.hll_face(hl, vl, hr, vr, bf, h_dry)
-            fhs[f] = fh
-            fad[f] = fa
-            pws[f] = pw
-            spd[f] = s
-            if MATERIAL_FRAME:
-                if fh > 0.0:
-                    fms[f] = fh * lam_face(h, v, lam, f - 1, 1.0, h_dry, lhdx)
-                else:
-                    fms[f] = fh * lam_face(h, v, lam, f, -1.0, h_dry, lhdx)
-        if a == 2:
-            # The upslope wall: nothing crosses it.
-            fhs[2] = 0.0
-            if MATERIAL_FRAME:
-                fms[2] = 0.0
-        smax = 0.0
-        for f in range(a, b + 2):
-            smax = max(smax, spd[f])
-        return smax
+            return predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx)
+        return reconstruct(h, v, i, c.h_dry)
+
+    def make_sweep(FLUX, UPDATE):
+        """A pass over cells a..b: the face fluxes (FLUX), the stage's update (UPDATE), or both.
+
+        Both in one pass (the Hancock step, and the second stage of SSP-RK2,
+        whose dt is known before its fluxes) computes face f and then updates
+        cell f - 1, whose two faces are then known: one sweep over memory
+        instead of two.  SSP-RK2's first stage needs its face speeds for dt
+        before any update, so it takes the two passes.
+        """
+
+        @piece
+        def sweep(h, q, lh, hn, qn, lhn, w, bed, c, a, b, dt, h_scale):
+            """Face fluxes of cells a..b and/or one forward-Euler stage into (hn, qn, lhn).
+
+            The fluxes come from the cell coefficients in w (cell_coefficients)
+            and are left in rows W_FH, W_FADV, W_PW (and W_FM).  The update:
+            the explicit fluxes and sources give each cell's new depth and its
+            momentum before resistance; with earth pressure the
+            ramp's stress is then taken implicitly over the whole range
+            (solver.kernels.ramp), in a second pass; friction, drag and the
+            speed cap (resist_cell) act last, per cell.  Friction comes last so
+            that it sees every force of the stage: a cell the forces do not move
+            stays exactly at rest, and a resting cell beside a moving one is
+            treated as the friction law says, not cut out of the stress (a cut
+            switched on and off between neighbouring inputs).  After a bad cell
+            the update stops (the fluxes go on: the caller checks the face
+            speeds first).
+
+            Returns
+            -------
+            smax : float
+                The largest face speed (m/s); 0 without FLUX.
+            code : int
+                STAGE_OK, STAGE_NEGATIVE (a negative depth: the caller halves dt)
+                or STAGE_NONFINITE; STAGE_OK without UPDATE.
+            cell : int
+                The first bad cell (ghosted index), -1 if none.
+            clipped : float
+                Depth (m) set to 0 from round-off negatives, summed over cells.
+            """
+            h_dry = c.h_dry
+            g = c.g
+            v = w[W_V]
+            lam = w[W_LAM]
+            beta = w[W_BETA]
+            fhs = w[W_FH]
+            fad = w[W_FADV]
+            pws = w[W_PW]
+            fms = w[W_FM]
+            kk = w[W_K]
+            dlam = w[W_DLAM]
+            vcaps = w[W_VCAP]
+            csig = w[W_C]
+            sin_t = bed[B_SIN]
+            cos_t = bed[B_COS]
+            kappa = bed[B_KAPPA]
+            # One division by dx here: with fast-math's arcp, two divisions by the
+            # same value in one block may become multiplications by its reciprocal
+            # (measured: dt / dx then lost its last bit).  0.5 r is exactly
+            # (0.5 dt) / dx, and 1 / (2 dx) exactly 0.5 / dx (powers of 2).
+            r = dt / c.dx
+            hdt = 0.5 * dt
+            hdx = 0.5 * r
+            half_inv_dx = 1.0 / (2.0 * c.dx)
+            # the tracer's face values move half a step with the Hancock step only
+            lhdx = hdx if HANCOCK else 0.0
+            neg = -NEG_TOL * h_scale
+            smax = 0.0
+            code = STAGE_OK
+            bad = -1
+            clipped = 0.0
+            hl_next = 0.0
+            vl_next = 0.0
+            if FLUX:
+                _, _, hl_next, vl_next = cell_faces(h, v, beta, lam, kk, dlam, sin_t, cos_t,
+                                                    kappa, c, a - 1, hdt, hdx)
+            for f in range(a, b + 2):
+                if FLUX:
+                    hl = hl_next
+                    vl = vl_next
+                    hr, vr, hl_next, vl_next = cell_faces(h, v, beta, lam, kk, dlam, sin_t,
+                                                          cos_t, kappa, c, f, hdt, hdx)
+                    bf = max(beta[f - 1], beta[f])
+                    if q[f - 1] == 0.0 and q[f] == 0.0:
+                        fh, fa, pw, s = physics.rest_face(hl, hr, bf, h_dry)
+                    else:
+                        fh, fa, pw, s = physics.hll_face(hl, vl, hr, vr, bf, h_dry)
+                    fhs[f] = fh
+                    fad[f] = fa
+                    pws[f] = pw
+                    smax = max(smax, s)
+                    if MATERIAL_FRAME:
+                        if fh > 0.0:
+                            fms[f] = fh * lam_face(h, v, lam, f - 1, 1.0, h_dry, lhdx)
+                        else:
+                            fms[f] = fh * lam_face(h, v, lam, f, -1.0, h_dry, lhdx)
+                    if f == 2:
+                        # The upslope wall: nothing crosses it.
+                        fhs[2] = 0.0
+                        if MATERIAL_FRAME:
+                            fms[2] = 0.0
+                if UPDATE and f > a and code == STAGE_OK:
+                    # The update of cell i = f - 1, whose faces are now known.  (Written
+                    # out here: a piece per cell that takes arrays made numba count
+                    # references at every call, 6x slower.)
+                    i = f - 1
+                    hi_ = h[i] - r * (fhs[i + 1] - fhs[i])
+                    if hi_ < 0.0:
+                        if hi_ < neg:
+                            code = STAGE_NEGATIVE
+                            bad = i
+                        else:
+                            clipped -= hi_
+                            hi_ = 0.0
+                    if code == STAGE_OK:
+                        if HANCOCK and SECOND_ORDER:
+                            # The one-stage MUSCL-Hancock step takes the sources' depth
+                            # at mid-step, (h^n + h^(n+1)) / 2 (the trapezoid; h^(n+1)
+                            # needs no source): with h^n, gravity's g sin th h was first
+                            # order in time (measured on a smooth hump on 20 deg,
+                            # tests/test_order.py).
+                            hm = 0.5 * (h[i] + hi_)
+                        else:
+                            hm = h[i]
+                        qs = (q[i] - r * ((fad[i + 1] - fad[i]) + beta[i] * (pws[i + 1] - pws[i]))
+                              + dt * g * sin_t[i] * hm)
+                        acc_i = g * abs(sin_t[i])
+                        if EARTH_PRESSURE and PORE_PRESSURE:
+                            # The part of the longitudinal stress from the pore-pressure
+                            # gradient that the face pressure (with lam fixed per cell)
+                            # does not carry.
+                            if h[i] > h_dry:
+                                src = g * cos_t[i] * (1.0 - kk[i]) * hm * dlam[i] * half_inv_dx
+                                qs -= dt * src * hm
+                                acc_i += abs(src)
+                        # No cell may move faster than the fastest signal that can reach
+                        # it: |v| <= max over i-1..i+1 of (|v_j| + 2 sqrt(beta_j h_j)) at
+                        # the stage's start (row W_C), plus what gravity and the
+                        # pore-pressure source add in dt (the dam-break front speed
+                        # v + 2c: Ritter 1892; the bound of the region {u + 2c <= M}
+                        # that the shallow-water equations keep).  It acts only where a
+                        # cell's depth comes from a tiny difference of mass fluxes while
+                        # its momentum gets a full update (a draining tail or a film at a
+                        # front: issue 8 measured 2.3 m/s beyond free fall in a 1.6e-9 m
+                        # cell): a cap on q = h v, mass untouched, kinetic energy only
+                        # lowered, continuous in the state.
+                        cj = max(max(max(0.0, csig[i - 1]), csig[i]), csig[i + 1])
+                        vcap = dt * acc_i + cj
+                        hn[i] = hi_
+                        if EARTH_PRESSURE:
+                            # friction and drag wait for the ramp's implicit step (below)
+                            qn[i] = qs
+                            vcaps[i] = vcap
+                        else:
+                            qq = resist_cell(qs, hi_, vcap, i, w, bed, c, dt)
+                            if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
+                                code = STAGE_NONFINITE
+                                bad = i
+                            qn[i] = qq
+                        if MATERIAL_FRAME:
+                            lhs = lh[i] - r * (fms[i + 1] - fms[i])
+                            lhn[i] = min(max(lhs, 0.0), hi_)
+            if UPDATE and EARTH_PRESSURE and code == STAGE_OK:
+                ramp.earth_pressure_implicit(hn, qn, w, a, b, dt, c.dx, h_dry)
+                for i in range(a, b + 1):
+                    hi_ = hn[i]
+                    qq = resist_cell(qn[i], hi_, vcaps[i], i, w, bed, c, dt)
+                    if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
+                        return smax, STAGE_NONFINITE, i, clipped
+                    qn[i] = qq
+            return smax, code, bad, clipped
+
+        return sweep
+
+    fluxes = make_sweep(True, False)
+    update = make_sweep(False, True)
+    flux_update = make_sweep(True, True)
 
     @piece
     def faces(h, q, lh, w, bed, c, a, b, dt):
         """Cell coefficients and face fluxes for cells a..b; returns the max face speed."""
         cell_coefficients(h, q, lh, w, bed, c, a, b)
-        return fluxes(h, q, w, bed, c, a, b, dt)
-
-    @piece
-    def update(h, q, lh, hn, qn, lhn, w, bed, c, a, b, dt, h_scale):
-        """One forward-Euler stage for cells a..b into (hn, qn, lhn).
-
-        The explicit fluxes and sources give each cell's new depth and its
-        momentum before resistance; with earth pressure the ramp's stress is then
-        taken implicitly over the whole range (solver.kernels.ramp), in a
-        second pass; friction, drag and the speed cap (resist_cell) act last, per
-        cell.  Friction comes last so that it sees every force of the stage: a
-        cell the forces do not move stays exactly at rest, and a resting cell
-        beside a moving one is treated as the friction law says, not cut out of
-        the stress (a cut switched on and off between neighbouring inputs).
-
-        Returns
-        -------
-        code : int
-            STAGE_OK, STAGE_NEGATIVE (a negative depth: the caller halves dt)
-            or STAGE_NONFINITE.
-        cell : int
-            The first bad cell (ghosted index), -1 if none.
-        clipped : float
-            Depth (m) set to 0 from round-off negatives, summed over cells.
-        """
-        h_dry = c.h_dry
-        g = c.g
-        sin_t = bed[B_SIN]
-        cos_t = bed[B_COS]
-        v = w[W_V]
-        beta = w[W_BETA]
-        fhs = w[W_FH]
-        fad = w[W_FADV]
-        pws = w[W_PW]
-        kk = w[W_K]
-        dlam = w[W_DLAM]
-        fms = w[W_FM]
-        vcaps = w[W_VCAP]
-        r = dt / c.dx
-        neg = -NEG_TOL * h_scale
-        clipped = 0.0
-        for i in range(a, b + 1):
-            hi_ = h[i] - r * (fhs[i + 1] - fhs[i])
-            if hi_ < 0.0:
-                if hi_ < neg:
-                    return STAGE_NEGATIVE, i, clipped
-                clipped -= hi_
-                hi_ = 0.0
-            if HANCOCK and SECOND_ORDER:
-                # The one-stage MUSCL-Hancock step takes the sources' depth at
-                # mid-step, (h^n + h^(n+1)) / 2 (the trapezoid; h^(n+1) needs no
-                # source): with h^n, gravity's g sin th h was first order in time
-                # (measured on a smooth hump on 20 deg, tests/test_order.py).
-                hm = 0.5 * (h[i] + hi_)
-            else:
-                hm = h[i]
-            qs = (q[i] - r * ((fad[i + 1] - fad[i]) + beta[i] * (pws[i + 1] - pws[i]))
-                  + dt * g * sin_t[i] * hm)
-            acc_i = g * abs(sin_t[i])
-            if EARTH_PRESSURE and PORE_PRESSURE:
-                # The part of the longitudinal stress from the pore-pressure gradient
-                # that the face pressure (with lam fixed per cell) does not carry.
-                if h[i] > h_dry:
-                    src = g * cos_t[i] * (1.0 - kk[i]) * hm * dlam[i] * (0.5 / c.dx)
-                    qs -= dt * src * hm
-                    acc_i += abs(src)
-            # No cell may move faster than the fastest signal that can reach it:
-            # |v| <= max over i-1..i+1 of (|v_j| + 2 sqrt(beta_j h_j)) at the stage's
-            # start, plus what gravity and the pore-pressure source add in dt
-            # (the dam-break front speed v + 2c: Ritter 1892; the bound of the
-            # region {u + 2c <= M} that the shallow-water equations keep).  It
-            # acts only where a cell's depth comes from a tiny difference of mass
-            # fluxes while its momentum gets a full update (a draining tail
-            # or a film at a front: issue 8 measured 2.3 m/s beyond free fall
-            # in a 1.6e-9 m cell): a cap on q = h v, mass untouched, kinetic
-            # energy only lowered, continuous in the state.
-            cj = 0.0
-            for j in range(i - 1, i + 2):
-                cj = max(cj, abs(v[j]) + 2.0 * math.sqrt(beta[j] * max(h[j], 0.0)))
-            vcap = dt * acc_i + cj
-            hn[i] = hi_
-            if EARTH_PRESSURE:
-                # friction and drag wait for the ramp's implicit step (below)
-                qn[i] = qs
-                vcaps[i] = vcap
-            else:
-                qq = resist_cell(qs, hi_, vcap, i, w, bed, c, dt)
-                if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
-                    return STAGE_NONFINITE, i, clipped
-                qn[i] = qq
-            if MATERIAL_FRAME:
-                lhs = lh[i] - r * (fms[i + 1] - fms[i])
-                lhn[i] = min(max(lhs, 0.0), hi_)
-        if EARTH_PRESSURE:
-            ramp.earth_pressure_implicit(h, q, hn, qn, w, a, b, dt, c.dx, h_dry)
-            for i in range(a, b + 1):
-                hi_ = hn[i]
-                qq = resist_cell(qn[i], hi_, vcaps[i], i, w, bed, c, dt)
-                if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
-                    return STAGE_NONFINITE, i, clipped
-                qn[i] = qq
-        return STAGE_OK, -1, clipped
+        return fluxes(h, q, lh, h, q, lh, w, bed, c, a, b, dt, 0.0)[0]
 
     @piece
     def resist_cell(qs, hn, vcap, i, w, bed, c, dt):
@@ -719,17 +752,23 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             if HANCOCK:
                 # The predictor needs dt before the fluxes: estimate it from the cell
                 # speeds and the last step's face speeds, and redo the fluxes if the
-                # estimate was far off.
+                # estimate was far off.  Fluxes and update are one pass; the update
+                # is thrown away if the fluxes are redone or the step ends below.
                 cmax = cell_coefficients(h, q, lh, w, bed, c, a, b)
                 sest = max(cmax, s_prev)
                 dt = t_stop - t if sest <= 0.0 else min(cfl * dx / sest, dt_acc, t_stop - t)
-                smax = fluxes(h, q, w, bed, c, a, b, dt)
+                smax, code, bad, clip = flux_update(h, q, lh, h2, q2, lh2, w, bed, c, a, b, dt,
+                                                    h_scale)
                 if smax * dt > 1.5 * cfl * dx:
                     dt = min(cfl * dx / smax, dt_acc)
-                    smax = fluxes(h, q, w, bed, c, a, b, dt)
+                    smax, code, bad, clip = flux_update(h, q, lh, h2, q2, lh2, w, bed, c, a, b,
+                                                        dt, h_scale)
                 s_prev = smax
             else:
                 smax = faces(h, q, lh, w, bed, c, a, b, 0.0)
+                code = STAGE_OK
+                bad = -1
+                clip = 0.0
                 if smax <= 0.0:
                     dt = t_stop - t
                 else:
@@ -752,8 +791,12 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             tries = 0
             while True:
                 if HANCOCK and tries > 0:
-                    fluxes(h, q, w, bed, c, a, b, dt)
-                code, bad, clip = update(h, q, lh, h2, q2, lh2, w, bed, c, a, b, dt, h_scale)
+                    _, code, bad, clip = flux_update(h, q, lh, h2, q2, lh2, w, bed, c, a, b, dt,
+                                                     h_scale)
+                elif not HANCOCK:
+                    # SSP-RK2's first stage: its fluxes do not depend on dt
+                    _, code, bad, clip = update(h, q, lh, h2, q2, lh2, w, bed, c, a, b, dt,
+                                                h_scale)
                 out = w[W_FH, n + 2] if b == n + 1 else 0.0
                 if code == STAGE_OK and two:
                     # The two cells beside the range on each side are dry (or
@@ -763,9 +806,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                         q2[i] = q[i]
                         lh2[i] = lh[i]
                     grid.fill_ghosts(h2, q2, lh2, n)
-                    faces(h2, q2, lh2, w, bed, c, a, b, dt)
-                    code, bad, clip2 = update(h2, q2, lh2, hn, qn, lhn, w, bed, c, a, b, dt,
-                                              h_scale)
+                    cell_coefficients(h2, q2, lh2, w, bed, c, a, b)
+                    _, code, bad, clip2 = flux_update(h2, q2, lh2, hn, qn, lhn, w, bed, c, a, b,
+                                                      dt, h_scale)
                     clip = 0.5 * (clip + clip2)
                     if b == n + 1:
                         out = 0.5 * (out + w[W_FH, n + 2])
