@@ -123,6 +123,7 @@ IR_SCRIPT = """
 import json, re, sys
 from solver.scene import load_scene
 from solver.simulate import run
+from solver.kernels.stepper import make_stepper
 out = []
 for eff, scheme, frame in json.loads(sys.argv[1]):
     ov = [("effects", eff), ("numerics.scheme", scheme), ("pore_pressure.frame", frame),
@@ -149,7 +150,8 @@ def test_effects_not_compiled_in(tmp_path):
 
     env = dict(os.environ, NUMBA_OPT="0", NUMBA_CACHE_DIR=str(tmp_path))
     res = subprocess.run([sys.executable, "-c", IR_SCRIPT, json.dumps(IR_CASES)], env=env,
-                         capture_output=True, text=True, check=True)
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-3000:]
     for (effects, scheme, frame), names in zip(IR_CASES, json.loads(res.stdout)):
         pore = "pore_pressure" in effects
         on = set(effects) | {"hancock" if SCHEMES[scheme][1] == "hancock" else "rk2"}
