@@ -151,7 +151,7 @@ def neighbour_weight(hn, hc, fraction, h_dry):
     return min(max(r, 0.0), 1.0)
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def hll_face(hl, vl, hr, vr, beta, h_dry):
     """HLL flux at one face, split for a non-conservative pressure term.
 
