@@ -111,7 +111,7 @@ OWNED = {
     "curvature": ["physics19normal_acceleration"],
     "earth_pressure": ["physics7earth_k", "physics11ramp_window", "physics16neighbour_weight",
                        "ramp23earth_pressure_implicit", "ramp8ramp_run"],
-    "flow_frame": ["physics18flow_frame_profile"],
+    "flow_frame": ["physics17flow_frame_extent", "physics17flow_frame_lambda"],
     "material_frame": ["lam_face"],
     "hancock": ["predict"],
     "rk2": ["reconstruct"],

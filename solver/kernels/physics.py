@@ -285,44 +285,57 @@ def flow_frame_lambda(s, head, body, head_fraction, ramp_fraction):
 
 
 @njit(**JIT)
+def flow_frame_extent(h, x, a, b, mass, extent_fraction):
+    """The flow's current extent (x_tail, x_front) (m) for :func:`flow_frame_profile`.
+
+    ``mass`` is the sum of h[a..b] in that order (the caller may have summed it
+    in another loop).  The extent runs from the tail, behind which lies
+    ``extent_fraction`` of the mass in cells a..b, to the front, ahead of
+    which lies as much; both ends are found inside a cell, with the mass
+    spread evenly over it.
+    """
+    dxc = x[3] - x[2]
+    if mass <= 0.0:
+        return x[a] - 0.5 * dxc, x[b] + 0.5 * dxc
+    part = extent_fraction * mass
+    acc = 0.0
+    x_tail = x[b] + 0.5 * dxc
+    for i in range(a, b + 1):
+        if acc + h[i] > part:
+            x_tail = x[i] - 0.5 * dxc + dxc * (part - acc) / h[i]
+            break
+        acc += h[i]
+    acc = 0.0
+    x_front = x[a] - 0.5 * dxc
+    for i in range(b, a - 1, -1):
+        if acc + h[i] > part:
+            x_front = x[i] + 0.5 * dxc - dxc * (part - acc) / h[i]
+            break
+        acc += h[i]
+    return x_tail, x_front
+
+
+@njit(**JIT)
 def flow_frame_profile(h, x, a, b, lo, hi, head, body, head_fraction, ramp_fraction, h_dry,
                        extent_fraction, lam):
     """Lay the flow-frame pore-pressure profile over the flow's current extent.
 
-    The extent runs from the tail, behind which lies ``extent_fraction`` of
-    the mass in cells a..b, to the front, ahead of which lies as much; lam is
-    written for cells lo..hi (Iverson 1997, the flume calculation: head, ramp
-    and body re-applied as the flow elongates).  Both ends are found inside a
-    cell, with the mass spread evenly over it, so they move continuously with
-    the state.  (Issue 8: the extent taken from whole cells above a depth
-    threshold jumped by a cell, and by many where a thin film left in the
-    hopper crossed the threshold unevenly, and with it lam in every cell; the
-    outputs jumped between neighbouring inputs.)
+    The extent (:func:`flow_frame_extent`) runs from the tail, behind which
+    lies ``extent_fraction`` of the mass in cells a..b, to the front, ahead of
+    which lies as much; lam is written for cells lo..hi (Iverson 1997, the
+    flume calculation: head, ramp and body re-applied as the flow elongates).
+    Both ends are found inside a cell, with the mass spread evenly over it, so
+    they move continuously with the state.  (Issue 8: the extent taken from
+    whole cells above a depth threshold jumped by a cell, and by many where a
+    thin film left in the hopper crossed the threshold unevenly, and with it
+    lam in every cell; the outputs jumped between neighbouring inputs.)  The
+    time stepper does the same in its own loops (solver.kernels.stepper).
     """
-    dxc = x[3] - x[2]
     mass = 0.0
     for i in range(a, b + 1):
         mass += h[i]
-    if mass <= 0.0:
-        x_tail = x[a] - 0.5 * dxc
-        x_front = x[b] + 0.5 * dxc
-    else:
-        part = extent_fraction * mass
-        acc = 0.0
-        x_tail = x[b] + 0.5 * dxc
-        for i in range(a, b + 1):
-            if acc + h[i] > part:
-                x_tail = x[i] - 0.5 * dxc + dxc * (part - acc) / h[i]
-                break
-            acc += h[i]
-        acc = 0.0
-        x_front = x[a] - 0.5 * dxc
-        for i in range(b, a - 1, -1):
-            if acc + h[i] > part:
-                x_front = x[i] + 0.5 * dxc - dxc * (part - acc) / h[i]
-                break
-            acc += h[i]
-    inv_length = 1.0 / max(x_front - x_tail, dxc)
+    x_tail, x_front = flow_frame_extent(h, x, a, b, mass, extent_fraction)
+    inv_length = 1.0 / max(x_front - x_tail, x[3] - x[2])
     for i in range(lo, hi + 1):
         s = (x_front - x[i]) * inv_length
         lam[i] = flow_frame_lambda(min(max(s, 0.0), 1.0), head, body, head_fraction,

@@ -264,6 +264,22 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
     # ----------------------------------------------------------- the stage
 
     @piece
+    def frame_lam(h, lh, x, i, x_front, inv_length, c):
+        """The pore-pressure ratio lam of cell i in the scene's frame.
+
+        Flow frame: the profile over the extent whose front is x_front and
+        whose inverse length is inv_length (physics.flow_frame_profile).
+        Material frame: carried by the mass, lam = (lam h) / h.
+        """
+        if FLOW_FRAME:
+            s = (x_front - x[i]) * inv_length
+            return physics.flow_frame_lambda(min(max(s, 0.0), 1.0), c.lam_head, c.lam_body,
+                                             c.head_fraction, c.ramp_fraction)
+        if h[i] > c.h_dry:
+            return min(max(lh[i] / h[i], 0.0), 1.0)
+        return 0.0
+
+    @piece
     def cell_coefficients(h, q, lh, w, bed, c, a, b):
         """Velocity, pore-pressure ratio and pressure coefficient of cells a-2..b+2.
 
@@ -285,23 +301,29 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         csig = w[W_C]
         lo = a - 2
         hi = b + 2
+        # Velocities, and the mass the flow-frame extent needs, in one pass; the
+        # pore-pressure ratio is then written one cell ahead of the cell whose
+        # coefficients use it and its neighbours' (frame_lam), in the next pass.
+        mass = 0.0
         for i in range(lo, hi + 1):
             v[i] = physics.desingularise(h[i], q[i], h_dry)
+            if FLOW_FRAME and i >= a and i <= b:
+                mass += h[i]
+        x_front = 0.0
+        inv_length = 0.0
         if FLOW_FRAME:
-            # Pore pressure laid over the flow's current extent (Iverson 1997, flume run).
-            physics.flow_frame_profile(h, x, a, b, lo, hi, c.lam_head, c.lam_body,
-                                       c.head_fraction, c.ramp_fraction, h_dry,
-                                       EXTENT_FRACTION, lam)
-        if MATERIAL_FRAME:
-            # Pore pressure carried by the mass: lam = (lam h) / h.
-            for i in range(lo, hi + 1):
-                if h[i] > h_dry:
-                    lam[i] = min(max(lh[i] / h[i], 0.0), 1.0)
-                else:
-                    lam[i] = 0.0
+            # Pore pressure laid over the flow's current extent (Iverson 1997, flume
+            # run; physics.flow_frame_profile, the same arithmetic).
+            x_tail, x_front = physics.flow_frame_extent(h, x, a, b, mass, EXTENT_FRACTION)
+            inv_length = 1.0 / max(x_front - x_tail, x[3] - x[2])
+        if PORE_PRESSURE:
+            lam[lo] = frame_lam(h, lh, x, lo, x_front, inv_length, c)
+            lam[lo + 1] = frame_lam(h, lh, x, lo + 1, x_front, inv_length, c)
         cmax = 0.0
         inv2dx = 0.5 / (x[3] - x[2])
         for i in range(lo + 1, hi):
+            if PORE_PRESSURE:
+                lam[i + 1] = frame_lam(h, lh, x, i + 1, x_front, inv_length, c)
             if EARTH_PRESSURE:
                 # the strain rate from the neighbours, each weighted by its depth
                 hc = h[i]
