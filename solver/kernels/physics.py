@@ -140,12 +140,14 @@ def neighbour_weight(hn, hc, fraction, h_dry):
     """
     d = max(fraction * hc, h_dry)
     if d > 0.0:
-        # Outside (d, 2 d) the weight is 0 or 1 without the division, exactly as
-        # the division gives it (rounding is monotone and 1, 2 are exact): most
-        # cells' neighbours are deep, and a division costs as much as the rest.
-        if hn >= 2.0 * d:
+        # Clearly outside (d, 2 d) the weight is 0 or 1 without the division
+        # (most cells' neighbours are deep, and a division costs as much as the
+        # rest): exactly what the division gives, and also what hn * (1 / d)
+        # gives, which fast-math's arcp lets the compiler put in its place (it
+        # did, in some kernels: the margin 1e-12 keeps both exact).
+        if hn >= 2.000000000002 * d:
             return 1.0
-        if hn <= d:
+        if hn <= 0.999999999999 * d:
             return 0.0
     r = hn / d - 1.0
     return min(max(r, 0.0), 1.0)
