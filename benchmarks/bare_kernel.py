@@ -14,7 +14,9 @@ solver's run stops, in the same process as the full solver.
 
 Both speeds are cell-updates per second of CPU time as the run summary's
 ``cell_updates_per_second`` counts them: grid cells (all of them) times
-time steps, over the best (smallest) CPU time of REPEAT runs.  The ratio
+time steps, over the best (smallest) CPU time of REPEAT runs (the bare
+kernel's flow is not the full model's, so it takes its own number of time
+steps, printed).  The ratio
 full / bare is the share of a bare kernel's speed that the solver keeps
 with all the flume's effects.
 
@@ -194,7 +196,7 @@ def main(argv=None):
     ap.add_argument("--schemes", nargs="+", default=["hll1", "hll2", "hll2-rk2"])
     a = ap.parse_args(argv)
     print(f"{'cells':>6} {'scheme':>9} {'steps':>6} {'min ms':>8} {'med ms':>8} "
-          f"{'updates/s':>10} {'bare/s':>10} {'full/bare':>9}")
+          f"{'updates/s':>10} {'bare steps':>10} {'bare/s':>10} {'full/bare':>9}")
     for cells in a.cells:
         for scheme in a.schemes:
             best, med, r0 = full(cells, scheme, a.repeat)
@@ -202,7 +204,7 @@ def main(argv=None):
             rate = r0["cells"] * r0["steps"] / best
             brate = n * bsteps / bbest
             print(f"{r0['cells']:6d} {scheme:>9} {r0['steps']:6d} {1e3 * best:8.2f} "
-                  f"{1e3 * med:8.2f} {rate:10.3g} {brate:10.3g} {rate / brate:9.2f}",
+                  f"{1e3 * med:8.2f} {rate:10.3g} {bsteps:10d} {brate:10.3g} {rate / brate:9.2f}",
                   flush=True)
             assert math.isfinite(rate)
 

@@ -478,8 +478,8 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                             fms[2] = 0.0
                 if UPDATE and f > a and code == STAGE_OK:
                     # The update of cell i = f - 1, whose faces are now known.  (Written
-                    # out here: a piece per cell that takes arrays made numba count
-                    # references at every call, 6x slower.)
+                    # out here: as a piece per cell that takes arrays, numba counted
+                    # references at every call, and the flume ran 7 times slower.)
                     i = f - 1
                     hi_ = h[i] - r * (fhs[i + 1] - fhs[i])
                     if hi_ < 0.0:
@@ -549,9 +549,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
 
         return sweep
 
-    fluxes = make_sweep(True, False)
-    update = make_sweep(False, True)
-    flux_update = make_sweep(True, True)
+    fluxes = make_sweep(True, False)       # SSP-RK2's first stage, before its dt
+    update = make_sweep(False, True)       # ... and its update, once dt is known
+    flux_update = make_sweep(True, True)   # every other stage
 
     @piece
     def faces(h, q, lh, w, bed, c, a, b, dt):
