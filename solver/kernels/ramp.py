@@ -32,9 +32,10 @@ def earth_pressure_implicit(hn, qn, w, a, b, dt, dx, h_dry):
 
     u = v^new - v^n, u* = qn / hn - v^n (qn the stage's momentum before
     friction and drag, v^n the stage's starting velocity, which the
-    stepper's cell coefficients leave in row W_V of w), A at a face the smaller of its two cells' (a film
-    beside a deep cell is not slaved to it).  A is weighted by
-    physics.ramp_window, continuous in the strain rate and 0 at rest.
+    stepper's cell coefficients leave in row W_V of w), A at a face the
+    smaller of its two cells' (a film beside a deep cell is not slaved to
+    it).  A is weighted by physics.ramp_window, continuous in the strain
+    rate and 0 at rest.
 
     The matrix is diag(hn) plus a graph Laplacian: each u is a convex
     combination of the u*, so the step is stable at any dt and adds no
