@@ -17,7 +17,7 @@ from typing import Any
 
 from solver.earth import earth_pressure_coefficients
 from solver.errors import InputError
-from solver.kernels.options import DEFAULT_SCHEME, EFFECTS, FRAMES, SCHEMES
+from solver.kernels.options import ALL_SCHEMES, DEFAULT_SCHEME, EFFECTS, FRAMES
 
 REQUIRED = object()
 
@@ -334,7 +334,8 @@ class Release:
 class Numerics:
     """How the equations are solved."""
 
-    scheme: str = key(Choice(DEFAULT_SCHEME, tuple(SCHEMES), "finite-volume scheme"))
+    scheme: str = key(Choice(DEFAULT_SCHEME, ALL_SCHEMES, "scheme: a finite-volume one, or "
+                             "lagrangian (Savage and Hutter's moving elements)"))
     cells: int = key(Num(600, "-", "grid cells over the whole bed", lo=10, hi=2_000_000,
                          integer=True))
     cfl: float = key(Num(0.45, "-", "Courant number", lo=0.0, hi=1.0, lo_open=True))
@@ -344,6 +345,14 @@ class Numerics:
     h_dry: float = key(Num(1.0e-9, "m", "depth at or below which a cell is dry", lo=0.0,
                            lo_open=True, hi=1.0e-3))
     early_stop: bool = key(Flag(True, "end the run once every cell is at rest for good"))
+    # the Lagrangian scheme's elements over the release (its output goes onto the grid of
+    # numerics.cells cells) and its artificial viscosity nu_a, in units of L sqrt(g L)
+    # with L the release's length (Tai et al. 2001: 0.01-0.03)
+    elements: int = key(Num(200, "-", "lagrangian: elements of fixed mass over the release",
+                            lo=4, hi=1_000_000, integer=True))
+    artificial_viscosity: float = key(Num(0.02, "-", "lagrangian: artificial viscosity nu_a "
+                                          "/ (L sqrt(g L)), L the release length",
+                                          lo=0.0, hi=1.0))
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ import numpy as np
 
 from solver.errors import InputError, SimulationError
 from solver.kernels import layout as T
+from solver.kernels.options import SCHEMES
 from solver.kernels.physics import flow_frame_profile
 from solver.kernels.stepper import make_stepper
 from solver.scene import Scene, grid_cells
@@ -121,6 +122,9 @@ class Result:
     gauge_depth: np.ndarray    # (gauge, gauge_time), m
     arrival: np.ndarray        # s, NaN where never reached
     peak: np.ndarray           # m
+    #: the Lagrangian scheme's nodes at the output times: positions (m) and velocities
+    #: (m/s), (time, node), and the elements' areas (m2); None for the finite volumes
+    nodes: dict | None = None
 
 
 class Problem:
@@ -136,7 +140,9 @@ class Problem:
         self.scene = scene
         self.effects = scene.effects
         num, mat, pp, out = scene.numerics, scene.material, scene.pore_pressure, scene.output
-        self.kernel = make_stepper(self.effects, num.scheme, pp.frame)
+        # the finite-volume stepper; the Lagrangian scheme has its own (solver.lagrangian)
+        self.kernel = (make_stepper(self.effects, num.scheme, pp.frame)
+                       if num.scheme in SCHEMES else None)
         grid = scene.grid()
         self.grid = grid
         n = grid.x.size
@@ -245,9 +251,13 @@ def run(scene: Scene, progress=None) -> Result:
     SimulationError
         If the solution becomes non-finite or negative; says when and where.
     """
-    p = Problem(scene)
     if progress is None:
         progress = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    if scene.numerics.scheme not in SCHEMES:
+        from solver.lagrangian import run_lagrangian  # noqa: PLC0415  (it imports this module)
+
+        return run_lagrangian(scene, progress)
+    p = Problem(scene)
     u = p.initial_state()
     h, q, lh = u[T.DEPTH], u[T.MOMENTUM], u[T.TRACER]
     w = p.new_work()

@@ -18,6 +18,10 @@ SCHEMES = {
     "hll2-rk2": (True, "rk2"),     # MUSCL with SSP-RK2, two stages
 }
 DEFAULT_SCHEME = "hll2"
+#: Savage and Hutter's Lagrangian finite differences (solver.kernels.lagrangian)
+LAGRANGIAN = "lagrangian"
+#: every scheme a scene may name
+ALL_SCHEMES = (*SCHEMES, LAGRANGIAN)
 
 #: where the pore-pressure profile lives: laid over the flow's current extent
 #: ("flow", Iverson 1997's flume run) or carried by the mass ("material")
