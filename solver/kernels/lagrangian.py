@@ -26,9 +26,10 @@ in units of L sqrt(g L)); where a shock forms the scheme oscillates (Tai,
 Noelle, Gray & Hutter 2002, doi:10.1006/jcph.2001.6946).
 
 Time: Heun's two stages (positions with the stage's starting velocities);
-a node that friction stops in both stages is at rest.  dt from the elements'
-wave speed relative to the nodes, sqrt(beta h), and from the artificial
-viscosity's diffusion limit.  Nodes that would cross end the run (a failure
+in each, the explicit forces, then the artificial viscosity by backward Euler
+(a tridiagonal solve), then friction and drag; a node that friction stops in
+both stages is at rest.  dt from the elements' wave speed relative to the
+nodes, sqrt(beta h), plus the rate at which its nodes close in on it.  Nodes that would cross end the run (a failure
 the caller reports, exit 3), never a silent answer.
 
 As in :mod:`solver.kernels.stepper`, :func:`make_lagrangian` captures the
@@ -62,7 +63,11 @@ L_U2 = 5
 L_ACC = 6    # explicit acceleration (m/s2)
 L_TAU = 7    # friction deceleration (m/s2)
 L_DRAG = 8   # drag coefficient nu / h^2 (1/s)
-NL = 9
+L_TA = 9     # the implicit artificial viscosity's tridiagonal system: sub-diagonal,
+L_TB = 10    # diagonal,
+L_TC = 11    # super-diagonal,
+L_TR = 12    # right-hand side, then solution
+NL = 13
 #: element arrays le[NE, N]: area (m2, fixed), pore-pressure ratio, depth (m)
 E_AREA = 0
 E_LAM = 1
@@ -152,7 +157,8 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
     @piece
     def forces(x, u, le, lx, bed, c, nu_a, x_wall):
         """Explicit acceleration, friction and drag at every node into lx (L_ACC, L_TAU,
-        L_DRAG); returns the largest sqrt(beta h) / dx over the elements (1/s).
+        L_DRAG); returns the largest (sqrt(beta h) + compression speed) / dx over the
+        elements (1/s), which sets dt.
 
         Mass-lumped: a node carries half of each of its elements' area, m_i, and
         the depth-integrated pressure beta h^2 / 2 of the elements on its two
@@ -211,10 +217,7 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
             force = -beta * 0.5 * (hr * hr - hl * hl)
             if EARTH_PRESSURE and PORE_PRESSURE:
                 force -= gc * (1.0 - k) * hn * hn * (lr - ll)
-            a = g * sin_t + force / mass
-            if 0 < i < n:
-                a += nu_a * ((u[i + 1] - u[i]) / dr - (u[i] - u[i - 1]) / dl) / (0.5 * (dl + dr))
-            acc[i] = a
+            acc[i] = g * sin_t + force / mass
             if BED_FRICTION:
                 if CURVATURE:
                     gn = physics.normal_acceleration(g, cos_t, kappa, u[i])
@@ -239,8 +242,49 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
                 beta = g * (kmax * (1.0 - lam[j]) + lam[j])
             else:
                 beta = g * kmax
-            rate = max(rate, math.sqrt(beta * h[j]) / (x[j + 1] - x[j]))
+            d = x[j + 1] - x[j]
+            # and its compression rate: an element the nodes squeeze by more than
+            # its length in a step would invert
+            rate = max(rate, (math.sqrt(beta * h[j]) + max(u[j] - u[j + 1], 0.0)) / d)
         return rate
+
+    @piece
+    def artificial_viscosity(x, us, lx, nu_a, dt):
+        """The artificial viscosity nu_a d2u/dx2 over dt, backward Euler, on us in place.
+
+        Implicit, so the compressed elements of a bore (where it matters) do not
+        force dt below their diffusion limit dx^2 / (2 nu_a); the matrix is
+        diagonally dominant and each new u a convex combination of the old, so it
+        adds no extremum and keeps rest (u = 0) exactly.  No flux through the
+        front and tail nodes.
+        """
+        n = x.shape[0] - 1
+        ta = lx[L_TA]
+        tb = lx[L_TB]
+        tc = lx[L_TC]
+        tr = lx[L_TR]
+        for i in range(n + 1):
+            tr[i] = us[i]
+            if 0 < i < n:
+                dl = x[i] - x[i - 1]
+                dr = x[i + 1] - x[i]
+                r = dt * nu_a / (0.5 * (dl + dr))
+                ta[i] = -r / dl
+                tc[i] = -r / dr
+                tb[i] = 1.0 + r / dl + r / dr
+            else:
+                ta[i] = 0.0
+                tc[i] = 0.0
+                tb[i] = 1.0
+        for i in range(1, n + 1):
+            f = ta[i] / tb[i - 1]
+            tb[i] -= f * tc[i - 1]
+            tr[i] -= f * tr[i - 1]
+        tr[n] /= tb[n]
+        for i in range(n - 1, -1, -1):
+            tr[i] = (tr[i] - tc[i] * tr[i + 1]) / tb[i]
+        for i in range(n + 1):
+            us[i] = tr[i]
 
     @piece
     def stage(x, u, xs, us, le, lx, bed, c, nu_a, x_wall, dt):
@@ -256,13 +300,17 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
         tau = lx[L_TAU]
         drag = lx[L_DRAG]
         for i in range(n + 1):
-            ui = u[i] + dt * acc[i]
+            us[i] = u[i] + dt * acc[i]
+            xs[i] = x[i] + dt * u[i]
+        if nu_a > 0.0:
+            artificial_viscosity(x, us, lx, nu_a, dt)
+        for i in range(n + 1):
+            ui = us[i]
             if BED_FRICTION:
                 ui = physics.coulomb(ui, 1.0, dt, tau[i])
             if VISCOUS:
                 ui = physics.viscous_drag(ui, 1.0, dt, drag[i])
             us[i] = ui
-            xs[i] = x[i] + dt * u[i]
         if xs[0] < x_wall:  # the upslope wall: the tail stops at it
             xs[0] = x_wall
             us[0] = max(us[0], 0.0)
@@ -346,10 +394,6 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
             dt = t_stop - t
             if rate > 0.0:
                 dt = min(dt, c.cfl / rate)
-            if nu_a > 0.0:
-                for j in range(n):
-                    d = x[j + 1] - x[j]
-                    dt = min(dt, 0.25 * d * d / nu_a)
             bad = stage(x, u, x1, u1, le, lx, bed, c, nu_a, x_wall, dt)
             if bad < 0:
                 bad = stage(x1, u1, x2, u2, le, lx, bed, c, nu_a, x_wall, dt)
