@@ -67,7 +67,8 @@ L_TA = 9     # the implicit artificial viscosity's tridiagonal system: sub-diago
 L_TB = 10    # diagonal,
 L_TC = 11    # super-diagonal,
 L_TR = 12    # right-hand side, then solution
-NL = 13
+L_Q = 13     # the shock viscosity's pressure of element j (m3/s2)
+NL = 14
 #: element arrays le[NE, N]: area (m2, fixed), pore-pressure ratio, depth (m)
 E_AREA = 0
 E_LAM = 1
@@ -75,6 +76,9 @@ E_H = 2
 NE = 3
 
 _DIGEST = SOURCE_DIGEST
+#: the shock viscosity's quadratic and linear coefficients (-): the usual 1-2 and 0.1-0.5
+SHOCK_Q2 = 1.0
+SHOCK_Q1 = 0.25
 
 
 @dataclass(frozen=True)
@@ -176,6 +180,17 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
         tau = lx[L_TAU]
         drag = lx[L_DRAG]
         g = c.g
+        q = lx[L_Q]
+        # the shock viscosity of each element (von Neumann & Richtmyer 1950,
+        # doi:10.1063/1.1699639): a pressure only where its nodes close in,
+        # quadratic and linear in the closing speed, zero in expansion and at rest
+        for j in range(n):
+            du = u[j + 1] - u[j]
+            if du < 0.0:
+                cj = math.sqrt(g * h[j])
+                q[j] = h[j] * (SHOCK_Q2 * du * du - SHOCK_Q1 * cj * du)
+            else:
+                q[j] = 0.0
         for i in range(n + 1):
             wall = i == 0 and x[0] <= x_wall
             if i > 0:
@@ -215,6 +230,9 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
             else:
                 beta = gc * k
             force = -beta * 0.5 * (hr * hr - hl * hl)
+            qr = q[i] if i < n else 0.0
+            ql = q[i - 1] if i > 0 else (q[0] if wall else 0.0)
+            force -= qr - ql
             if EARTH_PRESSURE and PORE_PRESSURE:
                 force -= gc * (1.0 - k) * hn * hn * (lr - ll)
             acc[i] = g * sin_t + force / mass
