@@ -350,7 +350,10 @@ class Numerics:
     # with L the release's length (Tai et al. 2001: 0.01-0.03)
     elements: int = key(Num(200, "-", "lagrangian: elements of fixed mass over the release",
                             lo=4, hi=1_000_000, integer=True))
-    artificial_viscosity: float = key(Num(0.02, "-", "lagrangian: artificial viscosity nu_a "
+    # 0 by default: the shock viscosity (solver.kernels.lagrangian) keeps it stable, and a
+    # fixed nu_a converges to a viscous flow, not the model (the dam break: 12-14 % L1
+    # error at 0.02, measured); kept for the literature's sweep
+    artificial_viscosity: float = key(Num(0.0, "-", "lagrangian: artificial viscosity nu_a "
                                           "/ (L sqrt(g L)), L the release length",
                                           lo=0.0, hi=1.0))
 
