@@ -12,7 +12,7 @@ from solver.accuracy.settings import (DEFAULT_CELLS, DEFAULT_OUT, MAX_CELLS, MIN
 from solver.accuracy.solutions import exact_solution_for
 from solver.accuracy.study import accuracy_study
 from solver.errors import InputError
-from solver.kernels.options import SCHEMES
+from solver.kernels.options import ALL_SCHEMES, SCHEMES
 from solver.scene import load_scene
 from solver.schema import check_plain_name
 
@@ -41,11 +41,11 @@ def parse_schemes(text) -> list:
     """``"hll1,hll2"`` -> ["hll1", "hll2"] (order kept, distinct); InputError if unknown."""
     if text is None:
         return list(SCHEMES)
-    allowed = "comma-separated scheme names from: " + ", ".join(SCHEMES)
+    allowed = "comma-separated scheme names from: " + ", ".join(ALL_SCHEMES)
     items = [s.strip() for s in str(text).split(",")]
     out = []
     for s in items:
-        if s not in SCHEMES:
+        if s not in ALL_SCHEMES:
             raise InputError("--schemes", text, allowed,
                              f"unknown scheme {s!r}" if s else "an empty name")
         if s not in out:

@@ -17,7 +17,7 @@ from solver.accuracy.settings import (CONVERGENCE_FROM, DEFAULT_CELLS, MAX_CELLS
                                       TIME_STEP_FACTOR)
 from solver.accuracy.solutions import exact_solution_for, l1_error
 from solver.errors import InputError
-from solver.kernels.options import SCHEMES
+from solver.kernels.options import LAGRANGIAN, SCHEMES
 from solver.scene import load_scene
 from solver.simulate import run
 
@@ -115,8 +115,11 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
                          f"a largest value of at most {MAX_CELLS // reference_factor:,} "
                          f"(the reference runs {reference_factor}x it)")
     # Validate every run's scene before computing anything.
+    # The Lagrangian scheme's resolution is its elements: as many as the grid's cells (the
+    # same number of unknowns); its output goes onto that grid (solver.lagrangian).
     scenes = {(s, c): load_scene(scene, overrides + extra + [("numerics.scheme", s),
-                                                             ("numerics.cells", c)])
+                                                             ("numerics.cells", c)]
+                                 + ([("numerics.elements", c)] if s == LAGRANGIAN else []))
               for s in schemes for c in cells}
     gauges = [float(g) for g in base.gauges]
     labels = [gauge_label(g) for g in gauges]
