@@ -22,7 +22,7 @@ from solver.kernels import lagrangian as K
 from solver.kernels import layout as T
 from solver.kernels.physics import flow_frame_lambda
 from solver.scene import Scene
-from solver.simulate import STATUS, UNITS, Problem, Result
+from solver.simulate import Problem, Result, run_summary
 
 CHUNK_STEPS = 4000
 PROGRESS_AFTER = 2.0  # s of wall time before a run starts printing progress
@@ -186,33 +186,11 @@ def run_lagrangian(scene: Scene, progress) -> Result:
     over = np.nonzero(final > p.threshold)[0]
     runout = float(p.grid.x[over[-1]] + 0.5 * p.grid.dx) if over.size else None
     arrival, peak = gst[T.G_ARRIVAL].copy(), gst[T.G_PEAK].copy()
-    summary = {
-        "scene": scene.name,
-        "effects": list(scene.effects),
-        "effects_reason": scene.reasons,
-        "term_scales": scene.term_scales,
-        "gauges": [{"x": float(p.gauges[k]),
-                    "arrival_time": None if math.isnan(arrival[k]) else float(arrival[k]),
-                    "peak_depth": float(peak[k])} for k in range(ng)],
-        "runout": runout,
-        "stopped": status == T.ST_STOPPED,
-        "status": STATUS.get(status, "ok"),
-        "t_stop": float(st_f[T.F_T]),
-        # the final mass as the output grid holds it: the elements' integration onto it
-        "mass": {"initial": mass0, "final": mass1, "outflow": outflow, "clipped": 0.0,
-                 "relative_error": abs(mass1 + outflow - mass0) / mass0},
-        "scheme": num.scheme,
-        "cells": p.n,
-        "elements": n,
-        "steps": steps,
-        "t_end": p.t_end,
-        "wall_time": wall,
-        "cpu_time": cpu,
-        "cell_updates_per_second": n * steps / wall if wall > 0 else None,
-        "active_cell_updates_per_second": n * steps / wall if wall > 0 else None,
-        "k_a": p.k_a, "k_p": p.k_p,
-        "units": dict(UNITS, elements="-"),
-    }
+    # the final mass as the output grid holds it: the elements' integration onto it
+    summary = run_summary(scene, p, arrival, peak, runout, status, float(st_f[T.F_T]),
+                          mass=(mass0, mass1, outflow, 0.0), cells=p.n, steps=steps,
+                          wall=wall, cpu=cpu, updates=n * steps, active_updates=n * steps,
+                          extra={"elements": (n, "-")})
     return Result(summary=summary, x=p.grid.x.copy(), times=p.times.copy(), depth=depth,
                   velocity=vel, pore_ratio=lamf, gauges=p.gauges.copy(),
                   gauge_time=p.hyd_dt * np.arange(nh), gauge_depth=hyd, arrival=arrival,

@@ -236,6 +236,47 @@ class Problem:
         return lam
 
 
+def run_summary(scene: Scene, p: "Problem", arrival, peak, runout, status: int,
+                t_stop: float, mass: tuple, cells: int, steps: int, wall: float, cpu: float,
+                updates: int, active_updates: int, extra=None) -> dict:
+    """The run summary of docs/interface.md, for every scheme (one place for its keys).
+
+    ``mass`` is (initial, final, outflow, clipped) in m2; ``updates`` and
+    ``active_updates`` the cell-updates (cells x steps) and those actually
+    computed; ``extra`` further keys (with their units under "units").
+    """
+    mass0, mass1, outflow, clipped = mass
+    summary = {
+        "scene": scene.name,
+        "effects": list(scene.effects),
+        "effects_reason": scene.reasons,
+        "term_scales": scene.term_scales,
+        "gauges": [{"x": float(p.gauges[k]),
+                    "arrival_time": None if math.isnan(arrival[k]) else float(arrival[k]),
+                    "peak_depth": float(peak[k])} for k in range(p.gauges.size)],
+        "runout": runout,
+        "stopped": status == T.ST_STOPPED,
+        "status": STATUS.get(status, "ok"),
+        "t_stop": t_stop,
+        "mass": {"initial": mass0, "final": mass1, "outflow": outflow, "clipped": clipped,
+                 "relative_error": abs(mass1 + outflow - mass0) / mass0},
+        "scheme": scene.numerics.scheme,
+        "cells": cells,
+        "steps": steps,
+        "t_end": p.t_end,
+        "wall_time": wall,
+        "cpu_time": cpu,
+        "cell_updates_per_second": updates / wall if wall > 0 else None,
+        "active_cell_updates_per_second": active_updates / wall if wall > 0 else None,
+        "k_a": p.k_a, "k_p": p.k_p,
+        "units": UNITS,
+    }
+    for key, (value, unit) in (extra or {}).items():
+        summary[key] = value
+        summary["units"] = dict(summary["units"], **{key: unit})
+    return summary
+
+
 def run(scene: Scene, progress=None) -> Result:
     """Simulate ``scene`` to ``numerics.t_end``.
 
@@ -343,32 +384,10 @@ def run(scene: Scene, progress=None) -> Result:
     final = h[2:-2]
     over = np.nonzero(final > p.threshold)[0]
     runout = float(p.grid.x[over[-1]] + 0.5 * dx) if over.size else None
-    summary = {
-        "scene": scene.name,
-        "effects": list(p.effects),
-        "effects_reason": scene.reasons,
-        "term_scales": scene.term_scales,
-        "gauges": [{"x": float(p.gauges[k]),
-                    "arrival_time": None if math.isnan(arrival[k]) else float(arrival[k]),
-                    "peak_depth": float(peak[k])} for k in range(ng)],
-        "runout": runout,
-        "stopped": status == T.ST_STOPPED,
-        "status": STATUS.get(status, "ok"),
-        "t_stop": t_stop,
-        "mass": {"initial": mass0, "final": mass1, "outflow": outflow,
-                 "clipped": float(st_f[T.F_CLIP]),
-                 "relative_error": abs(mass1 + outflow - mass0) / mass0},
-        "scheme": scene.numerics.scheme,
-        "cells": n,
-        "steps": steps,
-        "t_end": p.t_end,
-        "wall_time": wall,
-        "cpu_time": cpu,
-        "cell_updates_per_second": n * steps / wall if wall > 0 else None,
-        "active_cell_updates_per_second": cells / wall if wall > 0 else None,
-        "k_a": p.k_a, "k_p": p.k_p,
-        "units": UNITS,
-    }
+    summary = run_summary(scene, p, arrival, peak, runout, status, t_stop,
+                          mass=(mass0, mass1, outflow, float(st_f[T.F_CLIP])), cells=n,
+                          steps=steps, wall=wall, cpu=cpu, updates=n * steps,
+                          active_updates=cells)
     return Result(summary=summary, x=p.grid.x.copy(), times=p.times.copy(), depth=depth,
                   velocity=vel, pore_ratio=lamf, gauges=p.gauges.copy(), gauge_time=gauge_time,
                   gauge_depth=hyd, arrival=arrival.copy(), peak=peak.copy())

@@ -50,8 +50,7 @@ from solver.kernels.layout import (
     F_DT, F_OUT, F_T, G_ARRIVAL, G_NEW, G_PEAK, G_PREV, I_FAIL, I_HYD, I_SNAP, I_STATUS,
     I_STEPS, ST_EMPTY, ST_FAILED, ST_STEPS, ST_STOPPED, ST_TIME,
 )
-from solver.kernels.options import EFFECTS, FRAMES
-from solver.kernels.stepper import JIT, SOURCE_DIGEST, piece
+from solver.kernels.stepper import JIT, SOURCE_DIGEST, checked_choice, piece
 
 #: node arrays lx[NL, N + 1]: position (m), velocity (m/s), and the stage buffers
 L_X = 0
@@ -96,15 +95,7 @@ _made: dict = {}
 def make_lagrangian(effects, frame: str = "flow") -> Lagrangian:
     """The Lagrangian stepper that computes exactly ``effects`` (names of
     :data:`solver.kernels.options.EFFECTS`) in the pore-pressure ``frame``."""
-    effects = frozenset(effects)
-    unknown = effects.difference(EFFECTS)
-    if unknown:
-        raise ValueError(f"unknown effects {sorted(unknown)}; allowed: {list(EFFECTS)}")
-    if frame not in FRAMES:
-        raise ValueError(f"unknown pore-pressure frame {frame!r}; allowed: {list(FRAMES)}")
-    if "pore_pressure" not in effects:
-        frame = "flow"
-    key = (effects, frame)
+    key = checked_choice(effects, frame)
     if key not in _made:
         _made[key] = _build(*key)
     return _made[key]

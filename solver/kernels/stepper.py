@@ -109,6 +109,18 @@ class Stepper:
 _made: dict = {}
 
 
+def checked_choice(effects, frame: str) -> tuple:
+    """(frozenset of effects, frame) after checking the names; the frame is "flow"
+    without pore pressure (it then changes nothing), so one compiled kernel serves both."""
+    effects = frozenset(effects)
+    unknown = effects.difference(EFFECTS)
+    if unknown:
+        raise ValueError(f"unknown effects {sorted(unknown)}; allowed: {list(EFFECTS)}")
+    if frame not in FRAMES:
+        raise ValueError(f"unknown pore-pressure frame {frame!r}; allowed: {list(FRAMES)}")
+    return effects, (frame if "pore_pressure" in effects else "flow")
+
+
 def make_stepper(effects, scheme: str, frame: str = "flow") -> Stepper:
     """The time stepper that computes exactly ``effects`` with ``scheme``.
 
@@ -128,16 +140,9 @@ def make_stepper(effects, scheme: str, frame: str = "flow") -> Stepper:
         Made once per process for each choice; numba compiles it on first use
         or loads it from its cache.
     """
-    effects = frozenset(effects)
-    unknown = effects.difference(EFFECTS)
-    if unknown:
-        raise ValueError(f"unknown effects {sorted(unknown)}; allowed: {list(EFFECTS)}")
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; allowed: {list(SCHEMES)}")
-    if frame not in FRAMES:
-        raise ValueError(f"unknown pore-pressure frame {frame!r}; allowed: {list(FRAMES)}")
-    if "pore_pressure" not in effects:
-        frame = "flow"
+    effects, frame = checked_choice(effects, frame)
     key = (effects, scheme, frame)
     if key not in _made:
         _made[key] = _build(*key)
