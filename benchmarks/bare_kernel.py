@@ -14,7 +14,8 @@ solver's run stops, in the same process as the full solver.
 
 Both speeds are cell-updates per second of CPU time as the run summary's
 ``cell_updates_per_second`` counts them: grid cells (all of them) times
-time steps, over the best (smallest) CPU time of REPEAT runs (the bare
+time steps, over the best (smallest) CPU time of REPEAT interleaved rounds
+(each round runs the full solver, then the bare kernel; the bare
 kernel's flow is not the full model's, so it takes its own number of time
 steps, printed).  The ratio
 full / bare is the share of a bare kernel's speed that the solver keeps
@@ -164,29 +165,42 @@ def bare_run(h, q, sin_t, cos_t, dx, g, tan_phi, cfl, h_dry, t_end):
     return steps
 
 
-def bare(cells, repeat, t_end):
-    """Best CPU time (s) and steps of the bare kernel on the flume's grid up to t_end."""
+def bare_case(cells, t_end):
+    """The bare kernel's arguments and initial state on the flume's grid, compiled and loaded."""
     p = Problem(load_scene("usgs-flume-1995", [("numerics.cells", cells)]))
     u0 = p.initial_state()
     args = (p.sin_t, p.cos_t, p.grid.dx, p.g, p.tan_phi, 0.45, p.h_dry, t_end)
     bare_run(u0[T.DEPTH].copy(), u0[T.MOMENTUM].copy(), *args)  # compile / load
-    times = []
-    for _ in range(repeat):
-        h = u0[T.DEPTH].copy()
-        q = u0[T.MOMENTUM].copy()
-        c0 = time.process_time()
-        steps = bare_run(h, q, *args)
-        times.append(time.process_time() - c0)
-    return p.n, steps, min(times)
+    return p.n, u0, args
 
 
-def full(cells, scheme, repeat):
-    """Best and median CPU time (s), steps, cells and end time of the full solver's flume run."""
+def bare_once(u0, args):
+    """CPU time (s) and steps of one bare run."""
+    h = u0[T.DEPTH].copy()
+    q = u0[T.MOMENTUM].copy()
+    c0 = time.process_time()
+    steps = bare_run(h, q, *args)
+    return time.process_time() - c0, steps
+
+
+def measure(cells, scheme, repeat):
+    """Interleaved rounds of the full solver's flume run and the bare kernel.
+
+    Each round runs both, one after the other, so a slow moment of the
+    machine (another job on the other core) falls on both alike.  Returns the
+    full solver's first summary, its CPU times, the bare kernel's size, steps
+    and CPU times.
+    """
     scene = load_scene("usgs-flume-1995", [("numerics.cells", cells),
                                            ("numerics.scheme", scheme)])
     r0 = run(scene, progress=lambda m: None).summary  # compile / load
-    times = [run(scene, progress=lambda m: None).summary["cpu_time"] for _ in range(repeat)]
-    return min(times), statistics.median(times), r0
+    n, u0, args = bare_case(cells, r0["t_stop"])
+    full_t, bare_t = [], []
+    for _ in range(repeat):
+        full_t.append(run(scene, progress=lambda m: None).summary["cpu_time"])
+        bt, bsteps = bare_once(u0, args)
+        bare_t.append(bt)
+    return r0, full_t, n, bsteps, bare_t
 
 
 def main(argv=None):
@@ -199,8 +213,8 @@ def main(argv=None):
           f"{'updates/s':>10} {'bare steps':>10} {'bare/s':>10} {'full/bare':>9}")
     for cells in a.cells:
         for scheme in a.schemes:
-            best, med, r0 = full(cells, scheme, a.repeat)
-            n, bsteps, bbest = bare(cells, a.repeat, r0["t_stop"])
+            r0, full_t, n, bsteps, bare_t = measure(cells, scheme, a.repeat)
+            best, med, bbest = min(full_t), statistics.median(full_t), min(bare_t)
             rate = r0["cells"] * r0["steps"] / best
             brate = n * bsteps / bbest
             print(f"{r0['cells']:6d} {scheme:>9} {r0['steps']:6d} {1e3 * best:8.2f} "

@@ -32,7 +32,7 @@ from numba import njit
 # expression depends on inlining, and a kernel compiled afresh gave last-bit
 # different results from the same kernel loaded from numba's cache (measured),
 # which would break `debrisflow rerun`'s exact reproduction.
-FASTMATH = {"nsz", "arcp", "afn"}
+FASTMATH = {"nsz"}
 JIT = dict(cache=True, error_model="numpy", fastmath=FASTMATH, nogil=True)
 
 

@@ -5,7 +5,7 @@ stress grows with the compression rate: a stiff diffusion of the velocity
 that an explicit stage cannot take at the Courant step.  These two pieces
 take it by linearised backward Euler, one tridiagonal solve per run of
 coupled cells; :mod:`solver.kernels.stepper` calls them where a scene has
-earth pressure.
+earth pressure, in the pass that also applies friction.
 """
 
 from numba import njit
@@ -15,8 +15,8 @@ from solver.kernels.physics import JIT
 
 
 @njit(**JIT)
-def earth_pressure_implicit(hn, qn, w, a, b, dt, dx, h_dry):
-    """The earth-pressure ramp's stress, taken implicitly over a stage.
+def run_end(hn, w, i, b, h_dry):
+    """The last cell of the run of coupled cells that starts at cell i (i itself if none).
 
     Inside the ramp (k_a < k < k_p, solver.kernels.physics.earth_k) the
     longitudinal stress depends on the strain rate, d(sigma)/d(-v_x) = A =
@@ -25,49 +25,46 @@ def earth_pressure_implicit(hn, qn, w, a, b, dt, dx, h_dry):
     what the explicit stage can take at the Courant step at 600 cells, and
     more as dx falls (issue 8, item 7: outputs then depended on the time
     step, and the two second-order schemes converged to different values).
-    The stage took the stress at k(v_x^n); this adds the change of k over the
-    stage by backward Euler, linearised:
+    The stage took the stress at k(v_x^n); :func:`ramp_run` adds the change
+    of k over the stage by backward Euler, linearised.  Only faces with both
+    cells in the ramp's window (A > 0, row W_EPA) and wet couple anything, so
+    the system falls apart into runs of coupled cells, each solved on its
+    own; every other cell keeps its explicit momentum untouched (most cells,
+    most steps).  The stepper walks the cells a..b once, asking at each cell
+    that no run holds where the next run ends.
+    """
+    epa = w[W_EPA]
+    if i >= b or not (epa[i] > 0.0 and epa[i + 1] > 0.0 and hn[i] > h_dry and hn[i + 1] > h_dry):
+        return i
+    e = i + 1
+    while e < b and epa[e + 1] > 0.0 and hn[e + 1] > h_dry:
+        e += 1
+    return e
+
+
+@njit(**JIT)
+def ramp_run(hn, qn, w, s, e, r2):
+    """The earth-pressure ramp's stress, taken implicitly over a stage, on one run s..e.
+
+    By backward Euler, linearised (run_end says why):
 
         hn u - dt / dx^2 [A_+ (u_+ - u) - A_- (u - u_-)] = hn u*,
 
-    u = v^new - v^n, u* = qn / hn - v^n (qn the stage's momentum before
-    friction and drag, v^n the stage's starting velocity, which the
-    stepper's cell coefficients leave in row W_V of w), A at a face the
-    smaller of its two cells' (a film beside a deep cell is not slaved to
+    r2 = dt / dx^2, u = v^new - v^n, u* = qn / hn - v^n (qn the stage's
+    momentum before friction and drag, v^n the stage's starting velocity,
+    which the stepper's cell coefficients leave in row W_V of w), A at a face
+    the smaller of its two cells' (a film beside a deep cell is not slaved to
     it).  A is weighted by physics.ramp_window, continuous in the strain
     rate and 0 at rest.
 
     The matrix is diag(hn) plus a graph Laplacian: each u is a convex
     combination of the u*, so the step is stable at any dt and adds no
     extremum; the face terms cancel in pairs, so momentum is conserved.  A
-    cell at or below h_dry is not coupled.  Solved run by run (ramp_run);
-    overwrites qn where a cell is coupled.  The linearisation and the window
-    add an error of order dt (backward Euler) where the ramp is active.
-    """
-    epa = w[W_EPA]
-    # Only faces with both cells in the ramp's window and wet couple anything; the
-    # system falls apart into runs of coupled cells, each solved on its own, and
-    # every other cell keeps its explicit momentum untouched (most cells, most steps:
-    # the solve then costs a scan).
-    i = a
-    while i < b:
-        if epa[i] > 0.0 and epa[i + 1] > 0.0 and hn[i] > h_dry and hn[i + 1] > h_dry:
-            e = i + 1
-            while e < b and epa[e + 1] > 0.0 and hn[e + 1] > h_dry:
-                e += 1
-            ramp_run(hn, qn, w, i, e, dt / (dx * dx))
-            i = e + 1
-        else:
-            i += 1
-
-
-@njit(**JIT)
-def ramp_run(hn, qn, w, s, e, r2):
-    """The implicit ramp step (earth_pressure_implicit) on one run s..e of coupled cells.
-
-    Every face inside the run couples its two cells; the faces at its ends
-    couple nothing.  Thomas algorithm (the matrix is diagonally dominant: no
-    pivoting); overwrites qn[s..e].
+    cell at or below h_dry is not coupled.  Every face inside the run couples
+    its two cells; the faces at its ends couple nothing.  Thomas algorithm
+    (the matrix is diagonally dominant: no pivoting); overwrites qn[s..e].
+    The linearisation and the window add an error of order dt (backward
+    Euler) where the ramp is active.
     """
     epa = w[W_EPA]
     v = w[W_V]

@@ -285,13 +285,28 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         return 0.0
 
     @piece
-    def cell_coefficients(h, q, lh, w, bed, c, a, b):
+    def wet_mass(h, a, b):
+        """The sum of the depths of cells a..b (m) where the flow-frame extent needs it, else 0.
+
+        Summed in cell order, as every pass that tallies a new state sums it
+        (:func:`tally`), so the extent (physics.flow_frame_extent) sees the
+        same number whichever pass computed it.
+        """
+        mass = 0.0
+        if FLOW_FRAME:
+            for i in range(a, b + 1):
+                mass += h[i]
+        return mass
+
+    @piece
+    def cell_coefficients(h, q, lh, w, bed, c, a, b, mass):
         """Velocity, pore-pressure ratio and pressure coefficient of cells a-2..b+2.
 
         Also each cell's signal speed |v| + 2 sqrt(beta h) (row W_C, cells
-        a-1..b+1) for the update's speed cap.  Returns the largest cell speed
-        |v| + sqrt(beta h) (m/s) with the Hancock step (which needs it before
-        the fluxes), else 0.
+        a-1..b+1) for the update's speed cap.  ``mass`` is the state's
+        :func:`wet_mass` over a..b (which the pass that made the state
+        tallied).  Returns the largest cell speed |v| + sqrt(beta h) (m/s) with
+        the Hancock step (which needs it before the fluxes), else 0.
         """
         h_dry = c.h_dry
         g = c.g
@@ -306,14 +321,8 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         csig = w[W_C]
         lo = a - 2
         hi = b + 2
-        # Velocities, and the mass the flow-frame extent needs, in one pass; the
-        # pore-pressure ratio is then written one cell ahead of the cell whose
-        # coefficients use it and its neighbours' (frame_lam), in the next pass.
-        mass = 0.0
-        for i in range(lo, hi + 1):
-            v[i] = physics.desingularise(h[i], q[i], h_dry)
-            if FLOW_FRAME and i >= a and i <= b:
-                mass += h[i]
+        # One pass: the velocity and the pore-pressure ratio are written one cell
+        # ahead of the cell whose coefficients use them and its neighbours'.
         x_front = 0.0
         inv_length = 0.0
         if FLOW_FRAME:
@@ -321,12 +330,15 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             # run; physics.flow_frame_profile, the same arithmetic).
             x_tail, x_front = physics.flow_frame_extent(h, x, a, b, mass, EXTENT_FRACTION)
             inv_length = 1.0 / max(x_front - x_tail, x[3] - x[2])
+        v[lo] = physics.desingularise(h[lo], q[lo], h_dry)
+        v[lo + 1] = physics.desingularise(h[lo + 1], q[lo + 1], h_dry)
         if PORE_PRESSURE:
             lam[lo] = frame_lam(h, lh, x, lo, x_front, inv_length, c)
             lam[lo + 1] = frame_lam(h, lh, x, lo + 1, x_front, inv_length, c)
         cmax = 0.0
         inv2dx = 0.5 / (x[3] - x[2])
         for i in range(lo + 1, hi):
+            v[i + 1] = physics.desingularise(h[i + 1], q[i + 1], h_dry)
             if PORE_PRESSURE:
                 lam[i + 1] = frame_lam(h, lh, x, i + 1, x_front, inv_length, c)
             if EARTH_PRESSURE:
@@ -380,6 +392,35 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             return predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx)
         return reconstruct(h, v, i, c.h_dry)
 
+    @piece
+    def empty_tally(a, b):
+        """The :func:`tally` of no cells of the range a..b."""
+        return False, False, b + 1, a - 1, 0.0, 0.0
+
+    @piece
+    def tally(summary, i, h_old, hh, qq):
+        """``summary`` after the new state's cell i, of depth hh (m) and momentum qq (m2/s).
+
+        A new state's summary is what the next step needs: (moving, changed,
+        lo, hi, h_scale, mass): whether any cell moves, whether any depth
+        changed from h_old, the first and last wet cells (the wet range grows
+        by at most one cell a step, CFL <= 1), the largest depth (m), and the
+        :func:`wet_mass` (m).  Tallied in the pass that makes the state, cell
+        by cell in order, so no pass over memory is spent on it.
+        """
+        moving, changed, lo, hi, h_scale, mass = summary
+        if hh != h_old:
+            changed = True
+        if qq != 0.0:
+            moving = True
+        if hh > 0.0:
+            lo = min(lo, i)
+            hi = max(hi, i)
+        h_scale = max(h_scale, hh)
+        if FLOW_FRAME:
+            mass += hh
+        return moving, changed, lo, hi, h_scale, mass
+
     def make_sweep(FLUX, UPDATE):
         """A pass over cells a..b: the face fluxes (FLUX), the stage's update (UPDATE), or both.
 
@@ -398,9 +439,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             and are left in rows W_FH, W_FADV, W_PW (and W_FM).  The update:
             the explicit fluxes and sources give each cell's new depth and its
             momentum before resistance; with earth pressure the
-            ramp's stress is then taken implicitly over the whole range
-            (solver.kernels.ramp), in a second pass; friction, drag and the
-            speed cap (resist_cell) act last, per cell.  Friction comes last so
+            ramp's stress is then taken implicitly, run by run of coupled cells
+            (solver.kernels.ramp), in a second pass that also applies friction,
+            drag and the speed cap (resist_cell), which act last, per cell.  Friction comes last so
             that it sees every force of the stage: a cell the forces do not move
             stays exactly at rest, and a resting cell beside a moving one is
             treated as the friction law says, not cut out of the stress (a cut
@@ -419,6 +460,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 The first bad cell (ghosted index), -1 if none.
             clipped : float
                 Depth (m) set to 0 from round-off negatives, summed over cells.
+            summary : tuple
+                The new state's :func:`tally` over a..b (the empty tally without
+                UPDATE, or after a bad cell).
             """
             h_dry = c.h_dry
             g = c.g
@@ -451,6 +495,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             code = STAGE_OK
             bad = -1
             clipped = 0.0
+            summary = empty_tally(a, b)
             hl_next = 0.0
             vl_next = 0.0
             if FLUX:
@@ -539,18 +584,30 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                                 code = STAGE_NONFINITE
                                 bad = i
                             qn[i] = qq
+                            summary = tally(summary, i, h[i], hi_, qq)
                         if MATERIAL_FRAME:
                             lhs = lh[i] - r * (fms[i + 1] - fms[i])
                             lhn[i] = min(max(lhs, 0.0), hi_)
             if UPDATE and EARTH_PRESSURE and code == STAGE_OK:
-                ramp.earth_pressure_implicit(hn, qn, w, a, b, dt, c.dx, h_dry)
-                for i in range(a, b + 1):
-                    hi_ = hn[i]
-                    qq = resist_cell(qn[i], hi_, vcaps[i], i, w, bed, c, dt)
-                    if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
-                        return smax, STAGE_NONFINITE, i, clipped
-                    qn[i] = qq
-            return smax, code, bad, clipped
+                # The ramp's implicit step, run by run of coupled cells (ramp.run_end),
+                # then friction, drag and the speed cap, cell by cell, in one pass.
+                r2 = dt / (c.dx * c.dx)
+                s = a
+                while s <= b:
+                    e = ramp.run_end(hn, w, s, b, h_dry)
+                    if e > s:
+                        ramp.ramp_run(hn, qn, w, s, e, r2)
+                    for i in range(s, e + 1):
+                        hi_ = hn[i]
+                        qq = resist_cell(qn[i], hi_, vcaps[i], i, w, bed, c, dt)
+                        if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
+                            return smax, STAGE_NONFINITE, i, clipped, empty_tally(a, b)
+                        qn[i] = qq
+                        summary = tally(summary, i, h[i], hi_, qq)
+                    s = e + 1
+            if code != STAGE_OK:
+                summary = empty_tally(a, b)
+            return smax, code, bad, clipped, summary
 
         return sweep
 
@@ -559,9 +616,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
     flux_update = make_sweep(True, True)   # every other stage
 
     @piece
-    def faces(h, q, lh, w, bed, c, a, b, dt):
+    def faces(h, q, lh, w, bed, c, a, b, dt, mass):
         """Cell coefficients and face fluxes for cells a..b; returns the max face speed."""
-        cell_coefficients(h, q, lh, w, bed, c, a, b)
+        cell_coefficients(h, q, lh, w, bed, c, a, b, mass)
         return fluxes(h, q, lh, h, q, lh, w, bed, c, a, b, dt, 0.0)[0]
 
     @piece
@@ -587,7 +644,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         """Record what the step from t to t + dt crossed: snapshots, gauges, hydrographs.
 
         Snapshots: the state at each ``snap_t`` inside the step, interpolated
-        linearly between its start (which :func:`commit` left in ``snap``)
+        linearly between its start (which :func:`keep_snapshot_starts` left in ``snap``)
         and its end, so the time steps never depend on what is written out.
         Gauges: arrival interpolated within the step, peak over every step.
         Hydrographs: every sample inside the step, interpolated.
@@ -628,61 +685,56 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             gprev[k] = gnew[k]
 
     @piece
-    def commit(h, q, lh, hn, qn, lhn, h2, q2, lh2, two, a, b, t_new, h_dry, snap_t, snap, st_i):
-        """Make the step's result the state, and find what the next step needs.
+    def keep_snapshot_starts(h, q, lh, a, b, t_new, snap_t, snap, st_i):
+        """Keep the state at the start of every snapshot the step to t_new crosses in ``snap``.
 
-        With two stages (SSP-RK2, or a one-stage scheme's step from rest) the
-        state is the average of the start and stage 2 (hn, qn, lhn); with one,
-        stage 1 (h2, q2, lh2).  The start of every snapshot the step crosses is
-        kept in ``snap`` for :func:`observe`.
-
-        Returns (moving, changed, nlo, nhi, h_scale): whether any cell moves,
-        whether any depth changed, the new wet range (it can grow by at most one
-        cell a step, CFL <= 1), and the largest depth.
+        :func:`observe` then interpolates between it and the step's end.
         """
-        ks0 = st_i[I_SNAP]
-        ks = ks0
+        ks = st_i[I_SNAP]
         while ks < snap_t.shape[0] and snap_t[ks] <= t_new:
             for i in range(a, b + 1):
                 snap[DEPTH, ks, i] = h[i]
                 snap[MOMENTUM, ks, i] = q[i]
                 snap[TRACER, ks, i] = lh[i]
             ks += 1
-        moving = False
-        changed = False
-        nlo = b + 1
-        nhi = a - 1
-        h_scale = 0.0
+
+    @piece
+    def average(h, q, lh, hn, qn, lhn, q2, a, b, h_dry):
+        """The two-stage step's result, (start + stage 2) / 2, into (h, q, lh); returns its tally.
+
+        (SSP-RK2, and a one-stage scheme's step from rest: Shu & Osher's last
+        stage.)  q2 is stage 1's momentum.
+        """
+        summary = empty_tally(a, b)
         for i in range(a, b + 1):
             h_old = h[i]
-            if two:
-                hh = 0.5 * (h[i] + hn[i])
-                # Friction stopped the cell in both stages, the first of them
-                # a whole step from q^n: it stops within this step.  (Averaging
-                # would only halve q each step and never reach 0.)  An averaged
-                # depth at or below h_dry is dry and carries no momentum.
-                if (q2[i] == 0.0 and qn[i] == 0.0) or hh <= h_dry:
-                    qq = 0.0
-                else:
-                    qq = 0.5 * (q[i] + qn[i])
-                if MATERIAL_FRAME:
-                    lh[i] = 0.5 * (lh[i] + lhn[i])
+            hh = 0.5 * (h[i] + hn[i])
+            # Friction stopped the cell in both stages, the first of them
+            # a whole step from q^n: it stops within this step.  (Averaging
+            # would only halve q each step and never reach 0.)  An averaged
+            # depth at or below h_dry is dry and carries no momentum.
+            if (q2[i] == 0.0 and qn[i] == 0.0) or hh <= h_dry:
+                qq = 0.0
             else:
-                hh = h2[i]
-                qq = q2[i]
-                if MATERIAL_FRAME:
-                    lh[i] = lh2[i]
-            if hh != h_old:
-                changed = True
+                qq = 0.5 * (q[i] + qn[i])
+            if MATERIAL_FRAME:
+                lh[i] = 0.5 * (lh[i] + lhn[i])
             h[i] = hh
             q[i] = qq
-            if qq != 0.0:
-                moving = True
-            if hh > 0.0:
-                nlo = min(nlo, i)
-                nhi = max(nhi, i)
-            h_scale = max(h_scale, hh)
-        return moving, changed, nlo, nhi, h_scale
+            summary = tally(summary, i, h_old, hh, qq)
+        return summary
+
+    @piece
+    def clear_outside(h, q, lh, a, b, na, nb):
+        """Zero cells a..b of a state buffer outside na..nb (see advance: the spare state)."""
+        for i in range(a, min(na, b + 1)):
+            h[i] = 0.0
+            q[i] = 0.0
+            lh[i] = 0.0
+        for i in range(max(nb + 1, a), b + 1):
+            h[i] = 0.0
+            q[i] = 0.0
+            lh[i] = 0.0
 
     # ----------------------------------------------------- the entry points
 
@@ -695,7 +747,8 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         the Hancock step, else 0.
         """
         DIGEST  # noqa: B018  (in the cache key: see the module header)
-        return cell_coefficients(u[DEPTH], u[MOMENTUM], u[TRACER], w, bed, c, a, b)
+        h = u[DEPTH]
+        return cell_coefficients(h, u[MOMENTUM], u[TRACER], w, bed, c, a, b, wet_mass(h, a, b))
 
     @njit(**JIT)
     def advance(u, w, bed, c, t_stop, max_steps, gauge_i, gauge_w, gst, hyd, snap_t, snap,
@@ -732,19 +785,28 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             Integer and float status (slots I_* and F_*), read and written.
         """
         DIGEST  # noqa: B018  (in the cache key: see the module header)
-        h = u[DEPTH]
-        q = u[MOMENTUM]
-        lh = u[TRACER]
-        n = h.shape[0] - 4
+        n = u.shape[1] - 4
         dx = c.dx
         cfl = c.cfl
         h_dry = c.h_dry
-        hn = w[W_H1]
-        qn = w[W_Q1]
-        lhn = w[W_M1]
+        # The state (h, q, lh) and a spare state (h2, q2, lh2), into which a
+        # one-stage step writes its result; the two then swap, so no pass copies
+        # a result back.  The spare is zero at every cell outside the range the
+        # next step writes (clear_outside keeps it so), so after the swap it
+        # holds the whole new state; u gets the state back at the end.
+        h = u[DEPTH]
+        q = u[MOMENTUM]
+        lh = u[TRACER]
         h2 = w[W_H2]
         q2 = w[W_Q2]
         lh2 = w[W_M2]
+        h2[:] = h
+        q2[:] = q
+        lh2[:] = lh
+        swapped = False
+        hn = w[W_H1]
+        qn = w[W_Q1]
+        lhn = w[W_M1]
         t = st_f[F_T]
         lo = st_i[I_LO]
         hi = st_i[I_HI]
@@ -758,6 +820,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             if q[i] != 0.0:
                 at_rest = False
             h_scale = max(h_scale, h[i])
+        mass = wet_mass(h, max(2, lo - 2), min(n + 1, hi + 2))
         # Gravity alone moves material by (g sin th) dt^2 / 2 in a step, whatever
         # the wave speeds: a layer micrometres deep has c ~ 4 mm/s, so the wave
         # CFL allowed dt ~ 15 s from rest, gravity made 70 m/s in one stage and the
@@ -781,21 +844,22 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 # speeds and the last step's face speeds, and redo the fluxes if the
                 # estimate was far off.  Fluxes and update are one pass; the update
                 # is thrown away if the fluxes are redone or the step ends below.
-                cmax = cell_coefficients(h, q, lh, w, bed, c, a, b)
+                cmax = cell_coefficients(h, q, lh, w, bed, c, a, b, mass)
                 sest = max(cmax, s_prev)
                 dt = t_stop - t if sest <= 0.0 else min(cfl * dx / sest, dt_acc, t_stop - t)
-                smax, code, bad, clip = flux_update(h, q, lh, h2, q2, lh2, w, bed, c, a, b, dt,
-                                                    h_scale)
+                smax, code, bad, clip, summary = flux_update(h, q, lh, h2, q2, lh2, w, bed, c,
+                                                             a, b, dt, h_scale)
                 if smax * dt > 1.5 * cfl * dx:
                     dt = min(cfl * dx / smax, dt_acc)
-                    smax, code, bad, clip = flux_update(h, q, lh, h2, q2, lh2, w, bed, c, a, b,
-                                                        dt, h_scale)
+                    smax, code, bad, clip, summary = flux_update(h, q, lh, h2, q2, lh2, w, bed,
+                                                                 c, a, b, dt, h_scale)
                 s_prev = smax
             else:
-                smax = faces(h, q, lh, w, bed, c, a, b, 0.0)
+                smax = faces(h, q, lh, w, bed, c, a, b, 0.0, mass)
                 code = STAGE_OK
                 bad = -1
                 clip = 0.0
+                summary = empty_tally(a, b)
                 if smax <= 0.0:
                     dt = t_stop - t
                 else:
@@ -818,12 +882,12 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             tries = 0
             while True:
                 if HANCOCK and tries > 0:
-                    _, code, bad, clip = flux_update(h, q, lh, h2, q2, lh2, w, bed, c, a, b, dt,
-                                                     h_scale)
+                    _, code, bad, clip, summary = flux_update(h, q, lh, h2, q2, lh2, w, bed, c,
+                                                              a, b, dt, h_scale)
                 elif not HANCOCK:
                     # SSP-RK2's first stage: its fluxes do not depend on dt
-                    _, code, bad, clip = update(h, q, lh, h2, q2, lh2, w, bed, c, a, b, dt,
-                                                h_scale)
+                    _, code, bad, clip, summary = update(h, q, lh, h2, q2, lh2, w, bed, c, a, b,
+                                                         dt, h_scale)
                 out = w[W_FH, n + 2] if b == n + 1 else 0.0
                 if code == STAGE_OK and two:
                     # The two cells beside the range on each side are dry (or
@@ -833,9 +897,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                         q2[i] = q[i]
                         lh2[i] = lh[i]
                     grid.fill_ghosts(h2, q2, lh2, n)
-                    cell_coefficients(h2, q2, lh2, w, bed, c, a, b)
-                    _, code, bad, clip2 = flux_update(h2, q2, lh2, hn, qn, lhn, w, bed, c, a, b,
-                                                      dt, h_scale)
+                    cell_coefficients(h2, q2, lh2, w, bed, c, a, b, summary[5])
+                    _, code, bad, clip2, _ = flux_update(h2, q2, lh2, hn, qn, lhn, w, bed, c, a,
+                                                         b, dt, h_scale)
                     clip = 0.5 * (clip + clip2)
                     if b == n + 1:
                         out = 0.5 * (out + w[W_FH, n + 2])
@@ -850,8 +914,22 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 status = ST_FAILED
                 break
             t_new = t + dt
-            moving, changed, nlo, nhi, h_scale = commit(
-                h, q, lh, hn, qn, lhn, h2, q2, lh2, two, a, b, t_new, h_dry, snap_t, snap, st_i)
+            # The step's result becomes the state: the average of the start and
+            # stage 2 in place with two stages, else the swap with the spare.
+            keep_snapshot_starts(h, q, lh, a, b, t_new, snap_t, snap, st_i)
+            if two:
+                summary = average(h, q, lh, hn, qn, lhn, q2, a, b, h_dry)
+            else:
+                h, h2 = h2, h
+                q, q2 = q2, q
+                lh, lh2 = lh2, lh
+                swapped = not swapped
+                # the ghost cells as the step found them (observe reads them)
+                for i in (0, 1, n + 2, n + 3):
+                    h[i] = h2[i]
+                    q[i] = q2[i]
+                    lh[i] = lh2[i]
+            moving, changed, nlo, nhi, h_scale, mass = summary
             st_f[F_OUT] += dt * out
             st_f[F_CLIP] += dx * clip
             st_f[F_DT] = dt
@@ -867,6 +945,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 break
             lo = nlo
             hi = nhi
+            # the spare (the state before the step, or stage 1) is zero outside the
+            # range the next step writes
+            clear_outside(h2, q2, lh2, a, b, max(2, lo - 2), min(n + 1, hi + 2))
             if c.early_stop and at_rest and not moving and not changed:
                 # This step started and ended with every cell at rest and moved no
                 # mass: friction held every cell, and the next step would repeat
@@ -874,6 +955,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 status = ST_STOPPED
                 break
             at_rest = not moving
+        if swapped:
+            u[DEPTH, :] = h
+            u[MOMENTUM, :] = q
+            u[TRACER, :] = lh
         st_f[F_T] = t
         st_i[I_STEPS] = steps
         st_i[I_CELLS] = cells
