@@ -110,7 +110,7 @@ OWNED = {
     "viscous": ["physics12viscous_drag"],
     "curvature": ["physics19normal_acceleration"],
     "earth_pressure": ["physics7earth_k", "physics11ramp_window", "physics16neighbour_weight",
-                       "ramp23earth_pressure_implicit", "ramp8ramp_run"],
+                       "ramp7run_end", "ramp8ramp_run"],
     "flow_frame": ["physics17flow_frame_extent", "physics17flow_frame_lambda"],
     "material_frame": ["lam_face"],
     "hancock": ["predict"],

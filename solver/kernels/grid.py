@@ -4,9 +4,31 @@ Switch-free pieces of the time stepper (:mod:`solver.kernels.stepper`) that
 :mod:`solver.simulate` also calls directly.
 """
 
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from solver.kernels.physics import JIT, minmod
+
+
+@intrinsic
+def assume(typingctx, cond):
+    """Tell the compiler that ``cond`` holds (LLVM's ``llvm.assume``); no code of its own.
+
+    The stepper's loops say ``grid.assume(i >= 2)`` of a cell index whose
+    range guarantees it: numba makes every array access with a signed index
+    wrap a negative one around (a compare and a select per access, about a
+    quarter of the flume's instructions, measured), and with the assumption
+    LLVM drops that.  An index the assumption would not hold for is a bug
+    the kernel does not have (it never indexes from the end).
+    """
+
+    def codegen(context, builder, sig, args):
+        fnty = ir.FunctionType(ir.VoidType(), [ir.IntType(1)])
+        builder.call(builder.module.declare_intrinsic("llvm.assume", fnty=fnty), [args[0]])
+        return context.get_dummy_value()
+
+    return types.none(types.boolean), codegen
 
 
 @njit(**JIT)

@@ -27,11 +27,16 @@ import math
 
 from numba import njit
 
-# Fast-math flags without nnan/ninf (a blow-up must stay visible as NaN/inf)
-# and without contract/reassoc: with those, whether LLVM fuses or reorders an
-# expression depends on inlining, and a kernel compiled afresh gave last-bit
-# different results from the same kernel loaded from numba's cache (measured),
-# which would break `debrisflow rerun`'s exact reproduction.
+# Fast-math: only nsz (the sign of a zero may be ignored).  Not nnan/ninf (a
+# blow-up must stay visible as NaN/inf); not contract/reassoc: with those,
+# whether LLVM fuses or reorders an expression depends on inlining, and a
+# kernel compiled afresh gave last-bit different results from the same kernel
+# loaded from numba's cache (measured), which would break `debrisflow rerun`'s
+# exact reproduction; not arcp/afn: with them, whether a division became a
+# multiplication by a reciprocal depended on the code around it (measured:
+# adding a counter to SSP-RK2's update loop moved the flume's outputs by up to
+# 1.2e-12), so an edit that computes nothing new changed results.  With nsz
+# alone every result is the IEEE value of the expression as written.
 FASTMATH = {"nsz"}
 JIT = dict(cache=True, error_model="numpy", fastmath=FASTMATH, nogil=True)
 
@@ -142,9 +147,8 @@ def neighbour_weight(hn, hc, fraction, h_dry):
     if d > 0.0:
         # Clearly outside (d, 2 d) the weight is 0 or 1 without the division
         # (most cells' neighbours are deep, and a division costs as much as the
-        # rest): exactly what the division gives, and also what hn * (1 / d)
-        # gives, which fast-math's arcp lets the compiler put in its place (it
-        # did, in some kernels: the margin 1e-12 keeps both exact).
+        # rest): exactly what the division gives (the margin 1e-12 also kept it
+        # exact when fast-math's arcp could put hn * (1 / d) in its place).
         if hn >= 2.000000000002 * d:
             return 1.0
         if hn <= 0.999999999999 * d:

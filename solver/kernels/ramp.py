@@ -10,6 +10,7 @@ earth pressure, in the pass that also applies friction.
 
 from numba import njit
 
+from solver.kernels import grid
 from solver.kernels.layout import W_EPA, W_TA, W_TB, W_TC, W_TR, W_V
 from solver.kernels.physics import JIT
 
@@ -76,6 +77,7 @@ def ramp_run(hn, qn, w, s, e, r2):
     # which the stepper's cell coefficients left in W_V.  The matrix is set up
     # and eliminated in one sweep (row i needs only row i - 1).
     for i in range(s, e + 1):
+        grid.assume(i >= 2)  # s >= 2, a real cell (see grid.assume)
         hi_ = hn[i]
         tr[i] = qn[i] - hi_ * v[i]
         af = r2 * min(epa[i], epa[i + 1]) if i < e else 0.0
@@ -91,6 +93,7 @@ def ramp_run(hn, qn, w, s, e, r2):
             ta[i] = 0.0
     tr[e] /= tb[e]
     for i in range(e - 1, s - 1, -1):
+        grid.assume(i >= 2)
         tr[i] = (tr[i] - tc[i] * tr[i + 1]) / tb[i]
     for i in range(s, e + 1):
         qn[i] = hn[i] * (v[i] + tr[i])

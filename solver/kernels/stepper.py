@@ -337,7 +337,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             lam[lo + 1] = frame_lam(h, lh, x, lo + 1, x_front, inv_length, c)
         cmax = 0.0
         inv2dx = 0.5 / (x[3] - x[2])
+        grid.assume(lo >= 0)  # a >= 2 (see grid.assume)
         for i in range(lo + 1, hi):
+            grid.assume(i >= 1)
             v[i + 1] = physics.desingularise(h[i + 1], q[i + 1], h_dry)
             if PORE_PRESSURE:
                 lam[i + 1] = frame_lam(h, lh, x, i + 1, x_front, inv_length, c)
@@ -480,10 +482,8 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             sin_t = bed[B_SIN]
             cos_t = bed[B_COS]
             kappa = bed[B_KAPPA]
-            # One division by dx here: with fast-math's arcp, two divisions by the
-            # same value in one block may become multiplications by its reciprocal
-            # (measured: dt / dx then lost its last bit).  0.5 r is exactly
-            # (0.5 dt) / dx, and 1 / (2 dx) exactly 0.5 / dx (powers of 2).
+            # 0.5 r is exactly (0.5 dt) / dx, and 1 / (2 dx) exactly 0.5 / dx
+            # (powers of 2).
             r = dt / c.dx
             hdt = 0.5 * dt
             hdx = 0.5 * r
@@ -502,6 +502,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 _, _, hl_next, vl_next = cell_faces(h, v, beta, lam, kk, dlam, sin_t, cos_t,
                                                     kappa, c, a - 1, hdt, hdx)
             for f in range(a, b + 2):
+                grid.assume(f >= 2)  # a >= 2, the first real cell (see grid.assume)
                 if FLUX:
                     hl = hl_next
                     vl = vl_next
@@ -593,11 +594,15 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 # then friction, drag and the speed cap, cell by cell, in one pass.
                 r2 = dt / (c.dx * c.dx)
                 s = a
+                epa = w[W_EPA]
                 while s <= b:
-                    e = ramp.run_end(hn, w, s, b, h_dry)
-                    if e > s:
-                        ramp.ramp_run(hn, qn, w, s, e, r2)
+                    e = s
+                    if epa[s] > 0.0:  # (most cells are outside the ramp's window)
+                        e = ramp.run_end(hn, w, s, b, h_dry)
+                        if e > s:
+                            ramp.ramp_run(hn, qn, w, s, e, r2)
                     for i in range(s, e + 1):
+                        grid.assume(i >= 2)
                         hi_ = hn[i]
                         qq = resist_cell(qn[i], hi_, vcaps[i], i, w, bed, c, dt)
                         if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
