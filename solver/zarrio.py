@@ -57,9 +57,16 @@ def open_dataset(path, consolidated=None):
     ``consolidated=None``: as the store was written (:func:`is_consolidated`), so a finished
     store opens through its consolidated metadata and one written before issue 10, or a
     work store, through its own, both without warnings.
+
+    The variables are xarray's lazily indexed arrays, not dask arrays (``chunks=None``):
+    reading one reads exactly its zarr chunks (each checked against its CRC32C by the
+    codec), without building a dask graph -- 0.1 s against 1.0 s to load a 768-run
+    study.zarr (issue 9), and no task sent to a dask cluster that happens to be the
+    default scheduler (the runner's status reads went to its workers: 2.4 s).
+    ``xarray.open_zarr(path)`` by hand still gives dask arrays, as always.
     """
     import xarray as xr
 
     if consolidated is None:
         consolidated = is_consolidated(path)
-    return xr.open_zarr(str(path), consolidated=bool(consolidated))
+    return xr.open_zarr(str(path), consolidated=bool(consolidated), chunks=None)

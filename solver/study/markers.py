@@ -4,7 +4,7 @@ A ``directory()`` output gets Snakemake's ``.snakemake_timestamp`` file inside i
 inside a zarr store that file is an object zarr does not know (a ``ZarrUserWarning`` at
 every open).  So the study's rules do not declare the stores as outputs: each declares a
 marker file beside its store -- ``study.zarr.done`` beside ``study.zarr`` -- written by
-``python -m solver.study.markers STORE MARKER`` once the store is, and the next rules take
+``python -m solver.study.markers STORE MARKER [STORE MARKER ...]`` once the store is, and the next rules take
 the marker as input and the store's path as a param.  The stores keep the paths of
 docs/interface.md; the marker is the Snakemake target (``snakemake -j2
 results/<study>/study.zarr.done``, or the rule's name, ``snakemake -j2 simulate``).
@@ -97,10 +97,12 @@ def drop_orphan_summaries(samples_dir) -> list[str]:
 
 def main(argv=None) -> int:
     args = sys.argv[1:] if argv is None else argv
-    if len(args) != 2:
-        print("usage: python -m solver.study.markers STORE MARKER", file=sys.stderr)
+    if not args or len(args) % 2:
+        print("usage: python -m solver.study.markers STORE MARKER [STORE MARKER ...]",
+              file=sys.stderr)
         return 2
-    write(*args)
+    for store, path in zip(args[0::2], args[1::2]):
+        write(store, path)
     return 0
 
 

@@ -405,6 +405,53 @@ def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
     return ds
 
 
+def stale_reason(noise_path, study_ds, *, samples, relative_step, method, seed=None):
+    """Why the noise store at ``noise_path`` is not the one :func:`run_noise` would write
+    now for ``study_ds`` (a text), or None where it is: there, read back whole (every chunk
+    against its CRC32C), of this study (its fingerprint: the scene, the problem, the
+    sample matrix and the solver's code), with the same samples, step, method and seed."""
+    from solver.study import store as S
+
+    if not (Path(noise_path) / "zarr.json").is_file():
+        return "none yet"
+    try:
+        nz = S.open_zarr(noise_path).load()
+    except Exception as e:  # noqa: BLE001  (a damaged chunk, unreadable metadata)
+        return f"unreadable ({type(e).__name__}: {str(e)[:120]})"
+    N = int(study_ds.attrs["N"])
+    want = {"study_fingerprint": study_ds.attrs.get("fingerprint", ""),
+            "M": min(int(samples), N), "relative_step": float(relative_step),
+            "method": method,
+            "seed": int(study_ds.attrs["seed"]) if seed is None else int(seed)}
+    for k, v in want.items():
+        if nz.attrs.get(k) != v:
+            return f"its {k} is {nz.attrs.get(k)!r}, not {v!r}"
+    return None
+
+
+def noise_step(study_path, out_path, *, samples=DEFAULT_SAMPLES,
+               relative_step=DEFAULT_RELATIVE_STEP, method="pair", seed=None, client=None,
+               log=_stderr, **kw):
+    """The noise runs of a finished study, unless ``out_path`` already holds them
+    (:func:`stale_reason`): then nothing is rerun, as a finished chunk of the study is
+    not (delete ``noise.zarr`` to measure it again).  ``client`` may be a callable that
+    returns the dask client, called only if there are runs to make.  Returns the noise
+    dataset, or None where nothing was rerun."""
+    from solver.study import store as S
+
+    sds = S.open_zarr(study_path)
+    why = stale_reason(out_path, sds, samples=samples, relative_step=relative_step,
+                       method=method, seed=seed)
+    sds.close()
+    if why is None:
+        log(f"noise: {out_path} already holds the noise runs of this study (same samples, "
+            "step, method and solver code): nothing to rerun")
+        return None
+    return run_noise(study_path, out_path, samples=samples, relative_step=relative_step,
+                     method=method, seed=seed, log=log,
+                     client=client() if callable(client) else client, **kw)
+
+
 # -------------------------------------------------------------------- outside physical bounds
 
 def out_of_bounds(ds: xr.Dataset, study_path="results/<study>/study.zarr") -> list:

@@ -39,16 +39,3 @@ def config_error(e):
     return WorkflowError(f"{e}\n(config error: nothing was run; fix config/config.yaml or "
                          "the --configfile)")
 
-
-def sample(cfg: dict, samples_csv, spec_json, log_path) -> None:
-    """Rule ``sample``: :func:`solver.study.sample.sample_step`, its lines to the log file
-    and to stderr."""
-    from solver.study.sample import sample_step
-
-    with open(log_path, "w") as fh:
-
-        def say(msg):
-            print(msg, file=fh, flush=True)
-            print(msg, file=sys.stderr, flush=True)
-
-        sample_step(cfg, samples_csv, spec_json, log=say)

@@ -114,12 +114,13 @@ def make_client(workers=2, threads_per_worker=1, scheduler_address=None, log=_st
         log(f"simulate: using the dask cluster at {scheduler_address} ({n} workers)")
         _log_dashboard(client, log)
         return client, None
+    t0 = time.perf_counter()
     cluster = LocalCluster(n_workers=workers, threads_per_worker=threads_per_worker,
                            processes=True, dashboard_address=dashboard,
                            env=dict(SINGLE_THREAD_ENV), silence_logs=logging.ERROR)
     client = Client(cluster)
     log(f"simulate: local dask cluster of {workers} worker processes x "
-        f"{threads_per_worker} thread(s)")
+        f"{threads_per_worker} thread(s) started in {time.perf_counter() - t0:.2f} s")
     if dashboard:
         _log_dashboard(client, log)
     return client, cluster
@@ -132,6 +133,76 @@ def _log_dashboard(client, log):
         link = None
     if link:
         log(f"simulate: dask dashboard at {link}")
+
+
+class Cluster:
+    """The one dask client of a runner process, shared by the study's runs and the noise
+    runs (issue 9: the noise rule started a second local cluster and warmed its workers
+    again, 3-4 s of a 768-run study).
+
+    :meth:`start` begins starting it in a background thread -- the local cluster's
+    processes, then each worker's warm-up (:func:`solver.study.evaluate.warm_up`: the
+    kernel loaded from the numba cache) -- so that this overlaps the store's creation in
+    the main thread; :meth:`get` waits for it (or starts it there, if :meth:`start` was
+    not called) and returns the client; :meth:`close` closes what was started, whatever
+    happened.  An error while starting is raised by :meth:`get`, in the main thread.
+    """
+
+    def __init__(self, workers=2, threads_per_worker=1, scheduler_address=None, log=_stderr,
+                 dashboard=None):
+        self.args = (workers, threads_per_worker, scheduler_address)
+        self.log, self.dashboard = log, dashboard
+        self.client = self.cluster = self.error = None
+        self.thread = None
+        self.lock = threading.Lock()
+
+    def _make(self, warm=None):
+        try:
+            client, cluster = make_client(*self.args, log=self.log, dashboard=self.dashboard)
+            with self.lock:
+                self.client, self.cluster = client, cluster
+            if warm is not None:
+                t0 = time.perf_counter()
+                n = len(client.run(warm_up, *warm))
+                self.log(f"simulate: {n} workers warmed up in {time.perf_counter() - t0:.2f} s "
+                         "(kernel loaded in each), while the store was prepared")
+        except BaseException as e:  # noqa: BLE001  (raised again by get, in the main thread)
+            self.error = e
+
+    def start(self, model=None, scene_yaml=None):
+        """Start the cluster (and warm its workers for ``model``, ``scene_yaml``) in the
+        background."""
+        if self.thread is None and self.client is None:
+            warm = (model, scene_yaml) if model is not None else None
+            self.thread = threading.Thread(target=self._make, args=(warm,),
+                                           name="start-cluster", daemon=True)
+            self.thread.start()
+
+    def get(self):
+        """The client, once the cluster is up."""
+        if self.thread is not None:
+            self.thread.join()
+        elif self.client is None:
+            self._make()
+        if self.error is not None:
+            err, self.error = self.error, None
+            raise err
+        return self.client
+
+    def close(self, quiet=False):
+        """Close the client and the local cluster (``quiet``: stopping early, so the
+        scheduler's complaints about the tasks of a closing client are not shown)."""
+        if self.thread is not None:
+            self.thread.join()
+        with self.lock:
+            client, cluster = self.client, self.cluster
+            self.client = self.cluster = None
+        if quiet and client is not None:
+            logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 #: the largest task, in runs: big enough that dask's per-task cost is ~0.1% of it
@@ -372,13 +443,18 @@ def _open_work(work, fp, X, names, log):
 
 def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
              scheduler_address=None, log=_stderr, client=None, work=None, on_task=None,
-             lock_timeout=120.0, dashboard=None):
+             lock_timeout=120.0, dashboard=None, cluster=None):
     """Run the whole study into ``out`` (``study.zarr``), resuming a partial one.
 
     The work happens in ``work`` (default ``<out's folder>/.<out's name>.partial``),
     under an exclusive lock; once every chunk is done, ``out`` is published from it
     (hard links) and ``work`` is kept, so a build system that deletes ``out`` never
     deletes finished samples.
+
+    ``client``: a dask client to use (not closed here); ``cluster``: a :class:`Cluster`
+    to take it from if any chunk is pending (the caller closes it, and may have started
+    it already); neither: a local cluster of ``workers`` is started for the pending
+    chunks and closed here.
     """
     out = Path(out)
     work = Path(work) if work else out.parent / f".{out.name}.partial"
@@ -427,25 +503,21 @@ def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
                 f"store {work}")
         if out.exists():  # a stale output (the job is rerun): it is about to be replaced
             shutil.rmtree(out)
-        own = client is None
-        cluster = None
+        own = client is None and cluster is None
+        pool = Cluster(workers, threads_per_worker, scheduler_address, log=log,
+                       dashboard=dashboard) if own else cluster
         stats = None
         try:
-            if own and S.pending_chunks(work):
-                client, cluster = make_client(workers, threads_per_worker, scheduler_address,
-                                              log=log, dashboard=dashboard)
+            if client is None and S.pending_chunks(work):
+                client = pool.get()
             stats = run_pending(work, client, model=model, scene_yaml=scene_yaml, names=names,
                                 X=X, chunk=chunk, log=log, on_task=on_task)
         finally:
-            if own and client is not None:
-                if stats is None:
-                    # stopping early: the reason is already said in one line; the
-                    # in-process scheduler's complaints about tasks of a closing client
-                    # are not the user's business
-                    logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
-                client.close()
-                if cluster is not None:
-                    cluster.close()
+            if own:
+                # stopping early (stats None): the reason is already said in one line; the
+                # in-process scheduler's complaints about tasks of a closing client are
+                # not the user's business
+                pool.close(quiet=stats is None)
         ds = S.open_zarr(work, consolidated=False)
         sessions = json.loads(ds.attrs.get("sessions", "[]"))
         status = S.status_array(ds)
@@ -483,21 +555,36 @@ def main(argv=None):
                    help="stop (keeping finished chunks) when this process ends")
     p.add_argument("--lock-timeout", type=float, default=120.0,
                    help="seconds to wait for another runner of the same study to finish")
+    g = p.add_argument_group("noise", "then the study's numerical noise (solver.study.noise) "
+                             "on the same dask cluster, into --noise-out")
+    g.add_argument("--noise-out", default=None, help="the noise.zarr to write (default: none)")
+    g.add_argument("--noise-samples", type=int, default=None, help="study samples rerun (M)")
+    g.add_argument("--noise-relative-step", type=float, default=None)
+    g.add_argument("--noise-method", default="pair", help="pair or second_difference")
+    g.add_argument("--noise-log", default=None,
+                   help="also write the noise lines to this file (they go to stderr too)")
     a = p.parse_args(argv)
     from solver.study.sample import read_csv
 
     signal.signal(signal.SIGTERM, _on_sigterm)
     if a.watch_pid:
         watch_parent(a.watch_pid)
+    pool = Cluster(a.workers, a.threads_per_worker, a.scheduler_address or None,
+                   dashboard=a.dashboard or None)
+    finished = False
     try:
         spec = json.loads(Path(a.spec).read_text())
         names, X = read_csv(a.samples)
         if names != spec["problem"]["names"]:
             _stderr(f"simulate: {a.samples}: columns {names} do not match {a.spec}")
             return 2
-        simulate(spec, X, a.out, workers=a.workers, threads_per_worker=a.threads_per_worker,
-                 scheduler_address=a.scheduler_address or None, lock_timeout=a.lock_timeout,
-                 dashboard=a.dashboard or None)
+        if _has_pending(a.out):
+            # the cluster starts and its workers warm up while the store is prepared
+            pool.start(spec.get("model", "debrisflow"), spec["scene_yaml"])
+        simulate(spec, X, a.out, lock_timeout=a.lock_timeout, log=_stderr, cluster=pool)
+        if a.noise_out:
+            _noise(a, pool)
+        finished = True
     except (KeyboardInterrupt, Stopped) as e:
         why = "interrupted" if isinstance(e, KeyboardInterrupt) else f"stopped ({e})"
         _stderr(f"simulate: {why}; every finished chunk is kept in the work store beside "
@@ -513,7 +600,41 @@ def main(argv=None):
         _stderr(f"simulate: {e.strerror or e}: {e.filename or ''}; the finished chunks are "
                 "kept: fix that and run the study again")
         return 1
+    finally:
+        pool.close(quiet=not finished)
     return 0
+
+
+def _has_pending(out) -> bool:
+    """Whether the study at ``out`` (its work store beside it) may have runs to make: a
+    cheap guess, to start the cluster early; :func:`simulate` decides."""
+    work = Path(out).parent / f".{Path(out).name}.partial"
+    try:
+        return not (work / "zarr.json").exists() or bool(S.pending_chunks(work))
+    except Exception:  # noqa: BLE001  (an unreadable store: simulate says what it is)
+        return True
+
+
+def _noise(a, pool):
+    """The noise runs of the finished study (``--noise-*``) on the runner's cluster."""
+    from solver.study.noise import DEFAULT_RELATIVE_STEP, DEFAULT_SAMPLES, noise_step
+
+    fh = open(a.noise_log, "w") if a.noise_log else None
+
+    def log(msg):
+        msg = msg.replace("simulate:", "noise:")
+        _stderr(msg)
+        if fh is not None:
+            print(msg, file=fh, flush=True)
+
+    try:
+        noise_step(a.out, a.noise_out, client=pool.get, log=log,
+                   samples=DEFAULT_SAMPLES if a.noise_samples is None else a.noise_samples,
+                   relative_step=DEFAULT_RELATIVE_STEP if a.noise_relative_step is None
+                   else a.noise_relative_step, method=a.noise_method)
+    finally:
+        if fh is not None:
+            fh.close()
 
 
 if __name__ == "__main__":

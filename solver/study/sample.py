@@ -10,6 +10,8 @@ indices with N costs no extra run.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from solver.study.config import MAX_RUNS, n_runs
@@ -99,3 +101,29 @@ def sample_step(cfg: dict, samples_csv, spec_json, log=None) -> np.ndarray:
             f"(D = {spec['problem']['num_vars']}, second order {spec['second_order']}), "
             f"seed {spec['seed']}")
     return X
+
+
+def main(argv=None) -> int:
+    """Rule ``sample``: ``python -m solver.study.sample --study JSON --dask JSON --samples
+    samples.csv --spec study.json``, the config's ``study`` and ``dask`` sections as the
+    workflow validated them (a shell command, not a ``run:`` block: Snakemake runs a
+    ``run:`` block by starting a whole new Snakemake, which reads the workflow again:
+    ~2 s of a 768-run study's fixed cost, issue 9)."""
+    import argparse
+    import json
+
+    p = argparse.ArgumentParser(prog="python -m solver.study.sample",
+                                description="the study's parameter matrix and spec")
+    p.add_argument("--study", required=True, help="the config's study section (JSON), "
+                   "validated (solver.study.config.validate_config)")
+    p.add_argument("--dask", default="{}", help="the config's dask section (JSON)")
+    p.add_argument("--samples", required=True, help="samples.csv to write")
+    p.add_argument("--spec", required=True, help="study.json to write")
+    a = p.parse_args(argv)
+    cfg = {"study": json.loads(a.study), "dask": json.loads(a.dask)}
+    sample_step(cfg, a.samples, a.spec, log=lambda m: print(m, file=sys.stderr, flush=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,4 +1,5 @@
 # The study's rules: input/output/log/params/threads and one call each.
+import json
 from pathlib import Path
 
 
@@ -12,33 +13,56 @@ rule sample:
         samples=f"{R}/samples.csv",
         spec=f"{R}/study.json",
     params:
-        # any change of the study's settings re-samples (Snakemake's params trigger)
-        study=CFG["study"],
+        # any change of the study's settings re-samples (Snakemake's params trigger); the
+        # validated sections, as JSON for the command
+        study=json.dumps(CFG["study"], sort_keys=True),
+        dask=json.dumps(CFG["dask"], sort_keys=True),
         scene_sha256=SCENE["sha256"],
     log:
         f"{R}/logs/sample.log",
-    # (no conda: Snakemake runs a `run:` block in its own process, which has the project)
-    run:
-        study_rules.sample(CFG, output.samples, output.spec, log[0])
+    benchmark:
+        f"{R}/benchmarks/sample.tsv"
+    conda:
+        ENV
+    shell:
+        # a command, not a run: block (Snakemake starts a new Snakemake for one: ~2 s)
+        "python -m solver.study.sample --study {params.study:q} --dask {params.dask:q} "
+        "--samples {output.samples:q} --spec {output.spec:q} 2>&1 | tee {log:q}"
 
 
 rule simulate:
+    # The study's runs on dask into study.zarr, then on the same cluster its numerical noise
+    # (solver/study/noise.py) into noise.zarr: M study samples rerun as stored and with
+    # every input moved by a relative step, 2 M or 3 M runs, timed in the noise log. One job,
+    # so the local cluster starts and its workers warm up once (issue 9: a second job for
+    # the noise started a second cluster, 3-4 s); noise runs already in noise.zarr for this
+    # study and these settings are not rerun (`--forcerun simulate` recomputes nothing).
     input:
         spec=f"{R}/study.json",
         samples=f"{R}/samples.csv",
     output:
-        # the marker of study.zarr (workflow/rules/common.smk), written once it is
-        DONE["study"],
+        # the markers of study.zarr and noise.zarr (workflow/rules/common.smk), written once
+        # they are
+        study=DONE["study"],
+        noise=DONE["noise"],
     threads: SIM_THREADS
     params:
         # the stores' paths, from their markers (solver/study/markers.py)
-        store=lambda wc, output: study_markers.store_of(output[0]),
+        store=lambda wc, output: study_markers.store_of(output.study),
+        noise_store=lambda wc, output: study_markers.store_of(output.noise),
         workers=DASK["workers"],
         tpw=DASK["threads_per_worker"],
         address=f"--scheduler-address {ADDRESS}" if ADDRESS else "",
         dashboard=f"--dashboard {DASHBOARD}" if DASHBOARD else "",
+        noise_samples=CFG["study"]["noise"]["samples"],
+        noise_step=CFG["study"]["noise"]["relative_step"],
+        noise_method=CFG["study"]["noise"]["method"],
     log:
-        f"{R}/logs/simulate.log",
+        # the job's whole output (the noise lines too); the noise lines alone
+        simulate=f"{R}/logs/simulate.log",
+        noise=f"{R}/logs/noise.log",
+    benchmark:
+        f"{R}/benchmarks/simulate.tsv"
     conda:
         ENV
     shell:
@@ -47,38 +71,11 @@ rule simulate:
         "python -m solver.study.runner --spec {input.spec:q} --samples {input.samples:q} "
         "--out {params.store:q} --workers {params.workers} --threads-per-worker {params.tpw} "
         "{params.address} {params.dashboard} --watch-pid $PPID "
-        "2>&1 | tee {log:q}; python -m solver.study.markers {params.store:q} {output:q}"
-
-
-rule noise:
-    # The numerical noise (solver/study/noise.py): M study samples rerun as stored and with
-    # every input moved by a relative step, on dask like simulate; 2 M runs, timed in the log.
-    input:
-        DONE["study"],
-    output:
-        DONE["noise"],
-    threads: SIM_THREADS
-    params:
-        study=lambda wc, input: study_markers.store_of(input[0]),
-        store=lambda wc, output: study_markers.store_of(output[0]),
-        samples=CFG["study"]["noise"]["samples"],
-        step=CFG["study"]["noise"]["relative_step"],
-        method=CFG["study"]["noise"]["method"],
-        workers=DASK["workers"],
-        tpw=DASK["threads_per_worker"],
-        address=f"--scheduler-address {ADDRESS}" if ADDRESS else "",
-        dashboard=f"--dashboard {DASHBOARD}" if DASHBOARD else "",
-    log:
-        f"{R}/logs/noise.log",
-    conda:
-        ENV
-    shell:
-        # --watch-pid $PPID: stop with Snakemake, as simulate does
-        "python -m solver.study.noise --study {params.study:q} --out {params.store:q} "
-        "--samples {params.samples} --relative-step {params.step} --method {params.method} "
-        "--workers {params.workers} --threads-per-worker {params.tpw} {params.address} "
-        "{params.dashboard} --watch-pid $PPID "
-        "2>&1 | tee {log:q}; python -m solver.study.markers {params.store:q} {output:q}"
+        "--noise-out {params.noise_store:q} --noise-samples {params.noise_samples} "
+        "--noise-relative-step {params.noise_step} --noise-method {params.noise_method} "
+        "--noise-log {log.noise:q} 2>&1 | tee {log.simulate:q}; "
+        "python -m solver.study.markers {params.store:q} {output.study:q} "
+        "{params.noise_store:q} {output.noise:q}"
 
 
 rule analyze:
@@ -95,6 +92,8 @@ rule analyze:
         conf=CFG["study"]["conf_level"],
     log:
         f"{R}/logs/analyze.log",
+    benchmark:
+        f"{R}/benchmarks/analyze.tsv"
     conda:
         ENV
     shell:
@@ -121,6 +120,8 @@ rule report:
                                                         for f in input.accuracy})),
     log:
         f"{R}/logs/report.log",
+    benchmark:
+        f"{R}/benchmarks/report.tsv"
     conda:
         ENV
     shell:
