@@ -91,6 +91,9 @@ def rule_times(folder: Path, study: str, rules) -> dict:
             rows = list(csv.DictReader(f.open(), delimiter="\t"))
             if rows:
                 out[r] = float(rows[-1]["s"])
+                cpu = rows[-1].get("cpu_time")
+                if cpu not in (None, "", "NA"):
+                    out[f"{r} cpu"] = float(cpu)
     # one record per output file: a job is its (rule, start); a rule's jobs are summed
     jobs = {}
     meta = folder / ".snakemake" / "metadata"
@@ -144,7 +147,7 @@ def run_once(source: Path, folder: Path, cfgfile: Path, study: str, targets=(),
                          + (r.stdout + r.stderr)[-3000:])
     res = {"load_before": load, "total": total, "rules": rule_times(folder, study, rules)}
     res.update(log_times(folder, study))
-    res["snakemake_own"] = total - sum(res["rules"].values())
+    res["snakemake_own"] = total - sum(v for k, v in res["rules"].items() if k in rules)
     if res["fan_out"] is not None:
         res["fixed"] = total - res["fan_out"]
         res["fixed_less_noise"] = res["fixed"] - (res["noise_fan_out"] or 0.0)
@@ -157,14 +160,16 @@ def _s(x) -> str:
 
 def show(label: str, r: dict, rules) -> None:
     print(f"  {label} (load average before: {r['load_before']}): total {r['total']:.2f} s")
-    print("    per rule: " + ", ".join(f"{k} {r['rules'][k]:.2f} s" for k in rules
-                                      if k in r["rules"])
-          + f"; Snakemake itself {r['snakemake_own']:.2f} s")
+    print("    per rule, wall (CPU): " + ", ".join(
+        f"{k} {r['rules'][k]:.2f} s" + (f" ({r['rules'][k + ' cpu']:.2f} s)"
+                                        if k + " cpu" in r["rules"] else "")
+        for k in rules if k in r["rules"]) + f"; Snakemake itself {r['snakemake_own']:.2f} s")
     if r.get("fan_out") is not None:
         print(f"    fan-out: study {_s(r['fan_out'])}, noise {_s(r['noise_fan_out'])}; "
               f"cluster start {_s(r['cluster_start'])}, warm-up {_s(r['warm_up'])}"
-              + (f"; noise's own cluster start {_s(r['noise_cluster_start'])}, warm-up "
-                 f"{_s(r['noise_warm_up'])}" if r.get("noise_warm_up") is not None else ""))
+              + (f"; noise job's cluster start {_s(r['noise_cluster_start'])}, warm-up "
+                 f"{_s(r['noise_warm_up'])}" if r.get("noise_cluster_start") is not None
+                 else ""))
         print(f"    fixed cost (total - study fan-out): {r['fixed']:.2f} s; less the noise "
               f"runs' fan-out too: {r['fixed_less_noise']:.2f} s")
 

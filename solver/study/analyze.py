@@ -306,7 +306,7 @@ def write_finished(ds, path) -> None:
 def analyze_store(study_path, out_path, *, num_resamples=200, conf_level=0.95, log=None,
                   noise_path=None):
     """Rule ``analyze``: read ``study.zarr`` (and ``noise.zarr``), write ``sobol.zarr``."""
-    ds = S.open_verified(study_path).load()  # every chunk against its checksum
+    ds = S.load_verified(study_path)  # every chunk against its checksum, read once
     noise = S.open_zarr(noise_path).load() if noise_path else None  # CRC32C checked on read
     res = analyze_dataset(ds, num_resamples=num_resamples, conf_level=conf_level,
                           store_path=str(study_path), log=log, noise=noise)

@@ -329,19 +329,53 @@ def estimator_note(sob) -> str:
     return txt
 
 
+#: the work of one page that takes time, by key, while :func:`run_work` runs it
+_WORK: dict = {}
+
+
+def _do(key):
+    return _WORK[key]()
+
+
+def run_work(work: dict, processes: int = 1) -> dict:
+    """``{key: work[key]()}``, in up to ``processes`` forked processes (issue 9: the
+    figures and the physical-bounds check are independent, ~4 s of CPU on a 768-run study;
+    the report job holds 2 cores, which nothing else uses at the end of a study).  The
+    children inherit the data and the imported modules (fork), so nothing is pickled but
+    the results; in ``work``'s order, the longest first.  Serial with 1 process, or where
+    processes cannot be forked."""
+    import multiprocessing
+
+    global _WORK
+    if processes <= 1 or len(work) < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        return {k: f() for k, f in work.items()}
+    from concurrent.futures import ProcessPoolExecutor
+
+    _WORK = work
+    try:
+        with ProcessPoolExecutor(max_workers=min(processes, len(work)),
+                                 mp_context=multiprocessing.get_context("fork")) as ex:
+            futures = {k: ex.submit(_do, k) for k in work}
+            return {k: f.result() for k, f in futures.items()}
+    finally:
+        _WORK = {}
+
+
 def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, log=None,
-                 accuracy_dirs=(), noise_path=None):
+                 accuracy_dirs=(), noise_path=None, processes=1):
     """Rule ``report``: write the page (and its figures into ``figures_dir``).
 
     ``accuracy_dirs``: folders written by ``debrisflow accuracy`` (what accuracy
-    costs in time), shown at the end of the page.
+    costs in time), shown at the end of the page.  ``processes``: how many processes
+    draw the figures and check the physical bounds (:func:`run_work`).
     """
-    ds = S.open_verified(study_path).load()  # every chunk against its checksum
+    ds = S.load_verified(study_path)  # every chunk against its checksum, read once
     sob = S.open_zarr(sobol_path).load()
     noise = S.open_zarr(noise_path).load() if noise_path else None
+    from solver.study.figures import _plt
     from solver.study.noise import out_of_bounds
 
-    viol = out_of_bounds(ds, str(study_path))
+    _plt()  # matplotlib, imported once here for every process that draws
     out_html = Path(out_html)
     out_html.parent.mkdir(parents=True, exist_ok=True)
     fdir = Path(figures_dir) if figures_dir else out_html.parent / "figures"
@@ -349,13 +383,16 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
     prob = S.load_problem(ds)
     stats = run_stats(ds)
     name = ds.attrs.get("study", "study")
-    base_res = base_run(ds) if base and ds.attrs.get("model", "debrisflow") == "debrisflow" \
-        else None
-    figs = [("indices", "Sobol indices per output and gauge", fig_indices(sob),
+    with_base = base and ds.attrs.get("model", "debrisflow") == "debrisflow"
+
+    def envelope():  # the base scene run once, then drawn with the samples
+        return fig_envelope(ds, base_run(ds) if with_base else None)
+
+    figs = [("indices", "Sobol indices per output and gauge", lambda: fig_indices(sob),
              "First-order (S1) and total (ST) indices: the share of the output's variance due "
              "to each parameter alone, and with all its interactions. Bars: the estimate; "
              "whiskers: the bootstrap confidence interval."),
-            ("s2", "Second-order indices", fig_s2(sob),
+            ("s2", "Second-order indices", lambda: fig_s2(sob),
              "S2[i, j]: the share of variance due to the interaction of two parameters only.")]
     for o in map(str, sob["output"].values):
         n_cens = int(np.sum(sob["censored"].values)) if "censored" in sob else 0
@@ -366,19 +403,25 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
                 "Each dot is one run (where the flow never reached the gauge, the largest "
                 "depth that did, below the arrival threshold).")
         figs.append((f"scatter_{o}", f"{LABELS.get(o, o)} against each parameter",
-                     fig_scatter(ds, o), note))
-    figs.append(("envelope", "Hydrograph envelope at each gauge", fig_envelope(ds, base_res),
+                     (lambda o=o: fig_scatter(ds, o)), note))
+    figs.append(("envelope", "Hydrograph envelope at each gauge", envelope,
                  "Flow depth at each gauge over time: the range of all samples, their 5-95% "
                  "band and median, and the base scene (no parameter changed)."))
-    figs.append(("convergence", "Convergence with N", fig_convergence(sob),
+    figs.append(("convergence", "Convergence with N", lambda: fig_convergence(sob),
                  "The indices from the first N (2D+2) runs, N = 8, 16, ...: the scrambled "
                  "Sobol sample of a smaller N is the prefix of the larger one, so this costs "
                  "no extra run."))
-    figs.append(("runstats", "Run statistics", fig_runstats(ds), ""))
-    parts = []
-    for key, title, fig, caption in figs:
-        uri = png(fig, fdir / f"{key}.png")
-        parts.append((key, title, uri, caption))
+    figs.append(("runstats", "Run statistics", lambda: fig_runstats(ds), ""))
+    work = {key: (lambda key=key, make=make: png(make(), fdir / f"{key}.png"))
+            for key, _, make, _ in figs}
+    work["bounds"] = lambda: out_of_bounds(ds, str(study_path))
+    # the longest first (measured on a 768-run study): the envelope with its base run,
+    # S2, the convergence, the scatter plots, the bounds check
+    first = ["envelope", "s2", "convergence"]
+    work = {k: work[k] for k in first + [k for k in work if k not in first]}
+    done = run_work(work, processes)
+    viol = done["bounds"]
+    parts = [(key, title, done[key], caption) for key, title, _, caption in figs]
     D = prob["num_vars"]
     t_end = float(ds.attrs.get("t_end", np.nan))
     ptab = _table(["parameter (scene key)", "low", "high", "units"],
@@ -496,11 +539,13 @@ def main(argv=None):
     p.add_argument("--noise", default=None, help="noise.zarr (rule noise): its failed runs")
     p.add_argument("--accuracy", nargs="*", default=[],
                    help="folders written by `debrisflow accuracy` to include")
+    p.add_argument("--processes", type=int, default=1,
+                   help="processes that draw the figures (default 1)")
     a = p.parse_args(argv)
     try:
         build_report(a.study, a.sobol, a.out, a.figures,
                      log=lambda m: print(m, file=sys.stderr, flush=True),
-                     accuracy_dirs=a.accuracy, noise_path=a.noise)
+                     accuracy_dirs=a.accuracy, noise_path=a.noise, processes=a.processes)
     except S.StoreDamaged as e:
         print(f"report: {e}", file=sys.stderr)
         return e.exit_code

@@ -442,7 +442,7 @@ def verify(path, samples=None) -> list:
     return _verify(Path(path), samples)
 
 
-def _verify(root: Path, samples) -> list:
+def _verify(root: Path, samples, loaded=None) -> list:
     import zarr
 
     try:
@@ -493,7 +493,12 @@ def _verify(root: Path, samples) -> list:
         out += [Damage(k, b, *span(b), "chunk file missing") for b in sorted(missing)]
         readable = [b for b in blocks if b not in missing]
         values = []
-        if readable:
+        if loaded is not None and sel is None and k in loaded.variables:
+            # already read whole by :func:`load_verified`, every chunk through its CRC32C
+            if k == "status":
+                v = loaded[k].values
+                values = [(b, v[b * c0:(b + 1) * c0]) for b in readable]
+        elif readable:
             # one read of the whole selection (fast); block by block only to locate damage
             lo, hi = readable[0], readable[-1] + 1
             try:
@@ -534,6 +539,32 @@ def open_verified(path, samples=None, command=None) -> xr.Dataset:
     if damage:
         raise StoreDamaged(path, damage, command or study_recompute_command(path))
     return open_zarr(path)
+
+
+def load_verified(path, command=None) -> xr.Dataset:
+    """The whole store in memory, verified as :func:`open_verified` verifies it, in one
+    read of its chunks instead of two (issue 9: the verification read every chunk, then
+    ``.load()`` read them all again).
+
+    Every chunk is read once, through xarray, and zarr's codec checks each against its
+    CRC32C as it decodes it; the rest of :func:`verify` -- the attributes' SHA-256, every
+    array there, every chunk file there that must be (a missing one reads as the fill
+    value), every status valid -- is checked on what was read, without reading it again.
+    If the read itself fails (a checksum, a truncated file), :func:`verify` reads block by
+    block to name the damage.  :class:`StoreDamaged` if anything is wrong.
+    """
+    path = Path(path)
+    try:
+        ds = open_zarr(path).load()
+    except Exception:  # noqa: BLE001  (named by verify, below)
+        ds = None
+    damage = _verify(path, None, loaded=ds)
+    if damage:  # named exactly as verify names it, reading block by block
+        damage = verify(path) or damage
+        raise StoreDamaged(path, damage, command or study_recompute_command(path))
+    if ds is None:  # verify found nothing wrong, yet it could not be read: say why
+        return open_zarr(path).load()
+    return ds
 
 
 # ---------------------------------------------------------------------------- one writer

@@ -118,6 +118,8 @@ rule report:
         noise=lambda wc, input: study_markers.store_of(input.noise),
         accuracy_dirs=lambda wc, input: " ".join(sorted({str(Path(f).parent)
                                                         for f in input.accuracy})),
+    # its figures are drawn by this many processes (nothing else runs at the end of a study)
+    threads: 2
     log:
         f"{R}/logs/report.log",
     benchmark:
@@ -127,7 +129,7 @@ rule report:
     shell:
         "python -m solver.study.report --study {params.study:q} --sobol {params.sobol:q} "
         "--noise {params.noise:q} --out {output.html:q} --figures {output.figures:q} "
-        "--accuracy {params.accuracy_dirs} 2>&1 | tee {log:q}"
+        "--accuracy {params.accuracy_dirs} --processes {threads} 2>&1 | tee {log:q}"
 
 
 rule sample_run:
