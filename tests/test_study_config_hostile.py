@@ -376,15 +376,16 @@ def test_study_follows_its_scene(tmp_path):
     flume = FLUME.read_text()
     assert edit(flume + "# a comment\n", keep_mtime=True) == set()
     denser = flume.replace("density: 2000.0", "density: 2100.0")
-    assert edit(denser, keep_mtime=True) == {"sample", "simulate", "noise", "analyze"}
-    assert edit(denser, keep_mtime=False) == {"sample", "simulate", "noise", "analyze"}
+    assert edit(denser, keep_mtime=True) == {"sample", "simulate", "analyze"}
+    assert edit(denser, keep_mtime=False) == {"sample", "simulate", "analyze"}
     r = _snakemake(tmp_path, cfg, "results/tiny/study.zarr.done")  # sample, simulate again
     assert r.returncode == 0, r.stderr
     import xarray as xr
 
     with xr.open_zarr(tmp_path / "results/tiny/study.zarr", consolidated=False) as ds:
         assert yaml.safe_load(ds.attrs["scene"])["material"]["density"] == 2100.0
-    assert _jobs(_snakemake(tmp_path, cfg, "-n", target).stdout) == {"noise", "analyze"}
+    # the simulate job made the noise store too (issue 9): only analyze is left
+    assert _jobs(_snakemake(tmp_path, cfg, "-n", target).stdout) == {"analyze"}
     spec = json.loads((tmp_path / "results/tiny/study.json").read_text())
     assert spec["scene_file"] == str(scene.resolve())
     assert spec["scene_sha256"] == C.scene_sha256(spec["scene_yaml"])

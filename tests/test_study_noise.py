@@ -192,6 +192,33 @@ def test_noise_of_another_study_is_refused(tmp_path):
         analyze_dataset(sds, num_resamples=20, noise=nds)
 
 
+def test_noise_runs_already_stored_for_the_study_are_not_rerun(tmp_path):
+    """The simulate job runs the noise after the study (issue 9); a noise store of this
+    study with these settings is kept (as a finished chunk is), anything else is redone."""
+    sds, _, _ = _debrisflow_store(tmp_path / "study.zarr")
+    sds.attrs["fingerprint"] = "this-study"
+    rows = N.noise_rows(8, 5, True, 4)
+    base = {o: sds[o].values[rows] for o in ("arrival_time", "peak_depth")}
+    nds = _noise_from(sds, rows, base, base)
+    nds.attrs["study_fingerprint"] = "this-study"
+    path = tmp_path / "noise.zarr"
+    same = dict(samples=4, relative_step=1e-9, method="pair", seed=7)
+    assert N.stale_reason(path, sds, **same) == "none yet"
+    N.write_store(nds, path)
+    assert N.stale_reason(path, sds, **same) is None
+    for change, what in ((dict(samples=3), "M"), (dict(relative_step=1e-3), "relative_step"),
+                         (dict(method="second_difference"), "method"), (dict(seed=8), "seed")):
+        assert N.stale_reason(path, sds, **{**same, **change}).startswith(f"its {what} "), what
+    sds.attrs["fingerprint"] = "another-study"  # re-sampled, or the solver changed
+    assert N.stale_reason(path, sds, **same).startswith("its study_fingerprint ")
+    sds.attrs["fingerprint"] = "this-study"
+    chunk = next(p for p in (path / "base_arrival_time" / "c").rglob("*") if p.is_file())
+    b = bytearray(chunk.read_bytes())
+    b[len(b) // 2] ^= 0x01  # a flipped bit: read back through its CRC32C, so redone
+    chunk.write_bytes(bytes(b))
+    assert N.stale_reason(path, sds, **same).startswith("unreadable (")
+
+
 def _ishigami_study(path, N_=16):
     """A complete Ishigami study store (no solver, no dask)."""
     spec, X = prepared(tiny_config(N=N_, chunk=16))

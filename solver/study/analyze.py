@@ -245,7 +245,7 @@ def _noise_vars(noise, ds, outputs, num_resamples, conf_level, seed, log):
         raise NoiseMismatch(
             "analyze: the noise store is of another study (its study_fingerprint "
             f"{noise.attrs.get('study_fingerprint')!r}, the study's {ds.attrs.get('fingerprint')!r})"
-            ": rerun the noise rule (snakemake -j2 --forcerun noise)")
+            ": rerun the simulate job, which remeasures it (snakemake -j2 --forcerun simulate)")
     if log and int((~noise["base_equal"].values).sum()):
         log(f"analyze: {int((~noise['base_equal'].values).sum())} noise base runs differ from "
             "the stored study values: the solver changed since the study was run, or its runs "

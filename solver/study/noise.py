@@ -339,8 +339,11 @@ def write_store(ds: xr.Dataset, path) -> None:
 def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
               relative_step=DEFAULT_RELATIVE_STEP, seed=None, workers=2, threads_per_worker=1,
               scheduler_address=None, client=None, log=_stderr, method="pair",
-              dashboard=None) -> xr.Dataset:
-    """Rule ``noise``: the base and perturbed runs of the noise set into ``noise.zarr``."""
+              dashboard=None, after_runs=None) -> xr.Dataset:
+    """Rule ``noise``: the base and perturbed runs of the noise set into ``noise.zarr``.
+
+    ``after_runs()``, if given, is called once the runs are gathered, before the store is
+    written (the simulate job begins closing its cluster there)."""
     from solver.study import store as S
     from solver.study.evaluate import warm_up
     from solver.study.runner import make_client
@@ -378,6 +381,8 @@ def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
         r = run_set(client, model, scene_yaml, names, X, sds.sizes["gauge"], log=log)
         wall = time.perf_counter() - t0
         nw = len(warm)
+        if after_runs is not None:
+            after_runs()
     finally:
         if own and client is not None:
             client.close()

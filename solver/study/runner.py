@@ -53,6 +53,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -155,17 +156,28 @@ class Cluster:
         self.client = self.cluster = self.error = None
         self.thread = None
         self.lock = threading.Lock()
+        # what starting it had to say, said when the cluster is used (a study that stops
+        # before, e.g. on a read-only folder, says only why)
+        self.said = []
+
+    def _say(self, msg):
+        self.said.append(msg)
 
     def _make(self, warm=None):
         try:
-            client, cluster = make_client(*self.args, log=self.log, dashboard=self.dashboard)
+            if not self.dashboard:
+                # no dashboard asked for: where the scheduler's HTTP server listens is no
+                # one's business (dask warns when its default port is taken)
+                warnings.filterwarnings("ignore", message=r"Port \d+ is already in use",
+                                        category=UserWarning)
+            client, cluster = make_client(*self.args, log=self._say, dashboard=self.dashboard)
             with self.lock:
                 self.client, self.cluster = client, cluster
             if warm is not None:
                 t0 = time.perf_counter()
                 n = len(client.run(warm_up, *warm))
-                self.log(f"simulate: {n} workers warmed up in {time.perf_counter() - t0:.2f} s "
-                         "(kernel loaded in each), while the store was prepared")
+                self._say(f"simulate: {n} workers warmed up in {time.perf_counter() - t0:.2f} s "
+                          "(kernel loaded in each), while the store was prepared")
         except BaseException as e:  # noqa: BLE001  (raised again by get, in the main thread)
             self.error = e
 
@@ -184,15 +196,26 @@ class Cluster:
             self.thread.join()
         elif self.client is None:
             self._make()
+        for msg in self.said:
+            self.log(msg)
+        self.said = []
         if self.error is not None:
             err, self.error = self.error, None
             raise err
         return self.client
 
+    def close_soon(self):
+        """Begin closing (its workers' shutdown takes ~0.7 s) in the background, once the
+        runs are gathered, while the main thread writes their store; :meth:`close` waits."""
+        if self.thread is not None:
+            self.thread.join()
+        self.thread = threading.Thread(target=self.close, name="close-cluster", daemon=True)
+        self.thread.start()
+
     def close(self, quiet=False):
         """Close the client and the local cluster (``quiet``: stopping early, so the
         scheduler's complaints about the tasks of a closing client are not shown)."""
-        if self.thread is not None:
+        if self.thread is not None and self.thread is not threading.current_thread():
             self.thread.join()
         with self.lock:
             client, cluster = self.client, self.cluster
@@ -628,7 +651,7 @@ def _noise(a, pool):
             print(msg, file=fh, flush=True)
 
     try:
-        noise_step(a.out, a.noise_out, client=pool.get, log=log,
+        noise_step(a.out, a.noise_out, client=pool.get, log=log, after_runs=pool.close_soon,
                    samples=DEFAULT_SAMPLES if a.noise_samples is None else a.noise_samples,
                    relative_step=DEFAULT_RELATIVE_STEP if a.noise_relative_step is None
                    else a.noise_relative_step, method=a.noise_method)
