@@ -61,10 +61,15 @@ def scene_for(scene_yaml: str, names, row):
 
 
 def gauge_layout(scene_yaml: str):
-    """(gauges in m, hydrograph times in s, t_end in s) of the base scene."""
-    from solver.scene import load_scene
+    """(gauges in m, hydrograph times in s, t_end in s) of the base scene.
 
-    spec = load_scene(_parsed(scene_yaml)).spec
+    From the scene's validated keys alone (:mod:`solver.schema`): the stored scene was
+    loaded whole when the study was sampled, and building it again here (its grid, its
+    checks against the solver) imported numba into the runner, which runs no solver
+    (0.35 s of the simulate job, issue 9)."""
+    from solver.schema import typed, validate
+
+    spec = typed(validate(copy.deepcopy(_parsed(scene_yaml))))
     dt = spec.output.hydrograph_dt
     return (np.asarray(spec.gauges, dtype=float), dt * np.arange(spec.hydrograph_samples),
             float(spec.numerics.t_end))

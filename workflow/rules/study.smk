@@ -14,9 +14,10 @@ rule sample:
         spec=f"{R}/study.json",
     params:
         # any change of the study's settings re-samples (Snakemake's params trigger); the
-        # validated sections, as JSON for the command
-        study=json.dumps(CFG["study"], sort_keys=True),
-        dask=json.dumps(CFG["dask"], sort_keys=True),
+        # validated sections, as JSON for the command (keys in their order: the order of
+        # study.parameters is the order of the sample matrix's columns)
+        study=json.dumps(CFG["study"]),
+        dask=json.dumps(CFG["dask"]),
         scene_sha256=SCENE["sha256"],
     log:
         f"{R}/logs/sample.log",
