@@ -35,6 +35,7 @@ into the numba cache once (untimed; a cold cache adds ~10 s to the first warm-up
 from __future__ import annotations
 
 import argparse
+import base64
 import csv
 import json
 import os
@@ -109,6 +110,21 @@ def rule_times(folder: Path, study: str, rules) -> dict:
                 jobs[(r, d["starttime"])] = max(dt, jobs.get((r, d["starttime"]), 0.0))
     for (r, _), dt in jobs.items():
         out[r] = out.get(r, 0.0) + dt
+    return out
+
+
+def accuracy_job_times(folder: Path) -> dict:
+    """{scene: wall seconds} of the accuracy jobs, from Snakemake's metadata (one record per
+    output file, named by the output's path in base64)."""
+    out = {}
+    for f in sorted((folder / ".snakemake" / "metadata").glob("*")):
+        try:
+            d = json.loads(f.read_text())
+            name = base64.b64decode(f.name).decode()
+        except (OSError, ValueError):
+            continue
+        if d.get("rule") == "accuracy" and d.get("starttime") and d.get("endtime"):
+            out[Path(name).parent.name] = float(d["endtime"]) - float(d["starttime"])
     return out
 
 
@@ -199,6 +215,20 @@ def warm_numba_cache(source: Path) -> float:
     return time.perf_counter() - t0
 
 
+def report_medians(label, runs) -> dict:
+    med = summary(runs, STUDY_RULES)
+    print(f"{label}, median of {len(runs)}: total {med['total']:.2f} s; "
+          + ", ".join(f"{k} {v:.2f} s" for k, v in med["rules"].items()
+                      if v is not None and k in STUDY_RULES)
+          + f"; Snakemake itself {med['snakemake_own']:.2f} s")
+    if med["fan_out"] is not None:
+        print(f"{label}, median: study fan-out {med['fan_out']:.2f} s, noise fan-out "
+              f"{_s(med['noise_fan_out']).strip()}; FIXED COST (total - study fan-out) "
+              f"{med['fixed']:.2f} s (target < 10 s); less the noise runs too "
+              f"{med['fixed_less_noise']:.2f} s")
+    return med
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--repeat", type=int, default=3, help="timed study runs (default 3)")
@@ -209,39 +239,40 @@ def main(argv=None):
                         "study with accuracy_in_report: true")
     p.add_argument("--source", default=str(ROOT),
                    help="the checkout to run (its Snakefile, config and code)")
+    p.add_argument("--against", default=None,
+                   help="another checkout (e.g. main's) run in turn with --source, run by "
+                        "run, so that both see the same load of a shared machine")
     p.add_argument("--keep", default=None, help="keep the run folders in this folder")
     p.add_argument("--json", action="store_true", help="also print the numbers as JSON")
     a = p.parse_args(argv)
     source = Path(a.source).resolve()
+    sources = ([("against", Path(a.against).resolve())] if a.against else []) + \
+        [("source", source)]
     base = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="pipeline-bench-"))
     base.mkdir(parents=True, exist_ok=True)
     runs_per = 12 * a.N
     noise_runs = 3 * a.noise_samples
-    print(f"pipeline benchmark: {source}, snakemake -j2, N = {a.N}: {runs_per} study runs "
-          f"+ {noise_runs} noise runs (second differences), accuracy_in_report: false; "
+    print(f"pipeline benchmark: snakemake -j2, N = {a.N}: {runs_per} study runs + "
+          f"{noise_runs} noise runs (second differences), accuracy_in_report: false; "
           f"{os.cpu_count()} cores; NUMBA_CACHE_DIR={os.environ.get('NUMBA_CACHE_DIR', '')}")
-    print(f"  numba cache warmed in {warm_numba_cache(source):.2f} s (untimed)")
-    runs = []
+    for label, src in sources:
+        print(f"  {label}: {src}; numba cache warmed in {warm_numba_cache(src):.2f} s "
+              "(untimed)")
+    runs = {label: [] for label, _ in sources}
     for i in range(a.repeat):
-        folder = base / f"study-{i + 1}"
-        if folder.exists():
-            shutil.rmtree(folder)
-        folder.mkdir()
-        cfg = write_config(folder, "pipeline", a.N, a.noise_samples, False)
-        r = run_once(source, folder, cfg, "pipeline")
-        runs.append(r)
-        show(f"run {i + 1}/{a.repeat}", r, STUDY_RULES)
-    med = summary(runs, STUDY_RULES)
-    print(f"median of {len(runs)}: total {med['total']:.2f} s; "
-          + ", ".join(f"{k} {v:.2f} s" for k, v in med["rules"].items() if v is not None)
-          + f"; Snakemake itself {med['snakemake_own']:.2f} s")
-    if med["fan_out"] is not None:
-        print(f"median: study fan-out {med['fan_out']:.2f} s, noise fan-out "
-              f"{_s(med['noise_fan_out']).strip()}; FIXED COST (total - study fan-out) "
-              f"{med['fixed']:.2f} s (target < 10 s); less the noise runs too "
-              f"{med['fixed_less_noise']:.2f} s")
-    result = {"N": a.N, "runs": runs_per, "noise_runs": noise_runs, "source": str(source),
-              "study": runs, "median": med}
+        for label, src in sources:
+            folder = base / f"{label}-{i + 1}"
+            if folder.exists():
+                shutil.rmtree(folder)
+            folder.mkdir()
+            cfg = write_config(folder, "pipeline", a.N, a.noise_samples, False)
+            r = run_once(src, folder, cfg, "pipeline")
+            runs[label].append(r)
+            show(f"{label} run {i + 1}/{a.repeat}", r, STUDY_RULES)
+    result = {"N": a.N, "runs": runs_per, "noise_runs": noise_runs}
+    for label, src in sources:
+        result[label] = {"checkout": str(src), "study": runs[label],
+                         "median": report_medians(label, runs[label])}
     if a.accuracy:
         folder = base / "accuracy"
         if folder.exists():
@@ -252,13 +283,19 @@ def main(argv=None):
         cfg = write_config(folder, "pipeline-acc", a.N, a.noise_samples, True)
         acc = run_once(source, folder, cfg, "pipeline-acc", targets=("accuracy_all",),
                        rules=("accuracy",))
-        acc_jobs = sorted((folder / "results" / "accuracy").glob("*/accuracy.log"))
+        acc["per_scene"] = accuracy_job_times(folder)
         print(f"  accuracy jobs alone (snakemake -j2 accuracy_all; load average before: "
-              f"{acc['load_before']}): {acc['total']:.2f} s for {len(acc_jobs)} scenes, "
-              "once per checkout (their results are kept)")
+              f"{acc['load_before']}): {acc['total']:.2f} s in all; per scene "
+              + ", ".join(f"{k} {v:.2f} s" for k, v in acc["per_scene"].items())
+              + "; once per checkout (their results are kept and not redone)")
         st = run_once(source, folder, cfg, "pipeline-acc")
+        st["accuracy_rule_ran"] = "accuracy" in (folder / "snakemake.out").read_text().split(
+            "Job stats:")[-1].split("\n\n")[0]
         show("the study with accuracy_in_report: true, accuracy jobs already done", st,
              STUDY_RULES)
+        print("    (the accuracy jobs " + ("ran again: not what this measures"
+                                          if st["accuracy_rule_ran"] else "did not run again")
+              + ")")
         result["accuracy"] = {"jobs": acc, "study": st}
     if a.json:
         print(json.dumps(result, default=float))
