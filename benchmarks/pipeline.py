@@ -1,7 +1,7 @@
 """Benchmark of the whole study pipeline: real ``snakemake -j2``, end to end, per rule.
 
     python benchmarks/pipeline.py [--repeat 3] [--N 64] [--noise-samples 32] [--accuracy]
-                                  [--source CHECKOUT] [--keep DIR] [--json]
+                                  [--source CHECKOUT] [--against CHECKOUT] [--keep DIR] [--json]
 
 Runs a study of the default scene and parameters (``config/config.yaml``) with base size N
 (N (2D + 2) runs: 768 at N = 64) and ``study.accuracy_in_report: false`` through
@@ -27,8 +27,11 @@ accuracy section is timed but the accuracy jobs are not mixed into the study's t
 
 ``--source`` is the checkout whose Snakefile, config and code are run (default: this one):
 its folder goes first on the jobs' PYTHONPATH, so comparing two checkouts needs no
-reinstall.  The load average is printed before each run: on a shared machine, compare
-medians of runs with similar load.  Before the timed runs the solver's kernel is compiled
+reinstall; ``--against`` runs a second checkout (e.g. an export of main) in turn with it,
+run by run, so that both see the same load.  The load average is printed before each run:
+on a shared machine, compare medians of runs with similar load.  (A checkout whose rules
+have no ``benchmark:`` gets its per-rule times from Snakemake's metadata, which for a
+``run:`` rule's job is not reliable.)  Before the timed runs the solver's kernel is compiled
 into the numba cache once (untimed; a cold cache adds ~10 s to the first warm-up).
 """
 
@@ -59,9 +62,35 @@ def _env(source: Path) -> dict:
     return env
 
 
+def _others_cpu(seconds: float = 1.0):
+    """CPU used by the machine's other processes over ``seconds`` (% of one core), or None
+    without psutil.  The load average before a run still counts the previous run's
+    workers; this does not."""
+    try:
+        import psutil
+    except ImportError:
+        return None
+    procs = [q for q in psutil.process_iter() if q.pid != os.getpid()]
+    for q in procs:
+        try:
+            q.cpu_percent(None)
+        except psutil.Error:
+            pass
+    time.sleep(seconds)
+    total = 0.0
+    for q in procs:
+        try:
+            total += q.cpu_percent(None)
+        except psutil.Error:
+            pass
+    return total
+
+
 def _load() -> str:
     one, five, fifteen = os.getloadavg()
-    return f"{one:.2f} / {five:.2f} / {fifteen:.2f}"
+    others = _others_cpu()
+    return f"{one:.2f} / {five:.2f} / {fifteen:.2f}" + (
+        "" if others is None else f"; other processes {others:.0f}% of a core")
 
 
 def snakemake_cmd(source: Path, folder: Path, cfgfile: Path, *targets) -> list:
