@@ -87,7 +87,7 @@ properties:
         additionalProperties: false
         default: {}
         description: >
-          the numerical noise of the study's outputs (rule noise, solver.study.noise):
+          the numerical noise of the study's outputs (the simulate job, solver.study.noise):
           `samples` study samples rerun as stored and with every input moved by a relative
           `relative_step`; var(difference) / 2 over the study's variance is the numerical
           share of each output's variance, shown in the report
@@ -150,6 +150,6 @@ properties:
         description: >
           where the local cluster serves dask's dashboard (its task stream, progress and
           worker memory), e.g. ":8787" or "127.0.0.1:8787" (":0" picks a free port); the
-          simulate and noise logs print its link. null: no dashboard. Needs bokeh (pip
+          simulate log prints its link. null: no dashboard. Needs bokeh (pip
           install 'debrisflow[dashboard]'). With scheduler_address the cluster's own
           scheduler serves it, and the logs print that link.
