@@ -245,7 +245,7 @@ def _noise_vars(noise, ds, outputs, num_resamples, conf_level, seed, log):
         raise NoiseMismatch(
             "analyze: the noise store is of another study (its study_fingerprint "
             f"{noise.attrs.get('study_fingerprint')!r}, the study's {ds.attrs.get('fingerprint')!r})"
-            ": rerun the noise rule (snakemake -j2 --forcerun noise)")
+            ": rerun the simulate job, which remeasures it (snakemake -j2 --forcerun simulate)")
     if log and int((~noise["base_equal"].values).sum()):
         log(f"analyze: {int((~noise['base_equal'].values).sum())} noise base runs differ from "
             "the stored study values: the solver changed since the study was run, or its runs "
@@ -306,7 +306,7 @@ def write_finished(ds, path) -> None:
 def analyze_store(study_path, out_path, *, num_resamples=200, conf_level=0.95, log=None,
                   noise_path=None):
     """Rule ``analyze``: read ``study.zarr`` (and ``noise.zarr``), write ``sobol.zarr``."""
-    ds = S.open_verified(study_path).load()  # every chunk against its checksum
+    ds = S.load_verified(study_path)  # every chunk against its checksum, read once
     noise = S.open_zarr(noise_path).load() if noise_path else None  # CRC32C checked on read
     res = analyze_dataset(ds, num_resamples=num_resamples, conf_level=conf_level,
                           store_path=str(study_path), log=log, noise=noise)
