@@ -49,7 +49,10 @@ cells at each end; index i = 2 .. n+1 are the real cells):
   (``resistance``), after every other force of the stage.
 * Curvature (``physics.normal_acceleration``) enters the normal stress of
   the friction only, not the pressure's g cos(th) (README, the model's limits).
-* Only cells within two of the wet region are updated.
+* Only cells within two of the wet region are updated.  A one-stage step
+  writes its result into a spare state, which then swaps with the state
+  (no pass copies it back); the pass that writes a state also tallies what
+  the next step needs of it (``tally``).
 """
 
 from __future__ import annotations
@@ -330,6 +333,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             # run; physics.flow_frame_profile, the same arithmetic).
             x_tail, x_front = physics.flow_frame_extent(h, x, a, b, mass, EXTENT_FRACTION)
             inv_length = 1.0 / max(x_front - x_tail, x[3] - x[2])
+        grid.assume(lo >= 0)  # a >= 2 (see grid.assume)
         v[lo] = physics.desingularise(h[lo], q[lo], h_dry)
         v[lo + 1] = physics.desingularise(h[lo + 1], q[lo + 1], h_dry)
         if PORE_PRESSURE:
@@ -337,7 +341,6 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             lam[lo + 1] = frame_lam(h, lh, x, lo + 1, x_front, inv_length, c)
         cmax = 0.0
         inv2dx = 0.5 / (x[3] - x[2])
-        grid.assume(lo >= 0)  # a >= 2 (see grid.assume)
         for i in range(lo + 1, hi):
             grid.assume(i >= 1)
             v[i + 1] = physics.desingularise(h[i + 1], q[i + 1], h_dry)
