@@ -328,8 +328,8 @@ def main(argv=None):
     p.add_argument("--out", required=True, help="sobol.zarr to write")
     p.add_argument("--bootstrap", type=int, default=200)
     p.add_argument("--conf-level", type=float, default=0.95)
-    p.add_argument("--noise", default=None, help="noise.zarr (rule noise): the numerical "
-                   "share of each output's variance")
+    p.add_argument("--noise", default=None, help="noise.zarr (the simulate job's noise runs): "
+                   "the numerical share of each output's variance")
     a = p.parse_args(argv)
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     if not Path(a.study).exists():

@@ -1,8 +1,9 @@
 """The study's numerical noise, measured, and its runs checked against physical bounds.
 
-Rule ``noise`` (between ``simulate`` and ``analyze``): M samples of the study
-(the first M 'A' rows of the Saltelli matrix, i.e. the first M points of the
-scrambled Sobol sequence, spread over the whole box) are run twice with the
+Run by the ``simulate`` job after the study's runs, on its cluster (before
+``analyze``): M samples of the study (the first M 'A' rows of the Saltelli
+matrix, i.e. the first M points of the scrambled Sobol sequence, spread over
+the whole box) are run twice with the
 current solver: once as stored (the *base*) and once with every study input
 moved by a relative ``relative_step`` (1e-9 by default), each in a seeded
 random direction (inward where a step would leave the study's bounds).  An
@@ -340,7 +341,7 @@ def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
               relative_step=DEFAULT_RELATIVE_STEP, seed=None, workers=2, threads_per_worker=1,
               scheduler_address=None, client=None, log=_stderr, method="pair",
               dashboard=None, after_runs=None) -> xr.Dataset:
-    """Rule ``noise``: the base and perturbed runs of the noise set into ``noise.zarr``.
+    """The base and perturbed runs of the noise set into ``noise.zarr`` (:func:`noise_step`).
 
     ``after_runs()``, if given, is called once the runs are gathered, before the store is
     written (the simulate job begins closing its cluster there)."""

@@ -536,7 +536,8 @@ def main(argv=None):
     p.add_argument("--sobol", required=True)
     p.add_argument("--out", required=True, help="report.html")
     p.add_argument("--figures", default=None, help="folder for the PNG files")
-    p.add_argument("--noise", default=None, help="noise.zarr (rule noise): its failed runs")
+    p.add_argument("--noise", default=None, help="noise.zarr (the simulate job's noise runs): "
+                   "its failed runs")
     p.add_argument("--accuracy", nargs="*", default=[],
                    help="folders written by `debrisflow accuracy` to include")
     p.add_argument("--processes", type=int, default=1,
