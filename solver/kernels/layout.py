@@ -58,7 +58,13 @@ W_TB = 18    # diagonal,
 W_TC = 19    # super-diagonal,
 W_TR = 20    # right-hand side, then solution
 W_VCAP = 21  # the speed cap of cell i over the stage (m/s)
-NWORK = 22
+W_HW = 22    # depth (m) and velocity (m/s) at the west face of cell i,
+W_VW = 23
+W_HE = 24    # ... and at its east face (reconstructed, predicted by the Hancock step)
+W_VE = 25
+W_S = 26     # the largest wave speed at face i (m/s)
+W_CS = 27    # the cell speed |v| + sqrt(beta h) of cell i (m/s), for the Hancock step's dt
+NWORK = 28
 
 # Gauge rows gst[NGAUGE, n_gauges].
 G_ARRIVAL = 0    # arrival time (s), NaN until the depth first exceeds the threshold

@@ -25,7 +25,9 @@ All quantities are SI: depth h (m), velocity v (m/s), momentum q = h v (m2/s).
 
 import math
 
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 # Fast-math: only nsz (the sign of a zero may be ignored).  Not nnan/ninf (a
 # blow-up must stay visible as NaN/inf); not contract/reassoc: with those,
@@ -39,15 +41,52 @@ from numba import njit
 # alone every result is the IEEE value of the expression as written.
 FASTMATH = {"nsz"}
 JIT = dict(cache=True, error_model="numpy", fastmath=FASTMATH, nogil=True)
+#: the point-wise plug-ins' options: inlined by numba into the loop that calls them, so
+#: that LLVM sees the whole loop body (a call in a loop keeps it from vectorising)
+POINT = dict(JIT, inline="always")
 
 
-@njit(**JIT)
+@intrinsic
+def sqrt(typingctx, x):
+    """The square root as LLVM's ``llvm.sqrt.f64`` (correctly rounded, as ``math.sqrt``).
+
+    numba makes ``math.sqrt`` a call of the C library's ``sqrt``, which may set
+    errno, so LLVM does not vectorise a loop that calls it; the intrinsic gives
+    the same IEEE value (NaN for a negative argument) and vectorises.
+    """
+    if x != types.float64:
+        return None
+
+    def codegen(context, builder, sig, args):
+        fn = builder.module.declare_intrinsic("llvm.sqrt", [ir.DoubleType()])
+        return builder.call(fn, args)
+
+    return types.float64(types.float64), codegen
+
+
+@njit(**POINT)
+def fmax(a, b):
+    """``max(a, b)`` exactly as Python and numba's builtin compute it: b if b > a, else a.
+
+    numba compiles the builtin as a function of its own, and a call in a loop
+    keeps LLVM from vectorising it (POINT); this is inlined.
+    """
+    return b if b > a else a
+
+
+@njit(**POINT)
+def fmin(a, b):
+    """``min(a, b)`` exactly as Python and numba's builtin compute it: b if b < a, else a."""
+    return b if b < a else a
+
+
+@njit(**POINT)
 def zero(a, b):
     """No slope: piecewise-constant (first-order) reconstruction."""
     return 0.0
 
 
-@njit(**JIT)
+@njit(**POINT)
 def minmod(a, b):
     """Minmod limiter: the smaller slope if both agree in sign, else 0."""
     if a * b <= 0.0:
@@ -57,7 +96,7 @@ def minmod(a, b):
     return b
 
 
-@njit(**JIT)
+@njit(**POINT)
 def vanleer(a, b):
     """Van Leer's harmonic limiter."""
     if a * b <= 0.0:
@@ -65,7 +104,7 @@ def vanleer(a, b):
     return 2.0 * a * b / (a + b)
 
 
-@njit(**JIT)
+@njit(**POINT)
 def mc(a, b):
     """Monotonised-central limiter (van Leer 1977)."""
     if a * b <= 0.0:
@@ -75,7 +114,7 @@ def mc(a, b):
     return c if abs(c) < abs(s) else s
 
 
-@njit(**JIT)
+@njit(**POINT)
 def desingularise(h, q, h_dry):
     """Velocity q / h, zero where the cell is dry (h <= h_dry)."""
     if h <= h_dry:
@@ -93,7 +132,7 @@ def desingularise(h, q, h_dry):
 EP_RATE = 0.5
 
 
-@njit(**JIT)
+@njit(**POINT)
 def earth_k(vx, rate, k_a, k_p):
     """Earth-pressure coefficient from the longitudinal strain rate vx = dv/dx (1/s).
 
@@ -115,7 +154,7 @@ def earth_k(vx, rate, k_a, k_p):
 EP_ONSET = 0.25  # the implicit ramp step's window rises and falls over this part of the ramp
 
 
-@njit(**JIT)
+@njit(**POINT)
 def ramp_window(vx, rate):
     """Weight (0..1) of a cell in the earth-pressure ramp's implicit step.
 
@@ -132,10 +171,10 @@ def ramp_window(vx, rate):
     0.460 m against 0.559 m at a small step, docs/accuracy.md).
     """
     w = -vx / rate
-    return max(min(w / EP_ONSET, 1.0, (1.0 - w) / EP_ONSET), 0.0)
+    return fmax(fmin(fmin(w / EP_ONSET, 1.0), (1.0 - w) / EP_ONSET), 0.0)
 
 
-@njit(**JIT)
+@njit(**POINT)
 def neighbour_weight(hn, hc, fraction, h_dry):
     """Weight (0..1) of a neighbour of depth ``hn`` in a gradient of a cell of depth ``hc``.
 
@@ -143,21 +182,14 @@ def neighbour_weight(hn, hc, fraction, h_dry):
     twice that, linear between: a nearly dry neighbour does not set a deep
     cell's gradient, and a neighbour that fills up enters it continuously.
     """
-    d = max(fraction * hc, h_dry)
-    if d > 0.0:
-        # Clearly outside (d, 2 d) the weight is 0 or 1 without the division
-        # (most cells' neighbours are deep, and a division costs as much as the
-        # rest): exactly what the division gives (the margin 1e-12 also kept it
-        # exact when fast-math's arcp could put hn * (1 / d) in its place).
-        if hn >= 2.000000000002 * d:
-            return 1.0
-        if hn <= 0.999999999999 * d:
-            return 0.0
+    d = fmax(fraction * hc, h_dry)
+    # branch-free, so that the stepper's pass over the cells vectorises (a
+    # division is then cheap); the fast paths it once had gave the same values
     r = hn / d - 1.0
-    return min(max(r, 0.0), 1.0)
+    return fmin(fmax(r, 0.0), 1.0)
 
 
-@njit(**JIT)
+@njit(**POINT)
 def hll_face(hl, vl, hr, vr, beta, h_dry):
     """HLL flux at one face, split for a non-conservative pressure term.
 
@@ -189,8 +221,8 @@ def hll_face(hl, vl, hr, vr, beta, h_dry):
     wet_r = hr > h_dry
     if not wet_l and not wet_r:
         return 0.0, 0.0, 0.0, 0.0
-    cl = math.sqrt(beta * hl) if wet_l else 0.0
-    cr = math.sqrt(beta * hr) if wet_r else 0.0
+    cl = sqrt(beta * hl) if wet_l else 0.0
+    cr = sqrt(beta * hr) if wet_r else 0.0
     if not wet_r:
         sl = vl - cl
         sr = vl + 2.0 * cl
@@ -198,9 +230,9 @@ def hll_face(hl, vl, hr, vr, beta, h_dry):
         sl = vr - 2.0 * cr
         sr = vr + cr
     else:
-        sl = min(vl - cl, vr - cr)
-        sr = max(vl + cl, vr + cr)
-    smax = max(abs(sl), abs(sr))
+        sl = fmin(vl - cl, vr - cr)
+        sr = fmax(vl + cl, vr + cr)
+    smax = fmax(abs(sl), abs(sr))
     ql = hl * vl
     qr = hr * vr
     if sl >= 0.0:
@@ -214,7 +246,7 @@ def hll_face(hl, vl, hr, vr, beta, h_dry):
     return fh, fadv, pw, smax
 
 
-@njit(**JIT)
+@njit(**POINT)
 def rest_face(hl, hr, beta, h_dry):
     """Face between two cells at rest: no mass flux, no numerical diffusion.
 
@@ -223,13 +255,13 @@ def rest_face(hl, hr, beta, h_dry):
     (the idea of D-Claw's Riemann solver, George & Iverson 2014,
     doi:10.1098/rspa.2013.0819).
     """
-    hmax = max(hl, hr)
+    hmax = fmax(hl, hr)
     if hmax <= h_dry:
         return 0.0, 0.0, 0.0, 0.0
-    return 0.0, 0.0, 0.25 * (hl * hl + hr * hr), 2.0 * math.sqrt(beta * hmax)
+    return 0.0, 0.0, 0.25 * (hl * hl + hr * hr), 2.0 * sqrt(beta * hmax)
 
 
-@njit(**JIT)
+@njit(**POINT)
 def normal_acceleration(g, cos_t, kappa, v):
     """The bed-normal acceleration g cos(th) + kappa v^2 on a curved bed (m/s2), never below 0.
 
@@ -237,10 +269,10 @@ def normal_acceleration(g, cos_t, kappa, v):
     -d(theta)/dx adds to the normal stress, and with it to Coulomb friction
     (Savage & Hutter 1991; Iverson 1997, eq. 1: g_n).
     """
-    return max(g * cos_t + kappa * v * v, 0.0)
+    return fmax(g * cos_t + kappa * v * v, 0.0)
 
 
-@njit(**JIT)
+@njit(**POINT)
 def coulomb(qs, h, dt, tau):
     """Coulomb friction over dt as a projection: ``sign(q*) max(0, |q*| - dt tau h)``.
 
@@ -266,7 +298,7 @@ def coulomb(qs, h, dt, tau):
     return a
 
 
-@njit(**JIT)
+@njit(**POINT)
 def viscous_drag(q, h, dt, nu):
     """Implicit viscous drag ``nu q / h^2`` over dt: ``q / (1 + dt nu / h^2)``.
 
@@ -276,7 +308,7 @@ def viscous_drag(q, h, dt, nu):
     return q / (1.0 + dt * nu / (h * h))
 
 
-@njit(**JIT)
+@njit(**POINT)
 def flow_frame_lambda(s, head, body, head_fraction, ramp_fraction):
     """Pore-pressure ratio at fractional distance ``s`` behind the front.
 

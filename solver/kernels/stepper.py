@@ -59,10 +59,12 @@ from __future__ import annotations
 
 import hashlib
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 from numba import njit
+from numba.core.errors import NumbaIRAssumptionWarning
 from numba.extending import register_jitable
 
 from solver.kernels import grid, physics, ramp
@@ -72,6 +74,7 @@ from solver.kernels.layout import (
     I_STATUS, I_STEPS, MOMENTUM, ST_EMPTY, ST_FAILED, ST_STEPS, ST_STOPPED, ST_TIME,
     STAGE_NEGATIVE, STAGE_NONFINITE, STAGE_OK, TRACER, W_BETA, W_DLAM, W_EPA, W_FADV,
     W_FH, W_FM, W_H1, W_H2, W_K, W_LAM, W_M1, W_M2, W_PW, W_Q1, W_Q2, W_C, W_V, W_VCAP,
+    W_CS, W_HE, W_HW, W_S, W_VE, W_VW,
 )
 from solver.kernels.options import EFFECTS, FRAMES, SCHEMES
 
@@ -83,6 +86,25 @@ MAX_HALVINGS = 20         # a step whose stage gives a negative depth is halved 
 JIT = physics.JIT
 PIECE = {k: v for k, v in JIT.items() if k not in ("cache", "nogil")}
 piece = register_jitable(**PIECE)
+
+
+# numba's inliner (inline="always") leaves some of an inlined piece's variables out of
+# the caller's scope, and its SSA pass then warns, as a "pedantic check", that they are
+# not in scope (numba issue #9489, open: Python 3.11 only; the compiled code is right).
+# Only that warning, and only about the stepper's own pieces (named _build.<locals>...):
+# the kernel's results are checked bit for bit against a slow reference and across
+# fresh and cached compiles (tests/test_kernels.py).
+warnings.filterwarnings("ignore", message=r"variable '_build__locals__[\w.]+' is not in scope",
+                        category=NumbaIRAssumptionWarning)
+
+
+def point(fn):
+    """A per-cell piece: inlined by numba into the pass that calls it (physics.POINT says why).
+
+    (A fresh decorator each time: numba's register_jitable forgets ``inline``
+    after the first function it decorates.)
+    """
+    return register_jitable(inline="always", **PIECE)(fn)
 
 _HERE = Path(__file__).resolve().parent
 #: every file whose code is compiled into a stepper (see the module header)
@@ -167,14 +189,14 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
 
     # ------------------------------------------------------------ plug-ins
 
-    @piece
+    @point
     def slope(d_minus, d_plus):
         """The limited slope (per cell) from the differences to the two neighbours."""
         if SECOND_ORDER:
             return physics.minmod(d_minus, d_plus)
         return 0.0
 
-    @piece
+    @point
     def basal_friction(v, lam, cos_t, kappa, g, tan_phi):
         """Coulomb friction's deceleration per unit depth, g_n (1 - lam) tan(phi_bed) (m/s2)."""
         if CURVATURE:
@@ -185,7 +207,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             return gn * (1.0 - lam) * tan_phi
         return gn * tan_phi
 
-    @piece
+    @point
     def resistance(qs, h, dt, v, lam, cos_t, kappa, g, tan_phi, nu):
         """Momentum after friction and drag over dt, both implicit (physics.coulomb, viscous_drag).
 
@@ -203,7 +225,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
 
     # ---------------------------------------------------------- face values
 
-    @piece
+    @point
     def reconstruct(h, v, i, h_dry):
         """Limited-linear depth and velocity at the west and east faces of cell i.
 
@@ -218,7 +240,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             return h[i] - 0.5 * sh, v[i] - 0.5 * sv, h[i] + 0.5 * sh, v[i] + 0.5 * sv
         return h[i] - 0.5 * sh, 0.0, h[i] + 0.5 * sh, 0.0
 
-    @piece
+    @point
     def predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx):
         """MUSCL-Hancock: face values of cell i advanced by half a step.
 
@@ -251,7 +273,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             return hc, vc, hc, vc
         return hw, vs - 0.5 * sv, he, vs + 0.5 * sv
 
-    @piece
+    @point
     def lam_face(h, v, lam, i, side, h_dry, hdx):
         """The tracer's ratio lam at the east (side 1) or west (side -1) face of cell i.
 
@@ -261,17 +283,15 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         the value lies between the cell's and its neighbour's, so in [0, 1], and
         a dry head stays dry as long as its own cells are dry.
         """
-        if h[i] <= h_dry:
-            return lam[i]
         lc = lam[i]
         dl = lc - lam[i - 1] if h[i - 1] > h_dry else 0.0
         dr = lam[i + 1] - lc if h[i + 1] > h_dry else 0.0
-        sl = slope(dl, dr)
-        return lc + sl * (0.5 * side - hdx * v[i])
+        face = lc + slope(dl, dr) * (0.5 * side - hdx * v[i])
+        return lc if h[i] <= h_dry else face
 
     # ----------------------------------------------------------- the stage
 
-    @piece
+    @point
     def frame_lam(h, lh, x, i, x_front, inv_length, c):
         """The pore-pressure ratio lam of cell i in the scene's frame.
 
@@ -281,10 +301,11 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         """
         if FLOW_FRAME:
             s = (x_front - x[i]) * inv_length
-            return physics.flow_frame_lambda(min(max(s, 0.0), 1.0), c.lam_head, c.lam_body,
-                                             c.head_fraction, c.ramp_fraction)
+            s = physics.fmin(physics.fmax(s, 0.0), 1.0)
+            return physics.flow_frame_lambda(s, c.lam_head, c.lam_body, c.head_fraction,
+                                             c.ramp_fraction)
         if h[i] > c.h_dry:
-            return min(max(lh[i] / h[i], 0.0), 1.0)
+            return physics.fmin(physics.fmax(lh[i] / h[i], 0.0), 1.0)
         return 0.0
 
     @piece
@@ -302,6 +323,71 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         return mass
 
     @piece
+    def cell_state(h, q, lh, v, lam, x, c, lo, hi, x_front, inv_length):
+        """Velocity (row W_V) and pore-pressure ratio (W_LAM) of cells lo..hi.
+
+        A pass of its own, with no value carried from cell to cell, so that
+        LLVM vectorises it (as every pass below that writes a row).
+        """
+        h_dry = c.h_dry
+        for i in range(lo, hi + 1):
+            grid.assume(i >= 0)
+            v[i] = physics.desingularise(h[i], q[i], h_dry)
+            if PORE_PRESSURE:
+                lam[i] = frame_lam(h, lh, x, i, x_front, inv_length, c)
+
+    @piece
+    def cell_terms(h, v, lam, beta, kk, dlam, epa, csig, cspeed, cos_t, c, lo, hi, inv2dx):
+        """Pressure coefficient, earth-pressure terms and signal speeds of cells lo+1..hi-1.
+
+        Rows W_BETA, W_K, W_DLAM, W_EPA; the signal speed |v| + 2 sqrt(beta h)
+        for the update's speed cap (W_C) and, with the Hancock step, the cell
+        speed |v| + sqrt(beta h) (W_CS) whose largest value sets dt.
+        """
+        h_dry = c.h_dry
+        g = c.g
+        for i in range(lo + 1, hi):
+            grid.assume(i >= 1)
+            hc = h[i]
+            vc = v[i]
+            if EARTH_PRESSURE:
+                # the strain rate from the neighbours, each weighted by its depth
+                wl = physics.neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
+                wr = physics.neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
+                dvl = (vc - v[i - 1]) * wl
+                dvr = (v[i + 1] - vc) * wr
+                if PORE_PRESSURE:
+                    # lam_x 2 dx for the pore-pressure source (predictor and
+                    # update), with the same weights
+                    lc = lam[i]
+                    dl = (lc - lam[i - 1]) * wl + (lam[i + 1] - lc) * wr
+                    dlam[i] = dl if hc > h_dry else 0.0
+                k = physics.earth_k((dvl + dvr) * inv2dx, physics.EP_RATE, c.k_a, c.k_p)
+                kk[i] = k
+                if PORE_PRESSURE:
+                    bc = g * cos_t[i] * (k * (1.0 - lam[i]) + lam[i])
+                    solid = 1.0 - lam[i]
+                else:
+                    bc = g * cos_t[i] * k
+                    solid = 1.0
+                # Inside the ramp the stress g cos(th) (1 - lam) k h^2 / 2 grows with
+                # the compression rate -v_x: a diffusion of v that the explicit step
+                # cannot take at the Courant step (solver.kernels.ramp), weighted by a
+                # window continuous in the strain rate and 0 at rest (ramp_window).
+                psi = physics.ramp_window((dvl + dvr) * inv2dx, physics.EP_RATE)
+                ea = 0.5 * g * cos_t[i] * solid * hc * hc * (c.k_p - c.k_a) / physics.EP_RATE * psi
+                epa[i] = ea if psi > 0.0 else 0.0
+            else:
+                bc = g * cos_t[i]
+            beta[i] = bc
+            # one sqrt per cell for the wave speed and the speed cap (h >= 0:
+            # a stage clips negative depths to 0)
+            ci = physics.sqrt(bc * hc)
+            csig[i] = abs(vc) + 2.0 * ci
+            if HANCOCK:
+                cspeed[i] = abs(vc) + ci
+
+    @piece
     def cell_coefficients(h, q, lh, w, bed, c, a, b, mass):
         """Velocity, pore-pressure ratio and pressure coefficient of cells a-2..b+2.
 
@@ -311,21 +397,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         tallied).  Returns the largest cell speed |v| + sqrt(beta h) (m/s) with
         the Hancock step (which needs it before the fluxes), else 0.
         """
-        h_dry = c.h_dry
-        g = c.g
         x = bed[B_X]
-        cos_t = bed[B_COS]
-        v = w[W_V]
-        lam = w[W_LAM]
-        beta = w[W_BETA]
-        kk = w[W_K]
-        dlam = w[W_DLAM]
-        epa = w[W_EPA]
-        csig = w[W_C]
         lo = a - 2
         hi = b + 2
-        # One pass: the velocity and the pore-pressure ratio are written one cell
-        # ahead of the cell whose coefficients use them and its neighbours'.
         x_front = 0.0
         inv_length = 0.0
         if FLOW_FRAME:
@@ -334,75 +408,32 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             x_tail, x_front = physics.flow_frame_extent(h, x, a, b, mass, EXTENT_FRACTION)
             inv_length = 1.0 / max(x_front - x_tail, x[3] - x[2])
         grid.assume(lo >= 0)  # a >= 2 (see grid.assume)
-        v[lo] = physics.desingularise(h[lo], q[lo], h_dry)
-        v[lo + 1] = physics.desingularise(h[lo + 1], q[lo + 1], h_dry)
-        if PORE_PRESSURE:
-            lam[lo] = frame_lam(h, lh, x, lo, x_front, inv_length, c)
-            lam[lo + 1] = frame_lam(h, lh, x, lo + 1, x_front, inv_length, c)
+        cell_state(h, q, lh, w[W_V], w[W_LAM], x, c, lo, hi, x_front, inv_length)
+        cspeed = w[W_CS]
+        cell_terms(h, w[W_V], w[W_LAM], w[W_BETA], w[W_K], w[W_DLAM], w[W_EPA], w[W_C], cspeed,
+                   bed[B_COS], c, lo, hi, 0.5 / (x[3] - x[2]))
+        # the largest in a pass of its own: a running maximum keeps LLVM from
+        # vectorising the loop it is in
         cmax = 0.0
-        inv2dx = 0.5 / (x[3] - x[2])
-        for i in range(lo + 1, hi):
-            grid.assume(i >= 1)
-            v[i + 1] = physics.desingularise(h[i + 1], q[i + 1], h_dry)
-            if PORE_PRESSURE:
-                lam[i + 1] = frame_lam(h, lh, x, i + 1, x_front, inv_length, c)
-            if EARTH_PRESSURE:
-                # the strain rate from the neighbours, each weighted by its depth
-                hc = h[i]
-                vc = v[i]
-                wl = physics.neighbour_weight(h[i - 1], hc, K_NEIGHBOUR, h_dry)
-                wr = physics.neighbour_weight(h[i + 1], hc, K_NEIGHBOUR, h_dry)
-                dvl = (vc - v[i - 1]) * wl
-                dvr = (v[i + 1] - vc) * wr
-                if PORE_PRESSURE:
-                    # lam_x 2 dx for the pore-pressure source (predictor and
-                    # update), with the same weights
-                    if hc > h_dry:
-                        lc = lam[i]
-                        dlam[i] = (lc - lam[i - 1]) * wl + (lam[i + 1] - lc) * wr
-                    else:
-                        dlam[i] = 0.0
-                k = physics.earth_k((dvl + dvr) * inv2dx, physics.EP_RATE, c.k_a, c.k_p)
-                kk[i] = k
-                if PORE_PRESSURE:
-                    beta[i] = g * cos_t[i] * (k * (1.0 - lam[i]) + lam[i])
-                    solid = 1.0 - lam[i]
-                else:
-                    beta[i] = g * cos_t[i] * k
-                    solid = 1.0
-                # Inside the ramp the stress g cos(th) (1 - lam) k h^2 / 2 grows with
-                # the compression rate -v_x: a diffusion of v that the explicit step
-                # cannot take at the Courant step (solver.kernels.ramp), weighted by a
-                # window continuous in the strain rate and 0 at rest (ramp_window).
-                psi = physics.ramp_window((dvl + dvr) * inv2dx, physics.EP_RATE)
-                if psi > 0.0:
-                    epa[i] = (0.5 * g * cos_t[i] * solid * hc * hc * (c.k_p - c.k_a)
-                              / physics.EP_RATE * psi)
-                else:
-                    epa[i] = 0.0
-            else:
-                beta[i] = g * cos_t[i]
-            # one sqrt per cell for the wave speed and the speed cap (h >= 0:
-            # a stage clips negative depths to 0)
-            ci = math.sqrt(beta[i] * h[i])
-            csig[i] = abs(v[i]) + 2.0 * ci
-            if HANCOCK:
-                cmax = max(cmax, abs(v[i]) + ci)
+        if HANCOCK:
+            for i in range(lo + 1, hi):
+                grid.assume(i >= 1)
+                cmax = physics.fmax(cmax, cspeed[i])
         return cmax
 
-    @piece
+    @point
     def cell_faces(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx):
         """Depth and velocity at the west and east faces of cell i (predict or reconstruct)."""
         if HANCOCK:
             return predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx)
         return reconstruct(h, v, i, c.h_dry)
 
-    @piece
+    @point
     def empty_tally(a, b):
         """The :func:`tally` of no cells of the range a..b."""
         return False, False, b + 1, a - 1, 0.0, 0.0
 
-    @piece
+    @point
     def tally(summary, i, h_old, hh, qq):
         """``summary`` after the new state's cell i, of depth hh (m) and momentum qq (m2/s).
 
@@ -410,8 +441,8 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         lo, hi, h_scale, mass): whether any cell moves, whether any depth
         changed from h_old, the first and last wet cells (the wet range grows
         by at most one cell a step, CFL <= 1), the largest depth (m), and the
-        :func:`wet_mass` (m).  Tallied in the pass that makes the state, cell
-        by cell in order, so no pass over memory is spent on it.
+        :func:`wet_mass` (m).  Tallied cell by cell in order, in the pass that
+        checks the new state (:func:`checked_tally`).
         """
         moving, changed, lo, hi, h_scale, mass = summary
         if hh != h_old:
@@ -421,19 +452,169 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         if hh > 0.0:
             lo = min(lo, i)
             hi = max(hi, i)
-        h_scale = max(h_scale, hh)
+        h_scale = physics.fmax(h_scale, hh)
         if FLOW_FRAME:
             mass += hh
         return moving, changed, lo, hi, h_scale, mass
 
-    def make_sweep(FLUX, UPDATE):
-        """A pass over cells a..b: the face fluxes (FLUX), the stage's update (UPDATE), or both.
+    @piece
+    def checked_tally(h, hn, qn, a, b):
+        """(first non-finite cell or -1, the :func:`tally` of the new state hn, qn over a..b)."""
+        summary = empty_tally(a, b)
+        for i in range(a, b + 1):
+            grid.assume(i >= 2)
+            hh = hn[i]
+            qq = qn[i]
+            if not (abs(qq) < 1.0e300 and hh < 1.0e300):
+                return i, empty_tally(a, b)
+            summary = tally(summary, i, h[i], hh, qq)
+        return -1, summary
 
-        Both in one pass (the Hancock step, and the second stage of SSP-RK2,
-        whose dt is known before its fluxes) computes face f and then updates
-        cell f - 1, whose two faces are then known: one sweep over memory
-        instead of two.  SSP-RK2's first stage needs its face speeds for dt
-        before any update, so it takes the two passes.
+    # ------------------------------------------------------------- the passes
+
+    @piece
+    def face_values(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, hw, vw, he, ve, c, a, b,
+                    hdt, hdx):
+        """Depth and velocity at the west (hw, vw) and east (he, ve) faces of cells a-1..b+1."""
+        for i in range(a - 1, b + 2):
+            grid.assume(i >= 1)
+            hw_, vw_, he_, ve_ = cell_faces(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i,
+                                            hdt, hdx)
+            hw[i] = hw_
+            vw[i] = vw_
+            he[i] = he_
+            ve[i] = ve_
+
+    @piece
+    def face_fluxes(h, q, v, lam, beta, hw, vw, he, ve, fhs, fad, pws, fms, fspeed, c, a, b,
+                    lhdx):
+        """The fluxes at faces a..b+1 (rows W_FH, W_FADV, W_PW, W_FM); returns the largest speed.
+
+        Face f lies between cells f - 1 and f; between two cells at rest
+        physics.rest_face, else physics.hll_face.  Face 2 is the upslope wall:
+        nothing crosses it.
+        """
+        h_dry = c.h_dry
+        for f in range(a, b + 2):
+            grid.assume(f >= 2)  # a >= 2, the first real cell (see grid.assume)
+            hl = he[f - 1]
+            vl = ve[f - 1]
+            hr = hw[f]
+            vr = vw[f]
+            bf = physics.fmax(beta[f - 1], beta[f])
+            if q[f - 1] == 0.0 and q[f] == 0.0:
+                fh, fa, pw, s = physics.rest_face(hl, hr, bf, h_dry)
+            else:
+                fh, fa, pw, s = physics.hll_face(hl, vl, hr, vr, bf, h_dry)
+            fhs[f] = fh
+            fad[f] = fa
+            pws[f] = pw
+            fspeed[f] = s
+            if MATERIAL_FRAME:
+                if fh > 0.0:
+                    fms[f] = fh * lam_face(h, v, lam, f - 1, 1.0, h_dry, lhdx)
+                else:
+                    fms[f] = fh * lam_face(h, v, lam, f, -1.0, h_dry, lhdx)
+        if a == 2:
+            fhs[2] = 0.0
+            if MATERIAL_FRAME:
+                fms[2] = 0.0
+        smax = 0.0
+        for f in range(a, b + 2):
+            grid.assume(f >= 2)
+            smax = physics.fmax(smax, fspeed[f])
+        return smax
+
+    @piece
+    def new_depths(h, fhs, hn, a, b, r, neg):
+        """The stage's depths of cells a..b into hn; returns (last cell updated, clipped depth).
+
+        Round-off negatives (above ``neg``) are set to 0 and their depth summed
+        (m); at a depth below ``neg`` (the step was too long) the update stops:
+        the last cell updated is the one before it.
+        """
+        for i in range(a, b + 1):
+            grid.assume(i >= 2)
+            hn[i] = h[i] - r * (fhs[i + 1] - fhs[i])
+        clipped = 0.0
+        for i in range(a, b + 1):
+            grid.assume(i >= 2)
+            hh = hn[i]
+            if hh < 0.0:
+                if hh < neg:
+                    return i - 1, clipped
+                clipped -= hh
+                hn[i] = 0.0
+        return b, clipped
+
+    @piece
+    def new_momenta(h, q, lh, hn, qn, lhn, v, lam, beta, kk, dlam, csig, vcaps, fad, pws, fms,
+                    sin_t, cos_t, kappa, c, a, e, dt, r):
+        """The stage's momenta of cells a..e into qn (and the tracer into lhn).
+
+        The explicit fluxes and sources; then, without earth pressure,
+        friction, drag and the speed cap (:func:`resist`), which act last.  With
+        earth pressure they wait for the ramp's implicit step, and qn holds the
+        momentum before them and vcaps the speed caps.
+        """
+        h_dry = c.h_dry
+        g = c.g
+        half_inv_dx = 1.0 / (2.0 * c.dx)
+        for i in range(a, e + 1):
+            grid.assume(i >= 2)
+            hi_ = hn[i]
+            if HANCOCK and SECOND_ORDER:
+                # The one-stage MUSCL-Hancock step takes the sources' depth at
+                # mid-step, (h^n + h^(n+1)) / 2 (the trapezoid; h^(n+1) needs no
+                # source): with h^n, gravity's g sin th h was first order in time
+                # (measured on a smooth hump on 20 deg, tests/test_order.py).
+                hm = 0.5 * (h[i] + hi_)
+            else:
+                hm = h[i]
+            qs = (q[i] - r * ((fad[i + 1] - fad[i]) + beta[i] * (pws[i + 1] - pws[i]))
+                  + dt * g * sin_t[i] * hm)
+            acc_i = g * abs(sin_t[i])
+            if EARTH_PRESSURE and PORE_PRESSURE:
+                # The part of the longitudinal stress from the pore-pressure gradient
+                # that the face pressure (with lam fixed per cell) does not carry.
+                src = g * cos_t[i] * (1.0 - kk[i]) * hm * dlam[i] * half_inv_dx
+                if h[i] > h_dry:
+                    qs -= dt * src * hm
+                    acc_i += abs(src)
+            # No cell may move faster than the fastest signal that can reach it:
+            # |v| <= max over i-1..i+1 of (|v_j| + 2 sqrt(beta_j h_j)) at the stage's
+            # start (row W_C), plus what gravity and the pore-pressure source add in
+            # dt (the dam-break front speed v + 2c: Ritter 1892; the bound of the
+            # region {u + 2c <= M} that the shallow-water equations keep).  It acts
+            # only where a cell's depth comes from a tiny difference of mass fluxes
+            # while its momentum gets a full update (a draining tail or a film at a
+            # front: issue 8 measured 2.3 m/s beyond free fall in a 1.6e-9 m cell):
+            # a cap on q = h v, mass untouched, kinetic energy only lowered,
+            # continuous in the state.
+            cj = physics.fmax(physics.fmax(physics.fmax(0.0, csig[i - 1]), csig[i]), csig[i + 1])
+            vcap = dt * acc_i + cj
+            if EARTH_PRESSURE:
+                # friction and drag wait for the ramp's implicit step
+                qn[i] = qs
+                vcaps[i] = vcap
+            else:
+                qn[i] = resist(qs, hi_, vcap, v[i], lam[i], cos_t[i], kappa[i], c, dt)
+            if MATERIAL_FRAME:
+                lhs = lh[i] - r * (fms[i + 1] - fms[i])
+                lhn[i] = physics.fmin(physics.fmax(lhs, 0.0), hi_)
+
+    @piece
+    def resist_all(hn, qn, v, lam, vcaps, cos_t, kappa, c, a, b, dt):
+        """Friction, drag and the speed cap on cells a..b, after the ramp's implicit step."""
+        for i in range(a, b + 1):
+            grid.assume(i >= 2)
+            qn[i] = resist(qn[i], hn[i], vcaps[i], v[i], lam[i], cos_t[i], kappa[i], c, dt)
+
+    def make_sweep(FLUX, UPDATE):
+        """A stage's passes over cells a..b: the face fluxes (FLUX), the update (UPDATE), or both.
+
+        SSP-RK2's first stage needs its face speeds for dt before any update,
+        so it takes the two apart; every other stage takes both at once.
         """
 
         @piece
@@ -443,16 +624,15 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             The fluxes come from the cell coefficients in w (cell_coefficients)
             and are left in rows W_FH, W_FADV, W_PW (and W_FM).  The update:
             the explicit fluxes and sources give each cell's new depth and its
-            momentum before resistance; with earth pressure the
-            ramp's stress is then taken implicitly, run by run of coupled cells
-            (solver.kernels.ramp), in a second pass that also applies friction,
-            drag and the speed cap (resist_cell), which act last, per cell.  Friction comes last so
-            that it sees every force of the stage: a cell the forces do not move
-            stays exactly at rest, and a resting cell beside a moving one is
-            treated as the friction law says, not cut out of the stress (a cut
-            switched on and off between neighbouring inputs).  After a bad cell
-            the update stops (the fluxes go on: the caller checks the face
-            speeds first).
+            momentum before resistance; with earth pressure the ramp's stress
+            is then taken implicitly, run by run of coupled cells
+            (solver.kernels.ramp), and then friction, drag and the speed cap
+            (resist), which act last, per cell.  Friction comes last so that it
+            sees every force of the stage: a cell the forces do not move stays
+            exactly at rest, and a resting cell beside a moving one is treated
+            as the friction law says, not cut out of the stress (a cut switched
+            on and off between neighbouring inputs).  The update stops at the
+            first bad cell.
 
             Returns
             -------
@@ -469,8 +649,6 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 The new state's :func:`tally` over a..b (the empty tally without
                 UPDATE, or after a bad cell).
             """
-            h_dry = c.h_dry
-            g = c.g
             v = w[W_V]
             lam = w[W_LAM]
             beta = w[W_BETA]
@@ -480,142 +658,46 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             fms = w[W_FM]
             kk = w[W_K]
             dlam = w[W_DLAM]
-            vcaps = w[W_VCAP]
-            csig = w[W_C]
             sin_t = bed[B_SIN]
             cos_t = bed[B_COS]
             kappa = bed[B_KAPPA]
-            # 0.5 r is exactly (0.5 dt) / dx, and 1 / (2 dx) exactly 0.5 / dx
-            # (powers of 2).
+            # 0.5 r is exactly (0.5 dt) / dx (a power of 2)
             r = dt / c.dx
-            hdt = 0.5 * dt
-            hdx = 0.5 * r
-            half_inv_dx = 1.0 / (2.0 * c.dx)
-            # the tracer's face values move half a step with the Hancock step only
-            lhdx = hdx if HANCOCK else 0.0
-            neg = -NEG_TOL * h_scale
             smax = 0.0
-            code = STAGE_OK
-            bad = -1
-            clipped = 0.0
-            summary = empty_tally(a, b)
-            hl_next = 0.0
-            vl_next = 0.0
             if FLUX:
-                _, _, hl_next, vl_next = cell_faces(h, v, beta, lam, kk, dlam, sin_t, cos_t,
-                                                    kappa, c, a - 1, hdt, hdx)
-            for f in range(a, b + 2):
-                grid.assume(f >= 2)  # a >= 2, the first real cell (see grid.assume)
-                if FLUX:
-                    hl = hl_next
-                    vl = vl_next
-                    hr, vr, hl_next, vl_next = cell_faces(h, v, beta, lam, kk, dlam, sin_t,
-                                                          cos_t, kappa, c, f, hdt, hdx)
-                    bf = max(beta[f - 1], beta[f])
-                    if q[f - 1] == 0.0 and q[f] == 0.0:
-                        fh, fa, pw, s = physics.rest_face(hl, hr, bf, h_dry)
-                    else:
-                        fh, fa, pw, s = physics.hll_face(hl, vl, hr, vr, bf, h_dry)
-                    fhs[f] = fh
-                    fad[f] = fa
-                    pws[f] = pw
-                    smax = max(smax, s)
-                    if MATERIAL_FRAME:
-                        if fh > 0.0:
-                            fms[f] = fh * lam_face(h, v, lam, f - 1, 1.0, h_dry, lhdx)
-                        else:
-                            fms[f] = fh * lam_face(h, v, lam, f, -1.0, h_dry, lhdx)
-                    if f == 2:
-                        # The upslope wall: nothing crosses it.
-                        fhs[2] = 0.0
-                        if MATERIAL_FRAME:
-                            fms[2] = 0.0
-                if UPDATE and f > a and code == STAGE_OK:
-                    # The update of cell i = f - 1, whose faces are now known.  (Written
-                    # out here: as a piece per cell that takes arrays, numba counted
-                    # references at every call, and the flume ran 7 times slower.)
-                    i = f - 1
-                    hi_ = h[i] - r * (fhs[i + 1] - fhs[i])
-                    if hi_ < 0.0:
-                        if hi_ < neg:
-                            code = STAGE_NEGATIVE
-                            bad = i
-                        else:
-                            clipped -= hi_
-                            hi_ = 0.0
-                    if code == STAGE_OK:
-                        if HANCOCK and SECOND_ORDER:
-                            # The one-stage MUSCL-Hancock step takes the sources' depth
-                            # at mid-step, (h^n + h^(n+1)) / 2 (the trapezoid; h^(n+1)
-                            # needs no source): with h^n, gravity's g sin th h was first
-                            # order in time (measured on a smooth hump on 20 deg,
-                            # tests/test_order.py).
-                            hm = 0.5 * (h[i] + hi_)
-                        else:
-                            hm = h[i]
-                        qs = (q[i] - r * ((fad[i + 1] - fad[i]) + beta[i] * (pws[i + 1] - pws[i]))
-                              + dt * g * sin_t[i] * hm)
-                        acc_i = g * abs(sin_t[i])
-                        if EARTH_PRESSURE and PORE_PRESSURE:
-                            # The part of the longitudinal stress from the pore-pressure
-                            # gradient that the face pressure (with lam fixed per cell)
-                            # does not carry.
-                            if h[i] > h_dry:
-                                src = g * cos_t[i] * (1.0 - kk[i]) * hm * dlam[i] * half_inv_dx
-                                qs -= dt * src * hm
-                                acc_i += abs(src)
-                        # No cell may move faster than the fastest signal that can reach
-                        # it: |v| <= max over i-1..i+1 of (|v_j| + 2 sqrt(beta_j h_j)) at
-                        # the stage's start (row W_C), plus what gravity and the
-                        # pore-pressure source add in dt (the dam-break front speed
-                        # v + 2c: Ritter 1892; the bound of the region {u + 2c <= M}
-                        # that the shallow-water equations keep).  It acts only where a
-                        # cell's depth comes from a tiny difference of mass fluxes while
-                        # its momentum gets a full update (a draining tail or a film at a
-                        # front: issue 8 measured 2.3 m/s beyond free fall in a 1.6e-9 m
-                        # cell): a cap on q = h v, mass untouched, kinetic energy only
-                        # lowered, continuous in the state.
-                        cj = max(max(max(0.0, csig[i - 1]), csig[i]), csig[i + 1])
-                        vcap = dt * acc_i + cj
-                        hn[i] = hi_
-                        if EARTH_PRESSURE:
-                            # friction and drag wait for the ramp's implicit step (below)
-                            qn[i] = qs
-                            vcaps[i] = vcap
-                        else:
-                            qq = resist_cell(qs, hi_, vcap, i, w, bed, c, dt)
-                            if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
-                                code = STAGE_NONFINITE
-                                bad = i
-                            qn[i] = qq
-                            summary = tally(summary, i, h[i], hi_, qq)
-                        if MATERIAL_FRAME:
-                            lhs = lh[i] - r * (fms[i + 1] - fms[i])
-                            lhn[i] = min(max(lhs, 0.0), hi_)
-            if UPDATE and EARTH_PRESSURE and code == STAGE_OK:
-                # The ramp's implicit step, run by run of coupled cells (ramp.run_end),
-                # then friction, drag and the speed cap, cell by cell, in one pass.
+                face_values(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, w[W_HW], w[W_VW],
+                            w[W_HE], w[W_VE], c, a, b, 0.5 * dt, 0.5 * r)
+                # the tracer's face values move half a step with the Hancock step only
+                smax = face_fluxes(h, q, v, lam, beta, w[W_HW], w[W_VW], w[W_HE], w[W_VE],
+                                   fhs, fad, pws, fms, w[W_S], c, a, b,
+                                   0.5 * r if HANCOCK else 0.0)
+            if not UPDATE:
+                return smax, STAGE_OK, -1, 0.0, empty_tally(a, b)
+            e, clipped = new_depths(h, fhs, hn, a, b, r, -NEG_TOL * h_scale)
+            vcaps = w[W_VCAP]
+            new_momenta(h, q, lh, hn, qn, lhn, v, lam, beta, kk, dlam, w[W_C], vcaps, fad, pws,
+                        fms, sin_t, cos_t, kappa, c, a, e, dt, r)
+            if EARTH_PRESSURE:
+                if e < b:
+                    return smax, STAGE_NEGATIVE, e + 1, clipped, empty_tally(a, b)
+                # The ramp's implicit step, run by run of coupled cells (ramp.run_end).
                 r2 = dt / (c.dx * c.dx)
-                s = a
                 epa = w[W_EPA]
+                s = a
                 while s <= b:
-                    e = s
+                    en = s
                     if epa[s] > 0.0:  # (most cells are outside the ramp's window)
-                        e = ramp.run_end(hn, w, s, b, h_dry)
-                        if e > s:
-                            ramp.ramp_run(hn, qn, w, s, e, r2)
-                    for i in range(s, e + 1):
-                        grid.assume(i >= 2)
-                        hi_ = hn[i]
-                        qq = resist_cell(qn[i], hi_, vcaps[i], i, w, bed, c, dt)
-                        if not (abs(qq) < 1.0e300 and hi_ < 1.0e300):
-                            return smax, STAGE_NONFINITE, i, clipped, empty_tally(a, b)
-                        qn[i] = qq
-                        summary = tally(summary, i, h[i], hi_, qq)
-                    s = e + 1
-            if code != STAGE_OK:
-                summary = empty_tally(a, b)
-            return smax, code, bad, clipped, summary
+                        en = ramp.run_end(hn, w, s, b, c.h_dry)
+                        if en > s:
+                            ramp.ramp_run(hn, qn, w, s, en, r2)
+                    s = en + 1
+                resist_all(hn, qn, v, lam, vcaps, cos_t, kappa, c, a, b, dt)
+            bad, summary = checked_tally(h, hn, qn, a, e)
+            if bad >= 0:
+                return smax, STAGE_NONFINITE, bad, clipped, summary
+            if e < b:
+                return smax, STAGE_NEGATIVE, e + 1, clipped, empty_tally(a, b)
+            return smax, STAGE_OK, -1, clipped, summary
 
         return sweep
 
@@ -629,20 +711,19 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         cell_coefficients(h, q, lh, w, bed, c, a, b, mass)
         return fluxes(h, q, lh, h, q, lh, w, bed, c, a, b, dt, 0.0)[0]
 
-    @piece
-    def resist_cell(qs, hn, vcap, i, w, bed, c, dt):
-        """Momentum (m2/s) of cell i, of new depth hn, after friction, drag and the speed cap.
+    @point
+    def resist(qs, hn, vcap, v, lam, cos_t, kappa, c, dt):
+        """Momentum (m2/s) of a cell of new depth hn after friction, drag and the speed cap.
 
         qs is its momentum from every other force of the stage; vcap its speed
-        cap (m/s, update).  0 in a cell at or below h_dry.
+        cap (m/s, update); v, lam its velocity and pore-pressure ratio at the
+        stage's start, cos_t and kappa its bed.  0 in a cell at or below h_dry.
         """
-        if hn <= c.h_dry:
-            return 0.0
-        qq = resistance(qs, hn, dt, w[W_V, i], w[W_LAM, i], bed[B_COS, i], bed[B_KAPPA, i],
-                        c.g, c.tan_phi, c.nu)
+        qq = resistance(qs, hn, dt, v, lam, cos_t, kappa, c.g, c.tan_phi, c.nu)
         if abs(qq) > vcap * hn:
             qq = vcap * hn if qq > 0.0 else -vcap * hn
-        return qq
+        return 0.0 if hn <= c.h_dry else qq
+
 
     # ---------------------------------------------------------- bookkeeping
 
