@@ -80,6 +80,81 @@ def fmin(a, b):
     return b if b < a else a
 
 
+@intrinsic
+def maxnum(typingctx, a, b):
+    """The larger of two floats, a NaN passed over: LLVM's ``llvm.maxnum.f64``.
+
+    Unlike a comparison, which LLVM may not reorder (NaNs), a running maxnum
+    is a reduction that it vectorises (:func:`largest`).
+    """
+    if a != types.float64 or b != types.float64:
+        return None
+
+    def codegen(context, builder, sig, args):
+        d = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.maxnum", [d], fnty=ir.FunctionType(d, [d, d]))
+        return builder.call(fn, args)
+
+    return types.float64(types.float64, types.float64), codegen
+
+
+@njit(**JIT)
+def largest(x, a, b):
+    """The largest of 0 and x[a..b], NaNs passed over (m), as a running ``fmax`` from 0 gives it.
+
+    For the non-negative numbers it takes (speeds, depths) the order of a
+    maximum does not matter, only (with fast-math's nsz) the sign of a zero
+    result, which no caller looks at; so it is a :func:`maxnum` reduction,
+    which LLVM vectorises (a running fmax kept the stepper's loops scalar).
+    """
+    m = 0.0
+    for i in range(a, b + 1):
+        m = maxnum(m, x[i])
+    return m
+
+
+@njit(**POINT)
+def fmax(a, b):
+    """``max(a, b)`` exactly as Python and numba's builtin compute it: b if b > a, else a.
+
+    numba compiles the builtin as a function of its own, and a call in a loop
+    keeps LLVM from vectorising it (POINT); this is inlined.
+    """
+    return b if b > a else a
+
+
+@njit(**POINT)
+def fmin(a, b):
+    """``min(a, b)`` exactly as Python and numba's builtin compute it: b if b < a, else a."""
+    return b if b < a else a
+
+
+@njit(**JIT)
+def largest(x, a, b):
+    """The largest of 0 and x[a..b], as a running ``fmax`` from 0 gives it (NaNs are passed over).
+
+    In four interleaved running maxima: each step of one running maximum waits
+    for the last, and four of them keep the processor busy.  The result is the
+    same: the largest of non-negative numbers does not depend on their order
+    (+0 and -0 compare equal, and neither replaces the 0 it starts from).
+    """
+    m0 = 0.0
+    m1 = 0.0
+    m2 = 0.0
+    m3 = 0.0
+    i = a
+    while i + 3 <= b:
+        m0 = fmax(m0, x[i])
+        m1 = fmax(m1, x[i + 1])
+        m2 = fmax(m2, x[i + 2])
+        m3 = fmax(m3, x[i + 3])
+        i += 4
+    while i <= b:
+        m0 = fmax(m0, x[i])
+        i += 1
+    return fmax(fmax(m0, m1), fmax(m2, m3))
+
+
 @njit(**POINT)
 def zero(a, b):
     """No slope: piecewise-constant (first-order) reconstruction."""

@@ -414,12 +414,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                    bed[B_COS], c, lo, hi, 0.5 / (x[3] - x[2]))
         # the largest in a pass of its own: a running maximum keeps LLVM from
         # vectorising the loop it is in
-        cmax = 0.0
         if HANCOCK:
-            for i in range(lo + 1, hi):
-                grid.assume(i >= 1)
-                cmax = physics.fmax(cmax, cspeed[i])
-        return cmax
+            return physics.largest(cspeed, lo + 1, hi - 1)
+        return 0.0
 
     @point
     def cell_faces(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx):
@@ -433,42 +430,53 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         """The :func:`tally` of no cells of the range a..b."""
         return False, False, b + 1, a - 1, 0.0, 0.0
 
-    @point
-    def tally(summary, i, h_old, hh, qq):
-        """``summary`` after the new state's cell i, of depth hh (m) and momentum qq (m2/s).
+    @piece
+    def wet_summary(hn, a, b):
+        """(lo, hi, h_scale, mass) of a new state's depths hn over cells a..b.
 
-        A new state's summary is what the next step needs: (moving, changed,
-        lo, hi, h_scale, mass): whether any cell moves, whether any depth
-        changed from h_old, the first and last wet cells (the wet range grows
-        by at most one cell a step, CFL <= 1), the largest depth (m), and the
-        :func:`wet_mass` (m).  Tallied cell by cell in order, in the pass that
-        checks the new state (:func:`checked_tally`).
+        The first and last wet cells (h > 0; b + 1 and a - 1 if none: the wet
+        range grows by at most one cell a step, CFL <= 1), the largest depth
+        (m) and the :func:`wet_mass` (m), which the next step needs.
         """
-        moving, changed, lo, hi, h_scale, mass = summary
-        if hh != h_old:
-            changed = True
-        if qq != 0.0:
-            moving = True
-        if hh > 0.0:
-            lo = min(lo, i)
-            hi = max(hi, i)
-        h_scale = physics.fmax(h_scale, hh)
-        if FLOW_FRAME:
-            mass += hh
-        return moving, changed, lo, hi, h_scale, mass
+        lo = b + 1
+        for i in range(a, b + 1):
+            if hn[i] > 0.0:
+                lo = i
+                break
+        hi = a - 1
+        for i in range(b, lo - 1, -1):
+            if hn[i] > 0.0:
+                hi = i
+                break
+        return lo, hi, physics.largest(hn, a, b), wet_mass(hn, a, b)
 
     @piece
     def checked_tally(h, hn, qn, a, b):
-        """(first non-finite cell or -1, the :func:`tally` of the new state hn, qn over a..b)."""
-        summary = empty_tally(a, b)
+        """(first non-finite cell or -1, the summary of the new state hn, qn over a..b).
+
+        A new state's summary is what the next step needs: (moving, changed,
+        lo, hi, h_scale, mass): whether any cell moves, whether any depth
+        changed from h, and :func:`wet_summary`; :func:`empty_tally` after a
+        non-finite cell.  The flags in one pass that LLVM vectorises; the cell
+        at fault is looked for only if there is one.
+        """
+        bad = False
+        changed = False
+        moving = False
         for i in range(a, b + 1):
             grid.assume(i >= 2)
             hh = hn[i]
             qq = qn[i]
-            if not (abs(qq) < 1.0e300 and hh < 1.0e300):
-                return i, empty_tally(a, b)
-            summary = tally(summary, i, h[i], hh, qq)
-        return -1, summary
+            finite = (abs(qq) < 1.0e300) & (hh < 1.0e300)
+            bad |= not finite
+            changed |= hh != h[i]
+            moving |= qq != 0.0
+        if bad:
+            for i in range(a, b + 1):
+                if not (abs(qn[i]) < 1.0e300 and hn[i] < 1.0e300):
+                    return i, empty_tally(a, b)
+        lo, hi, h_scale, mass = wet_summary(hn, a, b)
+        return -1, (moving, changed, lo, hi, h_scale, mass)
 
     # ------------------------------------------------------------- the passes
 
@@ -519,11 +527,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             fhs[2] = 0.0
             if MATERIAL_FRAME:
                 fms[2] = 0.0
-        smax = 0.0
-        for f in range(a, b + 2):
-            grid.assume(f >= 2)
-            smax = physics.fmax(smax, fspeed[f])
-        return smax
+        return physics.largest(fspeed, a, b + 1)
 
     @piece
     def new_depths(h, fhs, hn, a, b, r, neg):
@@ -533,10 +537,15 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         (m); at a depth below ``neg`` (the step was too long) the update stops:
         the last cell updated is the one before it.
         """
+        negative = False
         for i in range(a, b + 1):
             grid.assume(i >= 2)
-            hn[i] = h[i] - r * (fhs[i + 1] - fhs[i])
+            hh = h[i] - r * (fhs[i + 1] - fhs[i])
+            hn[i] = hh
+            negative |= hh < 0.0
         clipped = 0.0
+        if not negative:
+            return b, clipped
         for i in range(a, b + 1):
             grid.assume(i >= 2)
             hh = hn[i]
@@ -794,8 +803,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         (SSP-RK2, and a one-stage scheme's step from rest: Shu & Osher's last
         stage.)  q2 is stage 1's momentum.
         """
-        summary = empty_tally(a, b)
+        changed = False
+        moving = False
         for i in range(a, b + 1):
+            grid.assume(i >= 2)
             h_old = h[i]
             hh = 0.5 * (h[i] + hn[i])
             # Friction stopped the cell in both stages, the first of them
@@ -810,8 +821,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 lh[i] = 0.5 * (lh[i] + lhn[i])
             h[i] = hh
             q[i] = qq
-            summary = tally(summary, i, h_old, hh, qq)
-        return summary
+            changed |= hh != h_old
+            moving |= qq != 0.0
+        lo, hi, h_scale, mass = wet_summary(h, a, b)
+        return moving, changed, lo, hi, h_scale, mass
 
     @piece
     def clear_outside(h, q, lh, a, b, na, nb):
