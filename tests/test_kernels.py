@@ -102,9 +102,10 @@ def test_step_matches_numpy_reference(scheme, effects, frame, data):
 
 
 # What only each effect or scheme calls: a piece of the stepper or a plug-in.  With
-# LLVM's optimisation off (NUMBA_OPT=0) nothing is inlined, so the compiled module
-# holds every function the kernel calls, and only those numba kept after it dropped
-# the branches of the effects that are off.
+# numba's inlining of the per-cell pieces off (DEBRISFLOW_INLINE=0: the same code, each
+# piece a function of its own) and LLVM's optimisation off (NUMBA_OPT=0) nothing is
+# inlined, so the compiled module holds every function the kernel calls, and only
+# those numba kept after it dropped the branches of the effects that are off.
 OWNED = {
     "bed_friction": ["physics7coulomb", "basal_friction"],
     "viscous": ["physics12viscous_drag"],
@@ -141,14 +142,15 @@ def test_effects_not_compiled_in(tmp_path):
     """An effect that is off is not in the compiled kernel: its functions are not in the IR.
 
     Read from the LLVM IR of the whole compiled stepper, compiled afresh without
-    optimisation, for effect sets and schemes that switch each effect both ways.
+    optimisation and without numba's inlining of the per-cell pieces (see OWNED), for
+    effect sets and schemes that switch each effect both ways.
     """
     import json
     import os
     import subprocess
     import sys
 
-    env = dict(os.environ, NUMBA_OPT="0", NUMBA_CACHE_DIR=str(tmp_path))
+    env = dict(os.environ, NUMBA_OPT="0", DEBRISFLOW_INLINE="0", NUMBA_CACHE_DIR=str(tmp_path))
     res = subprocess.run([sys.executable, "-c", IR_SCRIPT, json.dumps(IR_CASES)], env=env,
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-3000:]

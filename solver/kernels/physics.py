@@ -24,6 +24,7 @@ All quantities are SI: depth h (m), velocity v (m/s), momentum q = h v (m2/s).
 """
 
 import math
+import os
 
 from llvmlite import ir
 from numba import njit, types
@@ -41,9 +42,14 @@ from numba.extending import intrinsic
 # alone every result is the IEEE value of the expression as written.
 FASTMATH = {"nsz"}
 JIT = dict(cache=True, error_model="numpy", fastmath=FASTMATH, nogil=True)
-#: the point-wise plug-ins' options: inlined by numba into the loop that calls them, so
-#: that LLVM sees the whole loop body (a call in a loop keeps it from vectorising)
-POINT = dict(JIT, inline="always")
+#: Whether numba inlines the point-wise plug-ins (and the stepper's per-cell pieces) into
+#: the loop that calls them, so that LLVM sees the whole loop body: a call in a loop keeps
+#: it from vectorising.  ``DEBRISFLOW_INLINE=0`` keeps each a function of its own (the
+#: same code; slower), so that a profile names them and tests/test_kernels.py can read
+#: from the compiled module which of them an effect brings in; the setting is part of the
+#: stepper's cache key.
+INLINE = os.environ.get("DEBRISFLOW_INLINE", "1") != "0"
+POINT = dict(JIT, inline="always" if INLINE else "never")
 
 
 @intrinsic
@@ -64,20 +70,28 @@ def sqrt(typingctx, x):
     return types.float64(types.float64), codegen
 
 
-@njit(**POINT)
-def fmax(a, b):
-    """``max(a, b)`` exactly as Python and numba's builtin compute it: b if b > a, else a.
+def _select(pick_b):
+    """An intrinsic (a, b) -> b if ``pick_b(b, a)`` else a, on two float64."""
 
-    numba compiles the builtin as a function of its own, and a call in a loop
-    keeps LLVM from vectorising it (POINT); this is inlined.
-    """
-    return b if b > a else a
+    def make(typingctx, a, b):
+        if a != types.float64 or b != types.float64:
+            return None
+
+        def codegen(context, builder, sig, args):
+            x, y = args
+            return builder.select(pick_b(builder, y, x), y, x)
+
+        return types.float64(types.float64, types.float64), codegen
+
+    return make
 
 
-@njit(**POINT)
-def fmin(a, b):
-    """``min(a, b)`` exactly as Python and numba's builtin compute it: b if b < a, else a."""
-    return b if b < a else a
+#: ``max(a, b)`` exactly as Python and numba's builtin compute it: b if b > a, else a.
+#: numba compiles its builtin as a function of its own, and a call in a loop keeps LLVM
+#: from vectorising the loop; this is a compare and a select in place.
+fmax = intrinsic(_select(lambda builder, y, x: builder.fcmp_ordered(">", y, x)))
+#: ``min(a, b)`` exactly as Python and numba's builtin compute it: b if b < a, else a.
+fmin = intrinsic(_select(lambda builder, y, x: builder.fcmp_ordered("<", y, x)))
 
 
 @intrinsic
@@ -111,48 +125,6 @@ def largest(x, a, b):
     for i in range(a, b + 1):
         m = maxnum(m, x[i])
     return m
-
-
-@njit(**POINT)
-def fmax(a, b):
-    """``max(a, b)`` exactly as Python and numba's builtin compute it: b if b > a, else a.
-
-    numba compiles the builtin as a function of its own, and a call in a loop
-    keeps LLVM from vectorising it (POINT); this is inlined.
-    """
-    return b if b > a else a
-
-
-@njit(**POINT)
-def fmin(a, b):
-    """``min(a, b)`` exactly as Python and numba's builtin compute it: b if b < a, else a."""
-    return b if b < a else a
-
-
-@njit(**JIT)
-def largest(x, a, b):
-    """The largest of 0 and x[a..b], as a running ``fmax`` from 0 gives it (NaNs are passed over).
-
-    In four interleaved running maxima: each step of one running maximum waits
-    for the last, and four of them keep the processor busy.  The result is the
-    same: the largest of non-negative numbers does not depend on their order
-    (+0 and -0 compare equal, and neither replaces the 0 it starts from).
-    """
-    m0 = 0.0
-    m1 = 0.0
-    m2 = 0.0
-    m3 = 0.0
-    i = a
-    while i + 3 <= b:
-        m0 = fmax(m0, x[i])
-        m1 = fmax(m1, x[i + 1])
-        m2 = fmax(m2, x[i + 2])
-        m3 = fmax(m3, x[i + 3])
-        i += 4
-    while i <= b:
-        m0 = fmax(m0, x[i])
-        i += 1
-    return fmax(fmax(m0, m1), fmax(m2, m3))
 
 
 @njit(**POINT)

@@ -99,18 +99,18 @@ warnings.filterwarnings("ignore", message=r"variable '_build__locals__[\w.]+' is
 
 
 def point(fn):
-    """A per-cell piece: inlined by numba into the pass that calls it (physics.POINT says why).
+    """A per-cell piece: inlined by numba into the pass that calls it (physics.INLINE says why).
 
     (A fresh decorator each time: numba's register_jitable forgets ``inline``
     after the first function it decorates.)
     """
-    return register_jitable(inline="always", **PIECE)(fn)
+    return register_jitable(inline=physics.POINT["inline"], **PIECE)(fn)
 
 _HERE = Path(__file__).resolve().parent
 #: every file whose code is compiled into a stepper (see the module header)
 SOURCE_DIGEST = hashlib.sha256(b"".join(
     (_HERE / f).read_bytes() for f in ("stepper.py", "physics.py", "ramp.py", "grid.py",
-                                       "layout.py"))).hexdigest()[:16]
+                                       "layout.py")) + bytes([physics.INLINE])).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
