@@ -18,12 +18,15 @@ signature:
   implicit viscous drag ``nu q / h^2`` (stable as h -> 0);
 * the earth-pressure coefficient :func:`earth_k` and the weights of the
   ramp's implicit step and of gradients beside thin cells;
-* the flow-frame pore-pressure profile :func:`flow_frame_profile`.
+* the flow-frame pore-pressure profile :func:`flow_frame_profile`;
+* and what lets the stepper's loops vectorise (:mod:`solver.kernels.stepper`,
+  "How a stage runs"): :func:`sqrt`, :func:`fmin`, :func:`fmax` and
+  :func:`maxnum` in place of numba's calls, :func:`largest` for a maximum,
+  and :data:`POINT`, the options that inline the point-wise plug-ins.
 
 All quantities are SI: depth h (m), velocity v (m/s), momentum q = h v (m2/s).
 """
 
-import math
 import os
 
 from llvmlite import ir

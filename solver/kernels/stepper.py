@@ -51,8 +51,28 @@ cells at each end; index i = 2 .. n+1 are the real cells):
   the friction only, not the pressure's g cos(th) (README, the model's limits).
 * Only cells within two of the wet region are updated.  A one-stage step
   writes its result into a spare state, which then swaps with the state
-  (no pass copies it back); the pass that writes a state also tallies what
-  the next step needs of it (``tally``).
+  (no pass copies it back); what the next step needs of a new state (wet
+  range, largest depth, whether anything moves) is tallied right after it
+  is made (``checked_tally``, ``wet_summary``).
+
+How a stage runs, and why (issue 9, measured): as passes over the wet range,
+each a loop that writes rows of the work array and carries nothing from one
+cell to the next, so that LLVM vectorises it (8 doubles at a time with
+AVX-512): the cells' velocity and pore-pressure ratio (``cell_state``), their
+coefficients and signal speeds (``cell_terms``), the face values
+(``face_values``: the Hancock predictor or the reconstruction), the face
+fluxes (``face_fluxes``), the new depths and momenta (``new_depths``,
+``new_momenta``), the ramp's implicit step run by run and friction
+(``resist_all``), and the new state's flags.  What keeps a loop scalar is
+kept out of it: a running maximum (``physics.largest``, a vectorised maxnum
+reduction, is taken apart), a sum in cell order (``wet_mass``), an early
+exit (the scans for the wet range and for a bad cell), and any call: the
+per-cell pieces (``@point``) and the point-wise plug-ins (``physics.POINT``)
+are inlined by numba, and min, max and sqrt are compare-and-select and LLVM
+intrinsics (``physics.fmin``, ``fmax``, ``sqrt``: numba's builtins are calls).
+Every cell's arithmetic is the IEEE value of the same expressions as before,
+so the outputs are the same to the bit (the flume at 600 cells: 27 -> 14 ms
+beside the bare kernel's 9 ms; benchmarks/bare_kernel.py).
 """
 
 from __future__ import annotations
@@ -312,9 +332,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
     def wet_mass(h, a, b):
         """The sum of the depths of cells a..b (m) where the flow-frame extent needs it, else 0.
 
-        Summed in cell order, as every pass that tallies a new state sums it
-        (:func:`tally`), so the extent (physics.flow_frame_extent) sees the
-        same number whichever pass computed it.
+        Summed in cell order (also for a new state, :func:`wet_summary`), so
+        the extent (physics.flow_frame_extent) sees the same number whichever
+        pass computed it.
         """
         mass = 0.0
         if FLOW_FRAME:
@@ -427,7 +447,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
 
     @point
     def empty_tally(a, b):
-        """The :func:`tally` of no cells of the range a..b."""
+        """The summary (:func:`checked_tally`) of no cells of the range a..b."""
         return False, False, b + 1, a - 1, 0.0, 0.0
 
     @piece
@@ -655,7 +675,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             clipped : float
                 Depth (m) set to 0 from round-off negatives, summed over cells.
             summary : tuple
-                The new state's :func:`tally` over a..b (the empty tally without
+                The new state's summary over a..b (:func:`checked_tally`; empty without
                 UPDATE, or after a bad cell).
             """
             v = w[W_V]
@@ -798,7 +818,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
 
     @piece
     def average(h, q, lh, hn, qn, lhn, q2, a, b, h_dry):
-        """The two-stage step's result, (start + stage 2) / 2, into (h, q, lh); returns its tally.
+        """The two-stage step's result, (start + stage 2) / 2, into (h, q, lh); returns its summary.
 
         (SSP-RK2, and a one-stage scheme's step from rest: Shu & Osher's last
         stage.)  q2 is stage 1's momentum.
