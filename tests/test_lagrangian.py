@@ -69,3 +69,33 @@ def test_mass_is_exact_on_the_output_grid():
     dx = r.x[1] - r.x[0]
     for k in range(r.times.size):
         assert r.depth[k].sum() * dx == pytest.approx(m["initial"], rel=1e-13)
+
+
+CROSS = ["granular-avalanche", "--set", "numerics.scheme=lagrangian", "--set",
+         "numerics.elements=20", "--set", "numerics.cfl=0.99"]
+
+
+def test_crossing_nodes_end_the_run_with_exit_3_saying_when_and_where():
+    """A step too long for the elements (cfl 0.99 on the dry cap: at the default cfl the
+    same run ends normally) lets two nodes cross; the program exits 3, names the element,
+    the time and the place, and prints no summary and no traceback."""
+    import re
+    import subprocess
+    import sys
+
+    ok = run(load_scene("granular-avalanche", LAG + ["numerics.elements=20"]),
+             progress=lambda m: None)
+    assert ok.summary["t_end"] > 0
+    p = subprocess.run([sys.executable, "-m", "solver", "run", *CROSS, "--json"],
+                       capture_output=True, text=True)
+    assert p.returncode == 3, p.stderr
+    assert p.stdout == ""
+    assert "Traceback" not in p.stderr
+    m = re.search(r"elements crossed \(element (\d+) inverted\) at t = ([0-9.e+-]+) s, "
+                  r"x = ([0-9.e+-]+) m, after (\d+) steps", p.stderr)
+    assert m, p.stderr
+    j, t, x = int(m.group(1)), float(m.group(2)), float(m.group(3))
+    s = load_scene("granular-avalanche", LAG)
+    assert 0 <= j < 20 and 0 < t < s.numerics.t_end
+    assert -s.release_length <= x <= s.bed_end  # a place on the bed
+    assert p.stderr.count("\n") == 1  # one line
