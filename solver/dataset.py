@@ -6,6 +6,7 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import xarray as xr
 
 from solver.errors import InputError
@@ -38,9 +39,42 @@ def provenance(scene, overrides=(), command=None) -> dict:
     return out
 
 
+def element_variables(nodes) -> dict:
+    """The Lagrangian scheme's own unknowns (``Result.nodes``) as run-dataset variables.
+
+    Dimensions ``node`` (N + 1, from the tail) and ``element`` (N, element j between
+    nodes j and j + 1).  An element's depth is its fixed area over its current length,
+    its velocity the mean of its two nodes' (the momentum the output grid receives from
+    it, solver.lagrangian.on_grid), so sum(element_area) is the mass the grid holds.
+    """
+    x = np.asarray(nodes["x"])
+    u = np.asarray(nodes["velocity"])
+    area = np.asarray(nodes["area"])
+    return {
+        "node_x": (("time", "node"), x,
+                   {"units": "m", "long_name": "Lagrangian node position along the bed "
+                    "(0 at the gate; node 0 the tail, the last the front)"}),
+        "node_velocity": (("time", "node"), u,
+                          {"units": "m/s", "long_name": "Lagrangian node velocity"}),
+        "element_area": (("element",), area,
+                         {"units": "m2", "long_name": "Lagrangian element area (volume per "
+                          "unit width, fixed), between nodes element and element + 1"}),
+        "element_depth": (("time", "element"), area[None, :] / np.diff(x, axis=1),
+                          {"units": "m", "long_name": "Lagrangian element depth normal to "
+                           "the bed: its area over its current length"}),
+        "element_velocity": (("time", "element"), 0.5 * (u[:, 1:] + u[:, :-1]),
+                             {"units": "m/s", "long_name": "Lagrangian element velocity "
+                              "(the mean of its two nodes')"}),
+        "element_pore_pressure_ratio": (("time", "element"), np.asarray(nodes["lam"]),
+                                        {"units": "1", "long_name": "Lagrangian element "
+                                         "basal pore-pressure ratio"}),
+    }
+
+
 def to_dataset(result, attrs=None) -> xr.Dataset:
     """Build the run dataset: snapshots, hydrographs, gauge outputs; the summary in attrs,
-    and ``attrs`` (e.g. :func:`provenance`) beside it."""
+    and ``attrs`` (e.g. :func:`provenance`) beside it.  A Lagrangian run adds its nodes
+    and elements (:func:`element_variables`)."""
     gauge = xr.DataArray(result.gauges, dims="gauge",
                          attrs={"units": "m", "long_name": "gauge position downslope of the gate"})
     ds = xr.Dataset(
@@ -70,6 +104,8 @@ def to_dataset(result, attrs=None) -> xr.Dataset:
         },
         attrs={k: _attr(v) for k, v in result.summary.items()},
     )
+    if result.nodes is not None:
+        ds = ds.assign(element_variables(result.nodes))
     ds.attrs.update(attrs or {})
     return ds
 

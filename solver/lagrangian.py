@@ -167,6 +167,7 @@ def run_lagrangian(scene: Scene, progress) -> Result:
     vel = np.zeros((nt, p.n))
     lamf = np.zeros((nt, p.n))
     lam_end = le[K.E_LAM]  # the material frame's, or the last step's flow-frame lam
+    snap_lam = np.zeros((nt, n))
     for k in range(nt):
         xe = snap_x[k]
         if scene.pore_pressure.frame == "material" or "pore_pressure" not in scene.effects:
@@ -177,6 +178,7 @@ def run_lagrangian(scene: Scene, progress) -> Result:
             lam_k = np.array([flow_frame_lambda(float(min(max(si, 0.0), 1.0)), pp.head,
                                                 pp.body, pp.head_fraction, pp.ramp_fraction)
                               for si in s])
+        snap_lam[k] = lam_k
         depth[k], vel[k], lamf[k] = on_grid(xe, snap_u[k], area, lam_k, faces, p.h_dry)
     mass0 = float(area.sum())
     outflow = float(st_f[T.F_OUT])
@@ -194,4 +196,5 @@ def run_lagrangian(scene: Scene, progress) -> Result:
     return Result(summary=summary, x=p.grid.x.copy(), times=p.times.copy(), depth=depth,
                   velocity=vel, pore_ratio=lamf, gauges=p.gauges.copy(),
                   gauge_time=p.hyd_dt * np.arange(nh), gauge_depth=hyd, arrival=arrival,
-                  peak=peak, nodes={"x": snap_x, "velocity": snap_u, "area": area.copy()})
+                  peak=peak, nodes={"x": snap_x, "velocity": snap_u, "area": area.copy(),
+                                    "lam": snap_lam})

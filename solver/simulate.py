@@ -122,8 +122,9 @@ class Result:
     gauge_depth: np.ndarray    # (gauge, gauge_time), m
     arrival: np.ndarray        # s, NaN where never reached
     peak: np.ndarray           # m
-    #: the Lagrangian scheme's nodes at the output times: positions (m) and velocities
-    #: (m/s), (time, node), and the elements' areas (m2); None for the finite volumes
+    #: the Lagrangian scheme's nodes at the output times: positions "x" (m) and velocities
+    #: "velocity" (m/s), (time, node); the elements' areas "area" (m2, fixed) and
+    #: pore-pressure ratios "lam" (time, element); None for the finite volumes
     nodes: dict | None = None
 
 

@@ -79,3 +79,41 @@ def test_seeded_regression_l1(name):
         assert l1 <= 1e-10 * ref["depth"][k].sum() * dx + 1e-14, (name, r.times[k], l1)
     np.testing.assert_allclose(r.peak, ref["peak"], rtol=1e-10)
     np.testing.assert_allclose(r.arrival, ref["arrival"], rtol=1e-10)
+
+
+def test_lagrangian_run_dataset_stores_nodes_and_elements(tmp_path, capsys):
+    """Issue 11: a Lagrangian run's dataset holds its nodes and elements at the snapshot
+    times, with units; they round-trip bit for bit, and the elements' mass equals the
+    grid's at every snapshot. A finite-volume run has no such variables."""
+    out = tmp_path / "lag.zarr"
+    sets = ["numerics.scheme=lagrangian", "numerics.elements=100", "numerics.t_end=4",
+            "output.times=[0, 2, 4]", "pore_pressure.frame=flow"]
+    assert main(["run", "usgs-flume-1995", "--out", str(out)]
+                + [a for s in sets for a in ("--set", s)]) == 0
+    capsys.readouterr()
+    ds = xr.open_zarr(out, consolidated=False)
+    units = {"node_x": "m", "node_velocity": "m/s", "element_area": "m2",
+             "element_depth": "m", "element_velocity": "m/s",
+             "element_pore_pressure_ratio": "1"}
+    for v, u in units.items():
+        assert ds[v].attrs["units"] == u and ds[v].attrs["long_name"]
+    assert ds.node_x.dims == ("time", "node") and ds.node_x.shape == (3, 101)
+    assert ds.element_depth.dims == ("time", "element") and ds.element_depth.shape == (3, 100)
+    r = run(load_scene("usgs-flume-1995", sets), progress=lambda m: None)
+    np.testing.assert_array_equal(ds.node_x.values, r.nodes["x"])
+    np.testing.assert_array_equal(ds.node_velocity.values, r.nodes["velocity"])
+    np.testing.assert_array_equal(ds.element_area.values, r.nodes["area"])
+    np.testing.assert_array_equal(ds.element_pore_pressure_ratio.values, r.nodes["lam"])
+    x = ds.node_x.values
+    assert np.all(np.diff(x, axis=1) > 0) and x[2, -1] > x[0, -1] + 10  # it flowed
+    dx = float(ds.x[1] - ds.x[0])
+    mass0 = float(ds.element_area.sum())
+    for k in range(3):
+        m_el = float((ds.element_depth[k] * np.diff(x[k])).sum())
+        assert m_el == pytest.approx(mass0, rel=1e-13)
+        assert float(ds.depth[k].sum()) * dx == pytest.approx(m_el, rel=1e-13)
+    lam = ds.element_pore_pressure_ratio.values  # the flow frame: dry head, 0.9 body
+    assert lam[:, -1].max() < 0.1 and lam[:, 0].min() == pytest.approx(0.9)
+    fv = tmp_path / "fv.zarr"
+    assert main(["run", "dambreak", "--set", "numerics.cells=100", "--out", str(fv)]) == 0
+    assert not set(units) & set(xr.open_zarr(fv, consolidated=False).variables)
