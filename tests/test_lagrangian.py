@@ -99,3 +99,53 @@ def test_crossing_nodes_end_the_run_with_exit_3_saying_when_and_where():
     assert 0 <= j < 20 and 0 < t < s.numerics.t_end
     assert -s.release_length <= x <= s.bed_end  # a place on the bed
     assert p.stderr.count("\n") == 1  # one line
+
+
+def test_viscous_layer_with_artificial_viscosity_does_not_pile_at_the_wall():
+    """liquefied-viscous with nu_a = 0.02: the tail runs back to the upslope wall. When the
+    viscosity held the end nodes' velocities fixed (no reaction), the pile at the wall grew
+    to 300 m depth from 0.05 m and dt fell to 1e-7 s (3.4 million steps by t = 0.77 s,
+    measured); with no flux through a free end it takes 94 steps to 6 s (measured) and no
+    element deepens, and the front reaches the 2 m gauge with hll2's (4.145 s, measured)."""
+    sets = ["numerics.scheme=lagrangian", "numerics.artificial_viscosity=0.02",
+            "output.times=[0.5, 1, 2, 4, 6]"]
+    s = load_scene("liquefied-viscous", sets)
+    r = run(s, progress=lambda m: None)
+    assert r.summary["t_stop"] == 6.0 and r.summary["steps"] < 1000
+    x = r.nodes["x"]
+    h = r.nodes["area"][None, :] / np.diff(x, axis=1)
+    assert h.max() < 1.01 * s.release_height
+    ref = run(load_scene("liquefied-viscous", []), progress=lambda m: None)
+    assert r.arrival[0] == pytest.approx(ref.arrival[0], rel=0.02)
+
+
+ORDER_SCRIPT = """
+import sys
+from solver.scene import load_scene
+from solver.simulate import run
+for name in sys.argv[1:]:
+    s = load_scene(name, ["numerics.scheme=lagrangian", "numerics.elements=50"])
+    print(name, repr(float(run(s, progress=lambda m: None).arrival[0])))
+"""
+
+
+@pytest.mark.slow
+def test_cached_kernels_of_two_choices_in_one_process_stay_apart(tmp_path):
+    """The stepper for liquefied-viscous cached by one process, loaded by another that has
+    just compiled the dam break's: it must still be its own code (before, numba's symbols
+    of the two choices coincided and it ran without its drag: 1.30 s at 2 m, not 4.23 s)."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+
+    def arrivals(*scenes):
+        p = subprocess.run([sys.executable, "-c", ORDER_SCRIPT, *scenes], env=env,
+                           capture_output=True, text=True, check=True)
+        return dict(line.split() for line in p.stdout.splitlines())
+
+    alone = arrivals("liquefied-viscous")  # compiled and cached
+    after = arrivals("dambreak", "liquefied-viscous")  # the first compiled, this loaded
+    assert after["liquefied-viscous"] == alone["liquefied-viscous"]
+    assert float(alone["liquefied-viscous"]) > 2 * float(after["dambreak"])  # drag slows it

@@ -50,7 +50,8 @@ from solver.kernels.layout import (
     F_DT, F_OUT, F_T, G_ARRIVAL, G_NEW, G_PEAK, G_PREV, I_FAIL, I_HYD, I_SNAP, I_STATUS,
     I_STEPS, ST_EMPTY, ST_FAILED, ST_STEPS, ST_STOPPED, ST_TIME,
 )
-from solver.kernels.stepper import JIT, SOURCE_DIGEST, checked_choice, piece
+from solver.kernels.stepper import JIT, SOURCE_DIGEST, checked_choice
+from solver.kernels.stepper import piece as _piece
 
 #: node arrays lx[NL, N + 1]: position (m), velocity (m/s), and the stage buffers
 L_X = 0
@@ -78,6 +79,27 @@ _DIGEST = SOURCE_DIGEST
 #: the shock viscosity's quadratic and linear coefficients (-): the usual 1-2 and 0.1-0.5
 SHOCK_Q2 = 1.0
 SHOCK_Q1 = 0.25
+
+
+def _named(fn, tag):
+    """``fn`` with ``tag`` (the effects and frame) appended to its name.
+
+    numba names a compiled function's symbol after its qualified name and a
+    counter of the process that compiled it.  Two choices' closures have the
+    same qualified name, so machine code cached by two processes could carry
+    the same symbol for different code: loaded into one process, one choice's
+    entry point then called the other's pieces (measured: liquefied-viscous,
+    cached alone, ran without its drag after a dam break had been compiled in
+    the same process, its arrival at 2 m 1.30 s instead of 4.23 s).  The tag
+    keeps each choice's symbols its own.
+    """
+    fn.__qualname__ = fn.__qualname__ + tag
+    fn.__name__ = fn.__name__ + tag
+    return fn
+
+
+def _named_as(tag):
+    return lambda fn: _named(fn, tag)
 
 
 @dataclass(frozen=True)
@@ -109,6 +131,11 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
     CURVATURE = "curvature" in effects
     FLOW_FRAME = PORE_PRESSURE and frame != "material"
     DIGEST = _DIGEST
+    tag = "__" + "_".join(sorted(effects) + [frame])
+
+    def piece(fn):
+        """:data:`stepper.piece`, under a name that says the choice (see :func:`_named`)."""
+        return _piece(_named(fn, tag))
 
     @piece
     def bed_at(bed_x, bed_sin, bed_cos, bed_kappa, xq):
@@ -258,14 +285,20 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
         return rate
 
     @piece
-    def artificial_viscosity(x, us, lx, nu_a, dt):
+    def artificial_viscosity(x, us, lx, nu_a, dt, x_wall):
         """The artificial viscosity nu_a d2u/dx2 over dt, backward Euler, on us in place.
 
         Implicit, so the compressed elements of a bore (where it matters) do not
         force dt below their diffusion limit dx^2 / (2 nu_a); the matrix is
         diagonally dominant and each new u a convex combination of the old, so it
         adds no extremum and keeps rest (u = 0) exactly.  No flux through the
-        front and tail nodes.
+        front and a free tail (du/dx = 0 there: the end node takes part, over its
+        half element); a tail at the upslope wall keeps its velocity (its mirror
+        image, -u, is beyond it).  Before, every end node kept its velocity: a
+        fixed value that the interior was smoothed towards without any reaction,
+        so a tail that ran back to the wall anchored its neighbours there and
+        the pile against the wall grew without bound (liquefied-viscous with
+        nu_a = 0.02: element 0 at 300 m depth, dt 1e-7 s, measured).
         """
         n = x.shape[0] - 1
         ta = lx[L_TA]
@@ -281,6 +314,18 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
                 ta[i] = -r / dl
                 tc[i] = -r / dr
                 tb[i] = 1.0 + r / dl + r / dr
+            elif i == n and n > 0:
+                dl = x[n] - x[n - 1]
+                r = dt * nu_a / (0.5 * dl)
+                ta[i] = -r / dl
+                tc[i] = 0.0
+                tb[i] = 1.0 + r / dl
+            elif i == 0 and n > 0 and x[0] > x_wall:
+                dr = x[1] - x[0]
+                r = dt * nu_a / (0.5 * dr)
+                ta[i] = 0.0
+                tc[i] = -r / dr
+                tb[i] = 1.0 + r / dr
             else:
                 ta[i] = 0.0
                 tc[i] = 0.0
@@ -312,7 +357,7 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
             us[i] = u[i] + dt * acc[i]
             xs[i] = x[i] + dt * u[i]
         if nu_a > 0.0:
-            artificial_viscosity(x, us, lx, nu_a, dt)
+            artificial_viscosity(x, us, lx, nu_a, dt, x_wall)
         for i in range(n + 1):
             ui = us[i]
             if BED_FRICTION:
@@ -348,6 +393,7 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
         return h0 + (h1 - h0) * (xg - x[lo]) / (x[lo + 1] - x[lo])
 
     @njit(**JIT)
+    @_named_as(tag)
     def advance(lx, le, bed, c, nu_a, x_wall, x_end, t_stop, max_steps, gauges, gst, hyd,
                 snap_t, snap_x, snap_u, st_i, st_f):
         """Advance the nodes in place from st_f[F_T] to t_stop (or max_steps).
