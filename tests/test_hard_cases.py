@@ -2,7 +2,7 @@
 
 Every case is a scene from ``config/scenes`` with ``--set``-style overrides
 (CASES below, with what each tests), run with ``numerics.early_stop=false``,
-100 snapshots and every scheme of :data:`solver.kernels.options.SCHEMES` (the
+100 snapshots and every scheme of :data:`solver.kernels.options.ALL_SCHEMES` (the
 16,000-cell flume: the default scheme only); the 32 corners of the default
 study's parameter box (read from ``config/config.yaml``) are cases too.  The
 solver's own state is logged after every time step (:func:`per_step`), so the
@@ -47,6 +47,29 @@ snapshots would show false rises.
 Weaknesses found are ``xfail(strict=True)`` with the reason (``KNOWN_SPEED``;
 docs/accuracy.md has the reproductions): the cases are not weakened,
 and a fix turns the mark into a failure that asks for its removal.
+
+The Lagrangian scheme (``lagrangian``, issue 11) runs every case and corner too;
+its state is nodes that move with the flow and elements of fixed area between
+them (:class:`NodeLog` logs it after every step), so each check means this for
+a moving mesh:
+
+* never negative: no element inverts (every element's length > 0 after every
+  step, so its depth, area over length, is positive); mass to round-off: the
+  elements' fixed areas, integrated onto the output grid, with the outflow;
+* no creep / rest is final: after the first whole step at rest (every node's
+  u = 0 at both ends, no node moved) the nodes never move again, bitwise;
+* the speed bound: no node (the front node included) ever moves faster than
+  the frictionless dam break allows;
+* energy: the scheme is a Hamiltonian system of point masses m_i (half of each
+  neighbouring element's area) with the elements' pressure potential
+  beta A_j^2 / (2 d_j); E = sum m_i u_i^2 / 2 + sum beta A_j^2 / (2 d_j)
+  - g sin(th) sum m_i x_i, which friction, drag and the shock viscosity only
+  dissipate, and Heun's time stepping may not raise;
+* no momentum in dry cells: skipped (``SKIPPED``): the elements have no dry
+  state (each holds its area), and the output's velocity is 0 wherever its
+  depth is (``test_hard_case``);
+* the 16,000-cell flume: skipped (``SKIPPED``): numerics.cells sets only the
+  Lagrangian output grid.
 """
 
 from __future__ import annotations
@@ -66,7 +89,9 @@ import yaml
 from solver import simulate
 from solver.bounds import earliest_arrival, speed_bound
 from solver.kernels import layout as T
-from solver.kernels.options import DEFAULT_SCHEME, SCHEMES
+from solver import lagrangian as lagrangian_driver
+from solver.kernels import lagrangian as LK
+from solver.kernels.options import ALL_SCHEMES, DEFAULT_SCHEME, LAGRANGIAN
 from solver.kernels.stepper import make_stepper
 from solver.scene import load_scene
 
@@ -92,7 +117,7 @@ class Case:
     overrides: tuple
     tests: str
     energy: bool = False            # straight bed, uniform beta, no outflow: E never rises
-    schemes: tuple = tuple(SCHEMES)
+    schemes: tuple = tuple(ALL_SCHEMES)
     snapshots: int = SNAPSHOTS
 
 
@@ -170,7 +195,8 @@ CASES = [
          "Savage-Hutter cap from 40 deg into a 2 m bend onto the flat: a standing shock"),
     # -- resolution ---------------------------------------------------------------------------
     Case("cells-16000-flume", FLUME, ("numerics.cells=16000",),
-         "the flume on 16,000 cells (dx = 7 mm, ~54,000 steps)", schemes=(DEFAULT_SCHEME,),
+         "the flume on 16,000 cells (dx = 7 mm, ~54,000 steps)",
+         schemes=(DEFAULT_SCHEME, LAGRANGIAN),
          snapshots=40),
 ] + [
     # -- volumes from a bucket to a million cubic metres --------------------------------------
@@ -216,6 +242,24 @@ def corner_case(corner):
 CASES += [corner_case(c) for c in itertools.product(*[(0, 1)] * len(BOX))]
 CASE = {c.id: c for c in CASES}
 
+# (case id or "*", scheme, check or "*") -> reason: checks that cannot apply to that
+# scheme, each skipped with its reason (never silently)
+SKIPPED = {
+    ("cells-16000-flume", LAGRANGIAN, "*"):
+        "numerics.cells sets only the Lagrangian scheme's output grid; its resolution is "
+        "numerics.elements, so this would rerun the 200-element flume",
+    ("*", LAGRANGIAN, "dry"):
+        "the Lagrangian elements have no dry state: each holds its fixed area at a positive "
+        "length; the output's velocity is 0 wherever its depth is 0 (test_hard_case)",
+}
+
+
+def skip_reason(case_id, scheme, check):
+    for key in ((case_id, scheme, "*"), ("*", scheme, check), (case_id, scheme, check)):
+        if key in SKIPPED:
+            return SKIPPED[key]
+    return None
+
 # ------------------------------------------------------------------ weaknesses found
 # (case id, scheme) -> reason for a check that still fails (KNOWN_SPEED below); each
 # becomes xfail(strict=True), and docs/accuracy.md lists them with their reproductions.
@@ -255,6 +299,31 @@ def per_step(scene, record):
         yield
     finally:
         simulate.CHUNK_STEPS, simulate.make_stepper = old
+
+
+@contextlib.contextmanager
+def per_step_lagrangian(scene, record):
+    """Call ``record(x, u, area, t)`` with the Lagrangian nodes after every time step.
+
+    The Lagrangian twin of :func:`per_step`: wraps the kernel's ``advance``
+    (``solver.kernels.lagrangian.make_lagrangian``, looked up by
+    :func:`solver.lagrangian.run_lagrangian` when it runs) and makes it step
+    one step at a time (``solver.lagrangian.CHUNK_STEPS = 1``).
+    """
+    real = LK.make_lagrangian(scene.effects, scene.pore_pressure.frame)
+
+    def wrapped(*args):
+        real.advance(*args)  # (lx, le, ..., st_i, st_f): kernels.lagrangian.advance
+        record(args[0][LK.L_X], args[0][LK.L_U], args[1][LK.E_AREA],
+               float(args[-1][T.F_T]))
+
+    old = lagrangian_driver.CHUNK_STEPS, LK.make_lagrangian
+    LK.make_lagrangian = lambda *a, **k: dataclasses.replace(real, advance=wrapped)
+    lagrangian_driver.CHUNK_STEPS = 1
+    try:
+        yield
+    finally:
+        lagrangian_driver.CHUNK_STEPS, LK.make_lagrangian = old
 
 
 def energy_model(scene):
@@ -344,6 +413,69 @@ class StepLog:
             self.scales.append(dx * float(np.sum(ke + pe + np.abs(ge))))
 
 
+class NodeLog:
+    """What the Lagrangian nodes did, step by step (see :func:`per_step_lagrangian`).
+
+    The same fields as :class:`StepLog` where a check reads them, for nodes and
+    elements: ``h_min`` is the smallest element length (m; > 0: none inverted),
+    ``fixed`` holds the node positions at the first whole step at rest.
+    """
+
+    def __init__(self, energy=None, speed_bound=None):
+        self.energy = energy
+        self.speed_bound = speed_bound
+        self.overspeed = None
+        self.n = 0
+        self.nonfinite = None
+        self.h_min = math.inf
+        self.dry_momentum = 0
+        self.prev_rest_x = None
+        self.prev_t = 0.0
+        self.fixed = None
+        self.rest_violation = None
+        self.energies, self.scales = [], []
+
+    def __call__(self, x, u, area, t):
+        k = self.n
+        self.n += 1
+        if self.nonfinite is None and not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+            self.nonfinite = k
+        d = np.diff(x)
+        self.h_min = min(self.h_min, float(d.min()))
+        if self.speed_bound is not None:
+            vmax = float(np.abs(u).max())
+            bound = self.speed_bound(t)
+            if vmax > bound and (self.overspeed is None
+                                 or vmax / bound > self.overspeed[2] / self.overspeed[3]):
+                self.overspeed = (k, t, vmax, bound)
+        rest = not u.any()
+        if self.fixed is not None:
+            if self.rest_violation is None and (not rest or not np.array_equal(x, self.fixed[1])):
+                what = "moved again" if not rest else "a node moved at rest"
+                self.rest_violation = (
+                    f"state {k} {what} after the whole step {self.fixed[0]} at rest; largest "
+                    f"node shift {np.abs(x - self.fixed[1]).max():.3e} m")
+        elif rest and self.prev_rest_x is not None and np.array_equal(x, self.prev_rest_x):
+            self.fixed = (k, x.copy(), self.prev_t)
+        self.prev_rest_x = x.copy() if rest else None
+        self.prev_t = t
+        if self.energy is not None:
+            beta, gs = self.energy[:2]
+            m = 0.5 * (np.concatenate([[0.0], area]) + np.concatenate([area, [0.0]]))
+            ke = 0.5 * m * u * u
+            pe = 0.5 * beta * area * area / d
+            ge = -gs * m * x
+            self.energies.append(float(ke.sum() + pe.sum() + ge.sum()))
+            self.scales.append(float(ke.sum() + pe.sum() + np.abs(ge).sum()))
+
+    def deposit_differs(self, r, k):
+        """Where snapshot k's nodes differ from the deposit's, or None."""
+        xk = r.nodes["x"][k]
+        if np.array_equal(xk, self.fixed[1]):
+            return None
+        return f"nodes moved by up to {np.abs(xk - self.fixed[1]).max():.3e} m"
+
+
 def times_for(t_end, n):
     return [t_end * (k + 1) / n for k in range(n)]
 
@@ -360,9 +492,14 @@ def simulate_case(case_id, scheme):
     scene = load_scene(c.scene, list(c.overrides) + [
         ("numerics.scheme", scheme), ("numerics.early_stop", False),
         ("output.times", times_for(t_end, c.snapshots))])
-    log = StepLog(scene.numerics.h_dry, energy_model(scene) if c.energy else None,
-                  functools.partial(speed_bound, scene))
-    with per_step(scene, log):
+    energy = energy_model(scene) if c.energy else None
+    if scheme == LAGRANGIAN:
+        log = NodeLog(energy, functools.partial(speed_bound, scene))
+        steps = per_step_lagrangian
+    else:
+        log = StepLog(scene.numerics.h_dry, energy, functools.partial(speed_bound, scene))
+        steps = per_step
+    with steps(scene, log):
         r = simulate.run(scene, progress=lambda m: None)
     assert log.n == r.summary["steps"] + 1, "per-step plumbing changed"
     if c.energy:
@@ -370,7 +507,7 @@ def simulate_case(case_id, scheme):
     return r, log
 
 
-def params(cases, known=None, only_energy=False):
+def params(cases, known=None, only_energy=False, check=None):
     known = known or {}
     out = []
     for c in cases:
@@ -380,6 +517,9 @@ def params(cases, known=None, only_energy=False):
             marks = []
             if (c.id, s) in known:
                 marks = [pytest.mark.xfail(strict=True, reason=known[(c.id, s)])]
+            why = skip_reason(c.id, s, check)
+            if why:
+                marks = [pytest.mark.skip(reason=why)]
             out.append(pytest.param(c.id, s, marks=marks, id=f"{c.id}-{s}"))
     return out
 
@@ -408,6 +548,12 @@ def check_invariants(r, log):
         after = r.times > log.fixed[2]
         assert np.all(r.velocity[after] == 0.0), "moving after it came to rest"
         for k in np.nonzero(after)[0]:
+            if isinstance(log, NodeLog):  # the nodes, and so the grid's depth
+                assert log.deposit_differs(r, k) is None, (
+                    f"the deposit (at rest from t = {log.fixed[2]:.4g} s) changed by t = "
+                    f"{r.times[k]:.4g} s: {log.deposit_differs(r, k)}")
+                assert np.array_equal(r.depth[k], r.depth[np.nonzero(after)[0][0]])
+                continue
             assert np.array_equal(r.depth[k], log.fixed[1]), (
                 f"the deposit (at rest from t = {log.fixed[2]:.4g} s) changed by t = "
                 f"{r.times[k]:.4g} s, by up to {np.abs(r.depth[k] - log.fixed[1]).max():.3e} m")
@@ -415,9 +561,14 @@ def check_invariants(r, log):
 
 @pytest.mark.parametrize("case_id,scheme", params(CASES))
 def test_hard_case(case_id, scheme):
-    """Finite, never negative (every step), mass to round-off, no creep in the output."""
+    """Finite, never negative (every step), mass to round-off, no creep in the output.
+
+    Lagrangian: no element inverted in any step (its length, ``h_min`` here, > 0).
+    """
     r, log = simulate_case(case_id, scheme)
     assert log.nonfinite is None, f"non-finite state after step {log.nonfinite}"
+    if scheme == LAGRANGIAN:
+        assert log.h_min > 0.0, f"an element inverted: length {log.h_min:.3e} m"
     assert log.h_min >= 0.0, f"negative depth {log.h_min:.3e} m in some step"
     check_invariants(r, log)
 
@@ -469,7 +620,7 @@ def test_speed_bound(case_id, scheme):
             assert ta >= earliest_arrival(scene, gx), (gx, ta, earliest_arrival(scene, gx))
 
 
-@pytest.mark.parametrize("case_id,scheme", params(CASES))
+@pytest.mark.parametrize("case_id,scheme", params(CASES, check="dry"))
 def test_no_momentum_in_dry_cells(case_id, scheme):
     """After every step a dry cell (h <= h_dry) has q = 0 exactly (the kernel's rule)."""
     _, log = simulate_case(case_id, scheme)
@@ -490,7 +641,25 @@ def test_rest_is_final(case_id, scheme):
     assert log.rest_violation is None, log.rest_violation
 
 
-@pytest.mark.parametrize("case_id,scheme", params(CASES, only_energy=True))
+# Found when the Lagrangian scheme joined the suite (issue 11; measured): Heun's two
+# explicit stages on the elements' pressure potential beta A^2 / (2 d), which is convex
+# in the element length d, make energy where nothing dissipates (the shock viscosity acts
+# only where nodes close in; friction and drag only where the case has them): in the first
+# step from rest, where the front node of the dam break jumps (4.65e-5 of the energy
+# scale; 3.1e-5 with friction on the flat, 2.4e-6 on 35 deg), and in every step of the
+# frictionless collapses (up to 3.3e-5 of the scale a step; 5e-7 on 35 deg).  An
+# energy-stable time integration of the nodes would be the fix.
+_HEUN = ("Heun's explicit stages raise the elements' convex pressure energy where nothing "
+         "dissipates: up to 4.65e-5 of the energy scale in a step (measured)")
+KNOWN_ENERGY_FIRST = {(c, LAGRANGIAN): _HEUN for c in (
+    "liquefied-inviscid-flat", "liquefied-inviscid-35deg", "lam-near-1-uniform-flat",
+    "phi-bed-eq-int-flat", "micrometre-layer-flat")}
+KNOWN_ENERGY = {(c, LAGRANGIAN): _HEUN for c in (
+    "liquefied-inviscid-flat", "liquefied-inviscid-35deg", "lam-near-1-uniform-flat",
+    "micrometre-layer-flat")}
+
+
+@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_ENERGY_FIRST, only_energy=True))
 def test_energy_first_step(case_id, scheme):
     """The first step from rest makes no energy (straight bed, uniform K, no source)."""
     _, log = simulate_case(case_id, scheme)
@@ -499,7 +668,7 @@ def test_energy_first_step(case_id, scheme):
         f"energy rose by {(E[1] - E[0]) / scale:.2e} of its scale in the first step")
 
 
-@pytest.mark.parametrize("case_id,scheme", params(CASES, only_energy=True))
+@pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_ENERGY, only_energy=True))
 def test_energy_never_rises(case_id, scheme):
     """Every later step dissipates or keeps the energy (with test_energy_first_step: every step)."""
     _, log = simulate_case(case_id, scheme)
@@ -529,7 +698,7 @@ DEPOSITS = {  # id -> (scene, overrides)
 
 
 @pytest.mark.parametrize("deposit,scheme", [
-    pytest.param(d, s, id=f"{d}-{s}") for d in DEPOSITS for s in SCHEMES])
+    pytest.param(d, s, id=f"{d}-{s}") for d in DEPOSITS for s in ALL_SCHEMES])
 def test_deposit_ten_times_longer(deposit, scheme):
     """A deposit stepped on for ten times as long as it took to stop: not one bit changes.
 
@@ -578,9 +747,29 @@ SWEEPS = [("release.aspect_ratio", 0.17312769712880255), ("release.aspect_ratio"
           ("pore_pressure.body", 0.6)]
 
 
+# Found when the Lagrangian scheme joined the sweeps (issue 11; measured, 200 elements):
+# its peak depths at the gauges jitter along the inputs, second differences 1.0-2.8 % of
+# the mean (release.aspect_ratio 1.37 % and 1.65 %, phi_bed 1.54 % and 2.8 %, phi_int at
+# 42 deg 1.56 %, head 1.05 % and 1.00 %, body 1.51 % and 1.24 %), the arrivals smooth:
+# a gauge reads the depth linearly between the nodes, so a peak depends on where the
+# nodes pass it.  A study with this scheme would read that jitter as sensitivity.
+_JITTER = ("the Lagrangian peak depths jitter by 1-2.8 % along the input (a gauge reads "
+           "between passing nodes; measured)")
+KNOWN_ROUGH = {(k, x0, LAGRANGIAN): _JITTER for k, x0 in (
+    ("release.aspect_ratio", 0.17312769712880255), ("release.aspect_ratio", 0.3),
+    ("material.phi_bed_deg", 28.0), ("material.phi_bed_deg", 25.0),
+    ("material.phi_int_deg", 42.0), ("pore_pressure.head", 0.0),
+    ("pore_pressure.head", 0.2), ("pore_pressure.body", 0.9), ("pore_pressure.body", 0.6))}
+
+
 def sweep_params():
-    return [pytest.param(key, x0, s, id=f"{key}={x0:g}-{s}")
-            for key, x0 in SWEEPS for s in SCHEMES]
+    out = []
+    for key, x0 in SWEEPS:
+        for s in ALL_SCHEMES:
+            why = KNOWN_ROUGH.get((key, x0, s))
+            marks = [pytest.mark.xfail(strict=True, reason=why)] if why else []
+            out.append(pytest.param(key, x0, s, id=f"{key}={x0:g}-{s}", marks=marks))
+    return out
 
 
 @pytest.mark.parametrize("key,x0,scheme", sweep_params())

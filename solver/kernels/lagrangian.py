@@ -29,7 +29,9 @@ Time: Heun's two stages (positions with the stage's starting velocities);
 in each, the explicit forces, then the artificial viscosity by backward Euler
 (a tridiagonal solve), then friction and drag; a node that friction stops in
 both stages is at rest.  dt from the elements' wave speed relative to the
-nodes, sqrt(beta h), plus the rate at which its nodes close in on it.  Nodes that would cross end the run (a failure
+nodes, sqrt(beta h), plus the rate at which its nodes close in on it, and
+from the acceleration with which they can close in (gravity against uneven
+friction in a thin layer).  Nodes that would cross end the run (a failure
 the caller reports, exit 3), never a silent answer.
 
 As in :mod:`solver.kernels.stepper`, :func:`make_lagrangian` captures the
@@ -179,8 +181,8 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
     @piece
     def forces(x, u, le, lx, bed, c, nu_a, x_wall):
         """Explicit acceleration, friction and drag at every node into lx (L_ACC, L_TAU,
-        L_DRAG); returns the largest (sqrt(beta h) + compression speed) / dx over the
-        elements (1/s), which sets dt.
+        L_DRAG); returns the largest (sqrt(beta h) + compression speed) / dx, or
+        sqrt(closing acceleration / (2 dx)), over the elements (1/s), which sets dt.
 
         Mass-lumped: a node carries half of each of its elements' area, m_i, and
         the depth-integrated pressure beta h^2 / 2 of the elements on its two
@@ -282,6 +284,15 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
             # and its compression rate: an element the nodes squeeze by more than
             # its length in a step would invert
             rate = max(rate, (math.sqrt(beta * h[j]) + max(u[j] - u[j + 1], 0.0)) / d)
+            # and by the closing acceleration A its nodes can have in the step,
+            # A dt^2 / 2 <= cfl^2 d: friction may hold the node ahead (at most
+            # tau) while the one behind moves on, so A <= (acc_j - acc_j+1) +
+            # (tau_j+1 - tau_j), each part counted where it closes.  In a thin
+            # layer the wave speed allows a long step in which gravity against
+            # uneven friction would run one node through the next (the
+            # micrometre flume: dt 8.5 s from its 1.4 um depth, crossed in step 1)
+            da = max(acc[j] - acc[j + 1], 0.0) + max(tau[j + 1] - tau[j], 0.0)
+            rate = max(rate, math.sqrt(0.5 * da / d))
         return rate
 
     @piece
