@@ -156,6 +156,13 @@ def test_dambreak_errors_decrease_with_resolution():
     for s, rows in by.items():
         if SCHEMES[s][0]:
             assert rows[-1].errors["l1_error"] < by["hll1"][-1].errors["l1_error"]
+    # and the Lagrangian scheme, in the default schemes (issue 11): first order (measured
+    # 1.0 at 200-400 elements), below hll2's error at each resolution (measured)
+    lag = [r for r in st.rows if r.scheme == "lagrangian"]
+    e = [r.errors["l1_error"] for r in lag]
+    assert [r.cells for r in lag] == [100, 200, 400] and e[0] > e[1] > e[2], e
+    assert lag[-1].orders["order_l1"] > 0.8, e
+    assert all(a < b for a, b in zip(e, [r.errors["l1_error"] for r in by["hll2"]])), e
 
 
 def test_exact_solution_for_dambreak_only():
@@ -223,7 +230,7 @@ def test_gauge_errors_and_orders():
     assert math.isnan(acc.observed_orders([1, 2], [0.0, 0.1])[1])
     assert acc.parse_cells(" 400,100,200,100") == [100, 200, 400]
     assert acc.parse_cells(None) == list(acc.DEFAULT_CELLS)
-    assert acc.parse_schemes(None) == list(SCHEMES)
+    assert acc.parse_schemes(None) == [*SCHEMES, "lagrangian"]
     assert acc.parse_schemes("hll2,hll1,hll2") == ["hll2", "hll1"]
 
 

@@ -12,7 +12,7 @@ from solver.accuracy.settings import (DEFAULT_CELLS, DEFAULT_OUT, MAX_CELLS, MIN
 from solver.accuracy.solutions import exact_solution_for
 from solver.accuracy.study import accuracy_study
 from solver.errors import InputError
-from solver.kernels.options import ALL_SCHEMES, SCHEMES
+from solver.kernels.options import ALL_SCHEMES
 from solver.scene import load_scene
 from solver.schema import check_plain_name
 
@@ -40,7 +40,7 @@ def parse_cells(text) -> list:
 def parse_schemes(text) -> list:
     """``"hll1,hll2"`` -> ["hll1", "hll2"] (order kept, distinct); InputError if unknown."""
     if text is None:
-        return list(SCHEMES)
+        return list(ALL_SCHEMES)
     allowed = "comma-separated scheme names from: " + ", ".join(ALL_SCHEMES)
     items = [s.strip() for s in str(text).split(",")]
     out = []

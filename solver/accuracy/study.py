@@ -17,7 +17,7 @@ from solver.accuracy.settings import (CONVERGENCE_FROM, DEFAULT_CELLS, MAX_CELLS
                                       TIME_STEP_FACTOR)
 from solver.accuracy.solutions import exact_solution_for, l1_error
 from solver.errors import InputError
-from solver.kernels.options import LAGRANGIAN, SCHEMES
+from solver.kernels.options import ALL_SCHEMES, LAGRANGIAN
 from solver.scene import load_scene
 from solver.simulate import run
 
@@ -72,7 +72,8 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
     cells : list of int, optional
         Resolutions; default :data:`DEFAULT_CELLS`.
     schemes : list of str, optional
-        Schemes; default all of :data:`solver.kernels.options.SCHEMES`.
+        Schemes; default all of :data:`solver.kernels.options.ALL_SCHEMES`, the
+        finite-volume ones and ``lagrangian`` (its elements = the cells).
     overrides : iterable of str
         ``KEY=VALUE`` scene overrides, applied before the study's own
         (``numerics.cells``, ``numerics.scheme`` and, for an exact solution,
@@ -98,7 +99,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
         progress = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
     quiet = lambda msg: None  # noqa: E731
     cells = sorted(set(int(c) for c in (cells or DEFAULT_CELLS)))
-    schemes = list(schemes or SCHEMES)
+    schemes = list(schemes or ALL_SCHEMES)
     overrides = list(overrides or ())
     base = load_scene(scene, overrides)
     name = base.name
