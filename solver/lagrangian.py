@@ -68,6 +68,15 @@ def on_grid(xn, un, area, lam, faces, h_dry):
     return h, v, lr
 
 
+def flow_extent(xn, area):
+    """(x_tail, x_front) (m): the flow's extent as the kernel and the finite volumes take
+    it, with ``layout.EXTENT_FRACTION`` of the mass beyond each end, each element's area
+    spread evenly over its length."""
+    cum = np.concatenate([[0.0], np.cumsum(area)])
+    part = T.EXTENT_FRACTION * cum[-1]
+    return (float(np.interp(part, cum, xn)), float(np.interp(cum[-1] - part, cum, xn)))
+
+
 def element_depth_at(xn, area, xg) -> float:
     """Depth (m) at xg as the kernel reads it (``gauge_depth``): linear between the nodes'
     depths, zero at the front and the tail."""
@@ -173,7 +182,8 @@ def run_lagrangian(scene: Scene, progress) -> Result:
         if scene.pore_pressure.frame == "material" or "pore_pressure" not in scene.effects:
             lam_k = lam_end
         else:  # the flow frame: the profile over the extent at that time
-            s = (xe[-1] - 0.5 * (xe[1:] + xe[:-1])) / max(xe[-1] - xe[0], 1e-300)
+            x_tail, x_front = flow_extent(xe, area)
+            s = (x_front - 0.5 * (xe[1:] + xe[:-1])) / max(x_front - x_tail, 1e-300)
             pp = scene.pore_pressure
             lam_k = np.array([flow_frame_lambda(float(min(max(si, 0.0), 1.0)), pp.head,
                                                 pp.body, pp.head_fraction, pp.ramp_fraction)

@@ -748,18 +748,18 @@ SWEEPS = [("release.aspect_ratio", 0.17312769712880255), ("release.aspect_ratio"
 
 
 # Found when the Lagrangian scheme joined the sweeps (issue 11; measured, 200 elements):
-# its peak depths at the gauges jitter along the inputs, second differences 1.0-2.8 % of
-# the mean (release.aspect_ratio 1.37 % and 1.65 %, phi_bed 1.54 % and 2.8 %, phi_int at
-# 42 deg 1.56 %, head 1.05 % and 1.00 %, body 1.51 % and 1.24 %), the arrivals smooth:
-# a gauge reads the depth linearly between the nodes, so a peak depends on where the
-# nodes pass it.  A study with this scheme would read that jitter as sensitivity.
-_JITTER = ("the Lagrangian peak depths jitter by 1-2.8 % along the input (a gauge reads "
+# its peak depths at the gauges jitter along the inputs, second differences 1.15-2.31 % of
+# the mean (release.aspect_ratio at 0.3 1.15 %, phi_bed at 28 and 25 deg 1.30 % and
+# 1.55 %, phi_int at 42 deg 2.08 %, head at 0 2.27 %, body at 0.9 and 0.6 1.60 % and
+# 2.31 %), the arrivals smooth: a gauge reads the depth linearly between the nodes, so a
+# peak depends on where the nodes pass it.  A study with this scheme would read that
+# jitter as sensitivity.
+_JITTER = ("the Lagrangian peak depths jitter by 1.15-2.31 % along the input (a gauge reads "
            "between passing nodes; measured)")
 KNOWN_ROUGH = {(k, x0, LAGRANGIAN): _JITTER for k, x0 in (
-    ("release.aspect_ratio", 0.17312769712880255), ("release.aspect_ratio", 0.3),
-    ("material.phi_bed_deg", 28.0), ("material.phi_bed_deg", 25.0),
-    ("material.phi_int_deg", 42.0), ("pore_pressure.head", 0.0),
-    ("pore_pressure.head", 0.2), ("pore_pressure.body", 0.9), ("pore_pressure.body", 0.6))}
+    ("release.aspect_ratio", 0.3), ("material.phi_bed_deg", 28.0),
+    ("material.phi_bed_deg", 25.0), ("material.phi_int_deg", 42.0),
+    ("pore_pressure.head", 0.0), ("pore_pressure.body", 0.9), ("pore_pressure.body", 0.6))}
 
 
 def sweep_params():

@@ -149,3 +149,24 @@ def test_cached_kernels_of_two_choices_in_one_process_stay_apart(tmp_path):
     after = arrivals("dambreak", "liquefied-viscous")  # the first compiled, this loaded
     assert after["liquefied-viscous"] == alone["liquefied-viscous"]
     assert float(alone["liquefied-viscous"]) > 2 * float(after["dambreak"])  # drag slows it
+
+
+def test_flow_frame_extent_is_the_finite_volumes():
+    """The flow frame lays lam over the extent that holds all but EXTENT_FRACTION of the
+    mass at each end, as the finite volumes do (before, the elements used their end nodes,
+    and the flume's Lagrangian arrivals at 33 and 67 m ran 0.09 and 0.12 s ahead of hll2's
+    at 12,800 cells with 3,200 elements, measured; now 0.03 and 0.05 s)."""
+    from solver.kernels import physics
+    from solver.kernels.layout import EXTENT_FRACTION
+    from solver.lagrangian import flow_extent
+
+    r = run(load_scene("usgs-flume-1995", LAG + ["numerics.t_end=4", "output.times=[2, 4]",
+                                                  "numerics.cells=2000"]),
+            progress=lambda m: None)
+    dx = r.x[1] - r.x[0]
+    for k in range(2):
+        h = r.depth[k]
+        mine = flow_extent(r.nodes["x"][k], r.nodes["area"])
+        fv = physics.flow_frame_extent(h, r.x, 0, h.size - 1, float(h.sum()), EXTENT_FRACTION)
+        assert mine[0] == pytest.approx(fv[0], abs=dx) and mine[1] == pytest.approx(fv[1], abs=dx)
+        assert mine[1] < r.nodes["x"][k][-1]  # the front node's thin tip is left out

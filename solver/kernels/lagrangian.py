@@ -49,8 +49,8 @@ from numba import njit
 
 from solver.kernels import physics
 from solver.kernels.layout import (
-    F_DT, F_OUT, F_T, G_ARRIVAL, G_NEW, G_PEAK, G_PREV, I_FAIL, I_HYD, I_SNAP, I_STATUS,
-    I_STEPS, ST_EMPTY, ST_FAILED, ST_STEPS, ST_STOPPED, ST_TIME,
+    EXTENT_FRACTION, F_DT, F_OUT, F_T, G_ARRIVAL, G_NEW, G_PEAK, G_PREV, I_FAIL, I_HYD,
+    I_SNAP, I_STATUS, I_STEPS, ST_EMPTY, ST_FAILED, ST_STEPS, ST_STOPPED, ST_TIME,
 )
 from solver.kernels.stepper import JIT, SOURCE_DIGEST, checked_choice
 from solver.kernels.stepper import piece as _piece
@@ -170,9 +170,30 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
                 return j
             h[j] = area[j] / d
         if FLOW_FRAME:
-            inv = 1.0 / max(x[n] - x[0], 1e-300)
+            # the extent as the finite volumes take it (physics.flow_frame_extent):
+            # EXTENT_FRACTION of the mass lies beyond each end, each element's area
+            # spread evenly over its length
+            total = 0.0
             for j in range(n):
-                s = (x[n] - 0.5 * (x[j] + x[j + 1])) * inv
+                total += area[j]
+            part = EXTENT_FRACTION * total
+            x_tail = x[0]
+            acc = 0.0
+            for j in range(n):
+                if acc + area[j] > part:
+                    x_tail = x[j] + (x[j + 1] - x[j]) * (part - acc) / area[j]
+                    break
+                acc += area[j]
+            x_front = x[n]
+            acc = 0.0
+            for j in range(n - 1, -1, -1):
+                if acc + area[j] > part:
+                    x_front = x[j + 1] - (x[j + 1] - x[j]) * (part - acc) / area[j]
+                    break
+                acc += area[j]
+            inv = 1.0 / max(x_front - x_tail, 1e-300)
+            for j in range(n):
+                s = (x_front - 0.5 * (x[j] + x[j + 1])) * inv
                 lam[j] = physics.flow_frame_lambda(min(max(s, 0.0), 1.0), c.lam_head,
                                                    c.lam_body, c.head_fraction,
                                                    c.ramp_fraction)
