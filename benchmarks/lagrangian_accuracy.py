@@ -118,16 +118,16 @@ def plot_nu(sweep, ref, out):
     axes[0].set_ylabel("dam break: L1 depth error / mass (-), 400 elements")
     gauges = sweep[0][4]
     for k, g in enumerate(gauges):
-        line, = axes[1].semilogx(x, [s[2][k] for s in sweep], "o-", label=f"{g:g} m")
-        axes[1].axhline(ref.arrival[k], color=line.get_color(), ls=":", lw=1)
+        axes[1].semilogx(x, [s[2][k] - ref.arrival[k] for s in sweep], "o-", label=f"{g:g} m")
         line, = axes[2].semilogx(x, [s[3][k] for s in sweep], "o-", label=f"{g:g} m")
         axes[2].axhline(ref.peak[k], color=line.get_color(), ls=":", lw=1)
-    axes[1].set_ylabel("flume: arrival time (s)")
+    axes[1].axhline(0.0, color="0.5", lw=0.8)
+    axes[1].set_ylabel("flume: arrival time - hll2's (s)")
     axes[2].set_ylabel("flume: peak depth (m)")
     for ax in axes:
         ax.set_xlabel("nu_a / (L sqrt(g L))  (0 drawn at 3e-4)")
         ax.grid(True, which="both", lw=0.3)
-    axes[1].legend(title="gauge (dotted: hll2, 600 cells)", fontsize=8)
+    axes[1].legend(title="gauge (hll2: 600 cells)", fontsize=8)
     axes[2].legend(title="gauge (dotted: hll2, 600 cells)", fontsize=8)
     fig.suptitle("The Lagrangian scheme's artificial viscosity nu_a (flume: 200 elements)")
     fig.tight_layout()
