@@ -170,3 +170,29 @@ def test_flow_frame_extent_is_the_finite_volumes():
         fv = physics.flow_frame_extent(h, r.x, 0, h.size - 1, float(h.sum()), EXTENT_FRACTION)
         assert mine[0] == pytest.approx(fv[0], abs=dx) and mine[1] == pytest.approx(fv[1], abs=dx)
         assert mine[1] < r.nodes["x"][k][-1]  # the front node's thin tip is left out
+
+
+def test_a_study_can_name_the_scheme():
+    """study.scene_overrides numerics.scheme: lagrangian reaches every run of the study:
+    a chunk's outputs are the Lagrangian runs of its rows, not hll2's (checked end to end
+    with snakemake on N = 4, 48 runs, and a rerun, by hand: see the README)."""
+    import yaml
+
+    from solver.study.evaluate import run_chunk, scene_for
+    from solver.study.testing import prepared, tiny_config
+
+    ov = {"numerics.scheme": "lagrangian", "numerics.elements": 60, "numerics.t_end": 8.0,
+          "output.times": [4.0]}
+    spec, X = prepared(tiny_config(N=4, scene_overrides=ov))
+    names = spec["problem"]["names"]
+    out = run_chunk("debrisflow", spec["scene_yaml"], names, X[:2])
+    assert list(out["status"]) == ["ok", "ok"]
+    for i in range(2):
+        s = scene_for(spec["scene_yaml"], names, X[i])
+        assert s.numerics.scheme == "lagrangian" and s.numerics.elements == 60
+        mine = run(s, progress=lambda m: None)
+        np.testing.assert_array_equal(out["arrival_time"][i], mine.arrival)
+        fv = run(load_scene(yaml.safe_load(spec["scene_yaml"]),
+                            [(k, float(v)) for k, v in zip(names, X[i])]
+                            + [("numerics.scheme", "hll2")]), progress=lambda m: None)
+        assert not np.array_equal(fv.arrival, mine.arrival)
