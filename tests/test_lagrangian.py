@@ -196,3 +196,71 @@ def test_a_study_can_name_the_scheme():
                             [(k, float(v)) for k, v in zip(names, X[i])]
                             + [("numerics.scheme", "hll2")]), progress=lambda m: None)
         assert not np.array_equal(fv.arrival, mine.arrival)
+
+
+def test_stopping_distance():
+    """A layer at v0 onto a slope it cannot slide down: its interior nodes decelerate at
+    d = g (mu cos th - sin th), stop for good at v0 / d, after v0^2 / (2 d)."""
+    from solver.exact import stopping_distance
+
+    v0, th2 = 5.0, 5.0
+    times = [round(0.01 * i, 2) for i in range(1, 301)]
+    s = long_layer([f"bed.slope_deg={th2}", "effects=[bed_friction, earth_pressure]",
+                    "material.phi_bed_deg=20", f"release.velocity={v0}",
+                    "numerics.t_end=3.0", f"output.times={times}"])
+    r = run(s, progress=lambda m: None)
+    mu = math.tan(math.radians(20))
+    d = 9.81 * (mu * math.cos(math.radians(th2)) - math.sin(math.radians(th2)))
+    t_stop = v0 / d
+    x, u = r.nodes["x"], r.nodes["velocity"]
+    j = x.shape[1] // 2
+    t = r.times
+    step = r.summary["t_stop"] / r.summary["steps"] * 4  # a few steps around the stop
+    moving = t < t_stop - step
+    np.testing.assert_allclose(u[moving, j], v0 - d * t[moving], rtol=1e-9, atol=1e-9)
+    assert np.all(u[t > t_stop + step, j] == 0.0)
+    x0 = initial_node(s, j)
+    assert x[-1, j] - x0 == pytest.approx(stopping_distance(v0, math.radians(th2), mu),
+                                          rel=2e-3)
+
+
+def initial_node(scene, j):
+    from solver.lagrangian import initial_elements
+
+    return float(initial_elements(scene, scene.numerics.elements)[0][j])
+
+
+@pytest.mark.slow
+def test_hunt_terminal_velocity():
+    """lam = 1, viscous: the middle of the layer tends to v = rho g sin th h^2 / (v_f (m+2) mu)
+    from below, monotonically, at the depth it started with."""
+    from solver.exact import hunt_velocity
+
+    s = load_scene("liquefied-viscous", LAG + ["output.times=[0.3, 1.0, 4.0]"])
+    assert s.effects == ("pore_pressure", "viscous")
+    r = run(s, progress=lambda m: None)
+    m = s.material
+    h = s.release_height
+    vt = hunt_velocity(h, math.radians(10), m.fluid_viscosity, m.density, m.fluid_fraction,
+                       m.profile_m)
+    nu = m.fluid_fraction * (m.profile_m + 2) * m.fluid_viscosity / m.density
+    tau = h * h / nu  # the relaxation time, 0.3 s
+    n = r.nodes["x"].shape[1]
+    v = r.nodes["velocity"][:, n // 2]
+    assert np.all(np.diff(v) > 0) and np.all(v < vt)
+    # vt is the fixed point of each implicit-drag stage, but Heun's mean of the step's
+    # start and its second stage relaxes at (1 + a^2) / 2 = 0.84 a step with
+    # a = 1 / (1 + dt / tau) at dt = 0.064 s (exp(-dt / tau) = 0.81): 62 steps leave
+    # 2e-5 (measured 1.8e-5), where the finite volumes' one stage leaves 1e-6
+    assert v[-1] == pytest.approx(vt, rel=5e-5)
+    depth = r.nodes["area"][n // 2] / np.diff(r.nodes["x"][-1])[n // 2]
+    assert depth == pytest.approx(h, rel=1e-12)
+    # early on, the same slow relaxation: at 0.3 s (one tau) 12 % below the exact
+    # vt (1 - exp(-t / tau)) at cfl 0.45 (measured 0.285 against 0.323 m/s), and the
+    # gap closes with dt (cfl 0.1: predicted 2.7 %)
+    exact = vt * (1 - math.exp(-0.3 / tau))
+    assert v[0] == pytest.approx(exact, rel=0.15) and v[0] < exact
+    fine = run(load_scene("liquefied-viscous", LAG + ["output.times=[0.3]", "numerics.t_end=0.3",
+                                                      "numerics.cfl=0.1"]),
+               progress=lambda m: None)
+    assert fine.nodes["velocity"][0, n // 2] == pytest.approx(exact, rel=0.04)
