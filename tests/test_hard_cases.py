@@ -751,11 +751,13 @@ SWEEPS = [("release.aspect_ratio", 0.17312769712880255), ("release.aspect_ratio"
 # its peak depths at the gauges jitter along the inputs, second differences 1.15-2.31 % of
 # the mean (release.aspect_ratio at 0.3 1.15 %, phi_bed at 28 and 25 deg 1.30 % and
 # 1.55 %, phi_int at 42 deg 2.08 %, head at 0 2.27 %, body at 0.9 and 0.6 1.60 % and
-# 2.31 %), the arrivals smooth: a gauge reads the depth linearly between the nodes, so a
-# peak depends on where the nodes pass it.  A study with this scheme would read that
-# jitter as sensitivity.
-_JITTER = ("the Lagrangian peak depths jitter by 1.15-2.31 % along the input (a gauge reads "
-           "between passing nodes; measured)")
+# 2.31 %), the arrivals smooth.  Not the gauge's reading: the peak of the depth averaged
+# over 0.1-0.5 m around the gauge jitters as much (phi_int at 42 deg, 33 m: 2.07-2.05 %;
+# body at 0.6, 2 m: 1.9-1.4 %; measured), so it is in the solution, where the surge's head
+# is a shock, the scheme's known weakness (Tai et al. 2002); the cause is not analysed
+# further.  A study with this scheme would read that jitter as sensitivity.
+_JITTER = ("the Lagrangian peak depths jitter by 1.15-2.31 % along the input (in the solution "
+           "at the surge's head, not the gauge's reading; measured)")
 KNOWN_ROUGH = {(k, x0, LAGRANGIAN): _JITTER for k, x0 in (
     ("release.aspect_ratio", 0.3), ("material.phi_bed_deg", 28.0),
     ("material.phi_bed_deg", 25.0), ("material.phi_int_deg", 42.0),
