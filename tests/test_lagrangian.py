@@ -69,3 +69,198 @@ def test_mass_is_exact_on_the_output_grid():
     dx = r.x[1] - r.x[0]
     for k in range(r.times.size):
         assert r.depth[k].sum() * dx == pytest.approx(m["initial"], rel=1e-13)
+
+
+CROSS = ["granular-avalanche", "--set", "numerics.scheme=lagrangian", "--set",
+         "numerics.elements=20", "--set", "numerics.cfl=0.99"]
+
+
+def test_crossing_nodes_end_the_run_with_exit_3_saying_when_and_where():
+    """A step too long for the elements (cfl 0.99 on the dry cap: at the default cfl the
+    same run ends normally) lets two nodes cross; the program exits 3, names the element,
+    the time and the place, and prints no summary and no traceback."""
+    import re
+    import subprocess
+    import sys
+
+    ok = run(load_scene("granular-avalanche", LAG + ["numerics.elements=20"]),
+             progress=lambda m: None)
+    assert ok.summary["t_end"] > 0
+    p = subprocess.run([sys.executable, "-m", "solver", "run", *CROSS, "--json"],
+                       capture_output=True, text=True)
+    assert p.returncode == 3, p.stderr
+    assert p.stdout == ""
+    assert "Traceback" not in p.stderr
+    m = re.search(r"elements crossed \(element (\d+) inverted\) at t = ([0-9.e+-]+) s, "
+                  r"x = ([0-9.e+-]+) m, after (\d+) steps", p.stderr)
+    assert m, p.stderr
+    j, t, x = int(m.group(1)), float(m.group(2)), float(m.group(3))
+    s = load_scene("granular-avalanche", LAG)
+    assert 0 <= j < 20 and 0 < t < s.numerics.t_end
+    assert -s.release_length <= x <= s.bed_end  # a place on the bed
+    assert p.stderr.count("\n") == 1  # one line
+
+
+def test_viscous_layer_with_artificial_viscosity_does_not_pile_at_the_wall():
+    """liquefied-viscous with nu_a = 0.02: the tail runs back to the upslope wall. When the
+    viscosity held the end nodes' velocities fixed (no reaction), the pile at the wall grew
+    to 300 m depth from 0.05 m and dt fell to 1e-7 s (3.4 million steps by t = 0.77 s,
+    measured); with no flux through a free end it takes 94 steps to 6 s (measured) and no
+    element deepens, and the front reaches the 2 m gauge with hll2's (4.145 s, measured)."""
+    sets = ["numerics.scheme=lagrangian", "numerics.artificial_viscosity=0.02",
+            "output.times=[0.5, 1, 2, 4, 6]"]
+    s = load_scene("liquefied-viscous", sets)
+    r = run(s, progress=lambda m: None)
+    assert r.summary["t_stop"] == 6.0 and r.summary["steps"] < 1000
+    x = r.nodes["x"]
+    h = r.nodes["area"][None, :] / np.diff(x, axis=1)
+    assert h.max() < 1.01 * s.release_height
+    ref = run(load_scene("liquefied-viscous", []), progress=lambda m: None)
+    assert r.arrival[0] == pytest.approx(ref.arrival[0], rel=0.02)
+
+
+ORDER_SCRIPT = """
+import sys
+from solver.scene import load_scene
+from solver.simulate import run
+for name in sys.argv[1:]:
+    s = load_scene(name, ["numerics.scheme=lagrangian", "numerics.elements=50"])
+    print(name, repr(float(run(s, progress=lambda m: None).arrival[0])))
+"""
+
+
+@pytest.mark.slow
+def test_cached_kernels_of_two_choices_in_one_process_stay_apart(tmp_path):
+    """The stepper for liquefied-viscous cached by one process, loaded by another that has
+    just compiled the dam break's: it must still be its own code (before, numba's symbols
+    of the two choices coincided and it ran without its drag: 1.30 s at 2 m, not 4.23 s)."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+
+    def arrivals(*scenes):
+        p = subprocess.run([sys.executable, "-c", ORDER_SCRIPT, *scenes], env=env,
+                           capture_output=True, text=True, check=True)
+        return dict(line.split() for line in p.stdout.splitlines())
+
+    alone = arrivals("liquefied-viscous")  # compiled and cached
+    after = arrivals("dambreak", "liquefied-viscous")  # the first compiled, this loaded
+    assert after["liquefied-viscous"] == alone["liquefied-viscous"]
+    assert float(alone["liquefied-viscous"]) > 2 * float(after["dambreak"])  # drag slows it
+
+
+def test_flow_frame_extent_is_the_finite_volumes():
+    """The flow frame lays lam over the extent that holds all but EXTENT_FRACTION of the
+    mass at each end, as the finite volumes do (before, the elements used their end nodes,
+    and the flume's Lagrangian arrivals at 33 and 67 m ran 0.09 and 0.12 s ahead of hll2's
+    at 12,800 cells with 3,200 elements, measured; now 0.03 and 0.05 s)."""
+    from solver.kernels import physics
+    from solver.kernels.layout import EXTENT_FRACTION
+    from solver.lagrangian import flow_extent
+
+    r = run(load_scene("usgs-flume-1995", LAG + ["numerics.t_end=4", "output.times=[2, 4]",
+                                                  "numerics.cells=2000"]),
+            progress=lambda m: None)
+    dx = r.x[1] - r.x[0]
+    for k in range(2):
+        h = r.depth[k]
+        mine = flow_extent(r.nodes["x"][k], r.nodes["area"])
+        fv = physics.flow_frame_extent(h, r.x, 0, h.size - 1, float(h.sum()), EXTENT_FRACTION)
+        assert mine[0] == pytest.approx(fv[0], abs=dx) and mine[1] == pytest.approx(fv[1], abs=dx)
+        assert mine[1] < r.nodes["x"][k][-1]  # the front node's thin tip is left out
+
+
+def test_a_study_can_name_the_scheme():
+    """study.scene_overrides numerics.scheme: lagrangian reaches every run of the study:
+    a chunk's outputs are the Lagrangian runs of its rows, not hll2's (checked end to end
+    with snakemake on N = 4, 48 runs, and a rerun, by hand: see the README)."""
+    import yaml
+
+    from solver.study.evaluate import run_chunk, scene_for
+    from solver.study.testing import prepared, tiny_config
+
+    ov = {"numerics.scheme": "lagrangian", "numerics.elements": 60, "numerics.t_end": 8.0,
+          "output.times": [4.0]}
+    spec, X = prepared(tiny_config(N=4, scene_overrides=ov))
+    names = spec["problem"]["names"]
+    out = run_chunk("debrisflow", spec["scene_yaml"], names, X[:2])
+    assert list(out["status"]) == ["ok", "ok"]
+    for i in range(2):
+        s = scene_for(spec["scene_yaml"], names, X[i])
+        assert s.numerics.scheme == "lagrangian" and s.numerics.elements == 60
+        mine = run(s, progress=lambda m: None)
+        np.testing.assert_array_equal(out["arrival_time"][i], mine.arrival)
+        fv = run(load_scene(yaml.safe_load(spec["scene_yaml"]),
+                            [(k, float(v)) for k, v in zip(names, X[i])]
+                            + [("numerics.scheme", "hll2")]), progress=lambda m: None)
+        assert not np.array_equal(fv.arrival, mine.arrival)
+
+
+def test_stopping_distance():
+    """A layer at v0 onto a slope it cannot slide down: its interior nodes decelerate at
+    d = g (mu cos th - sin th), stop for good at v0 / d, after v0^2 / (2 d)."""
+    from solver.exact import stopping_distance
+
+    v0, th2 = 5.0, 5.0
+    times = [round(0.01 * i, 2) for i in range(1, 301)]
+    s = long_layer([f"bed.slope_deg={th2}", "effects=[bed_friction, earth_pressure]",
+                    "material.phi_bed_deg=20", f"release.velocity={v0}",
+                    "numerics.t_end=3.0", f"output.times={times}"])
+    r = run(s, progress=lambda m: None)
+    mu = math.tan(math.radians(20))
+    d = 9.81 * (mu * math.cos(math.radians(th2)) - math.sin(math.radians(th2)))
+    t_stop = v0 / d
+    x, u = r.nodes["x"], r.nodes["velocity"]
+    j = x.shape[1] // 2
+    t = r.times
+    step = r.summary["t_stop"] / r.summary["steps"] * 4  # a few steps around the stop
+    moving = t < t_stop - step
+    np.testing.assert_allclose(u[moving, j], v0 - d * t[moving], rtol=1e-9, atol=1e-9)
+    assert np.all(u[t > t_stop + step, j] == 0.0)
+    x0 = initial_node(s, j)
+    assert x[-1, j] - x0 == pytest.approx(stopping_distance(v0, math.radians(th2), mu),
+                                          rel=2e-3)
+
+
+def initial_node(scene, j):
+    from solver.lagrangian import initial_elements
+
+    return float(initial_elements(scene, scene.numerics.elements)[0][j])
+
+
+@pytest.mark.slow
+def test_hunt_terminal_velocity():
+    """lam = 1, viscous: the middle of the layer tends to v = rho g sin th h^2 / (v_f (m+2) mu)
+    from below, monotonically, at the depth it started with."""
+    from solver.exact import hunt_velocity
+
+    s = load_scene("liquefied-viscous", LAG + ["output.times=[0.3, 1.0, 4.0]"])
+    assert s.effects == ("pore_pressure", "viscous")
+    r = run(s, progress=lambda m: None)
+    m = s.material
+    h = s.release_height
+    vt = hunt_velocity(h, math.radians(10), m.fluid_viscosity, m.density, m.fluid_fraction,
+                       m.profile_m)
+    nu = m.fluid_fraction * (m.profile_m + 2) * m.fluid_viscosity / m.density
+    tau = h * h / nu  # the relaxation time, 0.3 s
+    n = r.nodes["x"].shape[1]
+    v = r.nodes["velocity"][:, n // 2]
+    assert np.all(np.diff(v) > 0) and np.all(v < vt)
+    # vt is the fixed point of each implicit-drag stage, but Heun's mean of the step's
+    # start and its second stage relaxes at (1 + a^2) / 2 = 0.84 a step with
+    # a = 1 / (1 + dt / tau) at dt = 0.064 s (exp(-dt / tau) = 0.81): 62 steps leave
+    # 2e-5 (measured 1.8e-5), where the finite volumes' one stage leaves 1e-6
+    assert v[-1] == pytest.approx(vt, rel=5e-5)
+    depth = r.nodes["area"][n // 2] / np.diff(r.nodes["x"][-1])[n // 2]
+    assert depth == pytest.approx(h, rel=1e-12)
+    # early on, the same slow relaxation: at 0.3 s (one tau) 12 % below the exact
+    # vt (1 - exp(-t / tau)) at cfl 0.45 (measured 0.285 against 0.323 m/s), and the
+    # gap closes with dt (cfl 0.1: predicted 2.7 %)
+    exact = vt * (1 - math.exp(-0.3 / tau))
+    assert v[0] == pytest.approx(exact, rel=0.15) and v[0] < exact
+    fine = run(load_scene("liquefied-viscous", LAG + ["output.times=[0.3]", "numerics.t_end=0.3",
+                                                      "numerics.cfl=0.1"]),
+               progress=lambda m: None)
+    assert fine.nodes["velocity"][0, n // 2] == pytest.approx(exact, rel=0.04)
