@@ -52,7 +52,7 @@ from solver.kernels.layout import (
     EXTENT_FRACTION, F_DT, F_OUT, F_T, G_ARRIVAL, G_NEW, G_PEAK, G_PREV, I_FAIL, I_HYD,
     I_SNAP, I_STATUS, I_STEPS, ST_EMPTY, ST_FAILED, ST_STEPS, ST_STOPPED, ST_TIME,
 )
-from solver.kernels.stepper import JIT, SOURCE_DIGEST, checked_choice
+from solver.kernels.stepper import JIT, SOURCE_DIGEST, checked_choice, choice_tag, named
 from solver.kernels.stepper import piece as _piece
 
 #: node arrays lx[NL, N + 1]: position (m), velocity (m/s), and the stage buffers
@@ -81,27 +81,6 @@ _DIGEST = SOURCE_DIGEST
 #: the shock viscosity's quadratic and linear coefficients (-): the usual 1-2 and 0.1-0.5
 SHOCK_Q2 = 1.0
 SHOCK_Q1 = 0.25
-
-
-def _named(fn, tag):
-    """``fn`` with ``tag`` (the effects and frame) appended to its name.
-
-    numba names a compiled function's symbol after its qualified name and a
-    counter of the process that compiled it.  Two choices' closures have the
-    same qualified name, so machine code cached by two processes could carry
-    the same symbol for different code: loaded into one process, one choice's
-    entry point then called the other's pieces (measured: liquefied-viscous,
-    cached alone, ran without its drag after a dam break had been compiled in
-    the same process, its arrival at 2 m 1.30 s instead of 4.23 s).  The tag
-    keeps each choice's symbols its own.
-    """
-    fn.__qualname__ = fn.__qualname__ + tag
-    fn.__name__ = fn.__name__ + tag
-    return fn
-
-
-def _named_as(tag):
-    return lambda fn: _named(fn, tag)
 
 
 @dataclass(frozen=True)
@@ -133,11 +112,11 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
     CURVATURE = "curvature" in effects
     FLOW_FRAME = PORE_PRESSURE and frame != "material"
     DIGEST = _DIGEST
-    tag = "__" + "_".join(sorted(effects) + [frame])
+    tag = choice_tag(*sorted(effects), frame)
 
     def piece(fn):
-        """:data:`stepper.piece`, under a name that says the choice (see :func:`_named`)."""
-        return _piece(_named(fn, tag))
+        """:data:`stepper.piece`, under a name that says the choice (stepper.named)."""
+        return _piece(named(fn, tag))
 
     @piece
     def bed_at(bed_x, bed_sin, bed_cos, bed_kappa, xq):
@@ -425,7 +404,7 @@ def _build(effects: frozenset, frame: str) -> Lagrangian:
         return h0 + (h1 - h0) * (xg - x[lo]) / (x[lo + 1] - x[lo])
 
     @njit(**JIT)
-    @_named_as(tag)
+    @(lambda fn: named(fn, tag))
     def advance(lx, le, bed, c, nu_a, x_wall, x_end, t_stop, max_steps, gauges, gst, hyd,
                 snap_t, snap_x, snap_u, st_i, st_f):
         """Advance the nodes in place from st_f[F_T] to t_stop (or max_steps).

@@ -108,6 +108,30 @@ PIECE = {k: v for k, v in JIT.items() if k not in ("cache", "nogil")}
 piece = register_jitable(**PIECE)
 
 
+def named(fn, tag: str):
+    """``fn`` with ``tag`` (a kernel's choice of effects, scheme, frame) appended to its name.
+
+    numba names a compiled function's symbol after its qualified name and a
+    counter of the process that compiled it.  Every choice's closures have
+    the same qualified names, so machine code cached by two processes could
+    carry the same symbol for different code, and loaded into one process
+    one choice's entry point then called another's pieces (found by the
+    Lagrangian kernel's tests: liquefied-viscous, cached alone, ran without
+    its drag once a dam break's kernel was loaded beside it, arriving at 2 m
+    at 1.30 s instead of 4.23 s; the finite-volume kernels, named the same
+    way, failed six tests on a long-used cache and passed on a fresh one).
+    With the tag each choice's symbols, and its cache files, are its own.
+    """
+    fn.__qualname__ = fn.__qualname__ + tag
+    fn.__name__ = fn.__name__ + tag
+    return fn
+
+
+def choice_tag(*names) -> str:
+    """The tag (:func:`named`) of a kernel built for ``names`` (effects, scheme, frame)."""
+    return "__" + "_".join(str(n).replace("-", "_") for n in names)
+
+
 # numba's inliner (inline="always") leaves some of an inlined piece's variables out of
 # the caller's scope, and its SSA pass then warns, as a "pedantic check", that they are
 # not in scope (numba issue #9489, open: Python 3.11 only; the compiled code is right).
@@ -125,6 +149,11 @@ def point(fn):
     after the first function it decorates.)
     """
     return register_jitable(inline=physics.POINT["inline"], **PIECE)(fn)
+
+
+#: the two decorators as _build's tagged ones call them
+_as_piece = piece
+_as_point = point
 
 _HERE = Path(__file__).resolve().parent
 #: every file whose code is compiled into a stepper (see the module header)
@@ -206,6 +235,17 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
     MATERIAL_FRAME = PORE_PRESSURE and frame == "material"
     FLOW_FRAME = PORE_PRESSURE and not MATERIAL_FRAME
     DIGEST = SOURCE_DIGEST
+    tag = choice_tag(*sorted(effects), scheme, frame)
+    # this choice's pieces and entry points, under names that say the choice (named)
+
+    def piece(fn):
+        return _as_piece(named(fn, tag))
+
+    def point(fn):
+        return _as_point(named(fn, tag))
+
+    def entry_point(fn):
+        return njit(**JIT)(named(fn, tag))
 
     # ------------------------------------------------------------ plug-ins
 
@@ -860,7 +900,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
 
     # ----------------------------------------------------- the entry points
 
-    @njit(**JIT)
+    @entry_point
     def coefficients(u, w, bed, c, a, b):
         """The cell coefficients of cells a-2..b+2 of state u into w (W_V, W_LAM, W_BETA, ...).
 
@@ -872,7 +912,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         h = u[DEPTH]
         return cell_coefficients(h, u[MOMENTUM], u[TRACER], w, bed, c, a, b, wet_mass(h, a, b))
 
-    @njit(**JIT)
+    @entry_point
     def advance(u, w, bed, c, t_stop, max_steps, gauge_i, gauge_w, gst, hyd, snap_t, snap,
                 st_i, st_f):
         """Advance the state u in place from st_f[F_T] to t_stop.
