@@ -71,8 +71,8 @@ per-cell pieces (``@point``) and the point-wise plug-ins (``physics.POINT``)
 are inlined by numba, and min, max and sqrt are compare-and-select and LLVM
 intrinsics (``physics.fmin``, ``fmax``, ``sqrt``: numba's builtins are calls).
 Every cell's arithmetic is the IEEE value of the same expressions as before,
-so the outputs are the same to the bit (the flume at 600 cells: 27 -> 14 ms
-beside the bare kernel's 9 ms; benchmarks/bare_kernel.py).
+so the outputs are the same to the bit (the flume, hll2: 0.51 -> 0.68 of a
+bare kernel's speed at 622 cells, 0.55 -> 0.81 at 2487; benchmarks/bare_kernel.py).
 """
 
 from __future__ import annotations
