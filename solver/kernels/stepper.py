@@ -1004,8 +1004,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             if HANCOCK:
                 # The predictor needs dt before the fluxes: estimate it from the cell
                 # speeds and the last step's face speeds, and redo the fluxes if the
-                # estimate was far off.  Fluxes and update are one pass; the update
-                # is thrown away if the fluxes are redone or the step ends below.
+                # estimate was far off.  Fluxes and update are one call (flux_update);
+                # the update is thrown away if the fluxes are redone or the step ends
+                # below.
                 cmax = cell_coefficients(h, q, lh, w, bed, c, a, b, mass)
                 sest = max(cmax, s_prev)
                 dt = t_stop - t if sest <= 0.0 else min(cfl * dx / sest, dt_acc, t_stop - t)
