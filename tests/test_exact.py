@@ -10,6 +10,8 @@ from solver.exact import (dambreak_depth, dambreak_velocity, hunt_velocity,
 from solver.scene import load_scene
 from solver.simulate import run
 
+from layers import long_layer, stopping_layer
+
 
 def dambreak_error(scene, t, K, theta, tan_eff):
     """L1 depth error relative to the mass, where the finite reservoir matches."""
@@ -93,13 +95,6 @@ def test_ritter():
     assert math.log2(errs[0] / errs[-1]) / 2 > 0.9, errs
 
 
-def long_layer(overrides):
-    base = ["release.shape=rectangle", "release.volume=4.0", "release.width=1.0",
-            "release.aspect_ratio=0.0025", "bed.length=60", "numerics.cells=1000",
-            "gauges=[]", "material.fluid_viscosity=0", "numerics.early_stop=false"]
-    return load_scene("dambreak", base + overrides)
-
-
 def test_rigid_slide_acceleration():
     """An unstable uniform layer slides at a = g sin th - g cos th (1 - lam) tan phi_bed."""
     s = long_layer(["numerics.t_end=1.0", "output.times=[0.5, 1.0]"])
@@ -112,14 +107,8 @@ def test_rigid_slide_acceleration():
 
 def test_stopping_distance():
     """A layer moving at v0 onto a slope it cannot slide down stops after v0^2 / (2 g (mu cos - sin))."""
-    v0, th2 = 5.0, 5.0
-    times = [round(0.01 * i, 2) for i in range(1, 301)]
-    s = long_layer([f"bed.slope_deg={th2}", "effects=[bed_friction, earth_pressure]",
-                    "material.phi_bed_deg=20", f"release.velocity={v0}",
-                    "numerics.t_end=3.0", f"output.times={times}"])
+    s, v0, th2, mu, d = stopping_layer()
     r = run(s, progress=lambda m: None)
-    mu = math.tan(math.radians(20))
-    d = 9.81 * (mu * math.cos(math.radians(th2)) - math.sin(math.radians(th2)))
     t_stop = v0 / d
     j = np.argmin(np.abs(r.x + 20.0))
     v = r.velocity[:, j]

@@ -10,6 +10,8 @@ from solver.exact import slide_acceleration
 from solver.scene import load_scene
 from solver.simulate import run
 
+import layers
+
 LAG = ["numerics.scheme=lagrangian"]
 
 
@@ -33,10 +35,7 @@ def test_dambreak_converges_to_the_generalised_mangeney_solution():
 
 
 def long_layer(overrides):
-    base = ["release.shape=rectangle", "release.volume=4.0", "release.width=1.0",
-            "release.aspect_ratio=0.0025", "bed.length=60", "numerics.cells=1000",
-            "gauges=[]", "material.fluid_viscosity=0", "numerics.early_stop=false"]
-    return load_scene("dambreak", LAG + base + overrides)
+    return layers.long_layer(LAG + overrides)
 
 
 def test_rigid_slide_acceleration():
@@ -203,14 +202,8 @@ def test_stopping_distance():
     d = g (mu cos th - sin th), stop for good at v0 / d, after v0^2 / (2 d)."""
     from solver.exact import stopping_distance
 
-    v0, th2 = 5.0, 5.0
-    times = [round(0.01 * i, 2) for i in range(1, 301)]
-    s = long_layer([f"bed.slope_deg={th2}", "effects=[bed_friction, earth_pressure]",
-                    "material.phi_bed_deg=20", f"release.velocity={v0}",
-                    "numerics.t_end=3.0", f"output.times={times}"])
+    s, v0, th2, mu, d = layers.stopping_layer(LAG)
     r = run(s, progress=lambda m: None)
-    mu = math.tan(math.radians(20))
-    d = 9.81 * (mu * math.cos(math.radians(th2)) - math.sin(math.radians(th2)))
     t_stop = v0 / d
     x, u = r.nodes["x"], r.nodes["velocity"]
     j = x.shape[1] // 2
