@@ -123,6 +123,25 @@ def test_bad_scene_override():
     assert "numerics.cfl" in _bad(m)
 
 
+def test_a_sampled_key_the_base_scene_needs_is_asked_for_by_name():
+    """A study that lists consolidation and samples the diffusivity, with no base value:
+    the base scene is refused naming the key, and the message says where its value goes
+    (config/examples/diffusivity.yaml gives one); with it the study is valid."""
+    def m(c):
+        c["study"]["scene_overrides"] = {
+            "effects": ["bed_friction", "pore_pressure", "consolidation"],
+            "pore_pressure.frame": "material"}
+        c["study"]["parameters"]["material.hydraulic_diffusivity"] = {
+            "dist": "log_uniform", "low": 1.0e-3, "high": 0.3}
+    msg = _bad(m)
+    assert "material.hydraulic_diffusivity: got None" in msg
+    assert "it is a study parameter" in msg and "study.scene_overrides" in msg
+    cfg = tiny_config()
+    m(cfg)
+    cfg["study"]["scene_overrides"]["material.hydraulic_diffusivity"] = 0.01
+    assert "material.hydraulic_diffusivity" in checked(cfg)["study"]["parameters"]
+
+
 def test_null_drops_parameter_and_merge_replaces_parameters():
     cfg = tiny_config()
     cfg["study"]["parameters"]["pore_pressure.head"] = None

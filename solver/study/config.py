@@ -497,7 +497,16 @@ def resolved_scene(cfg: dict):
             hit = [k for k in ov if str(k).split(".")[0] == top]
             where = (f"config study.scene_overrides.{hit[0]}: {e.key}" if hit
                      else f"config study.scene / scene_overrides: {e.key}")
-        raise InputError(where, e.value, e.allowed, e.why) from None
+        why = e.why
+        if e.value is None and e.key in (st.get("parameters") or {}):
+            # a sampled key that the scene needs (e.g. the diffusivity once consolidation is
+            # listed): each sample has its value, but the base scene (the report's base run,
+            # the corners' checks) is a scene of its own
+            why = (f"{why}; it is a study parameter, and the study's base scene needs a value "
+                   f"too: give one in study.scene_overrides") if why else (
+                "it is a study parameter, and the study's base scene needs a value too: give "
+                "one in study.scene_overrides")
+        raise InputError(where, e.value, e.allowed, why) from None
 
 
 def scene_sha256(scene_yaml: str) -> str:
