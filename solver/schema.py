@@ -17,7 +17,7 @@ from typing import Any
 
 from solver.earth import earth_pressure_coefficients
 from solver.errors import InputError
-from solver.kernels.options import ALL_SCHEMES, DEFAULT_SCHEME, EFFECTS, FRAMES
+from solver.kernels.options import ALL_SCHEMES, DEFAULT_SCHEME, EFFECTS, FRAMES, LAGRANGIAN
 
 REQUIRED = object()
 
@@ -329,6 +329,26 @@ class PorePressure:
         return max(self.head, self.body)
 
 
+@dataclass(frozen=True)
+class Gate:
+    """The headgate at x = 0 (``release.gate``): it opens linearly from ``start`` over ``duration``.
+
+    Its opening fraction f(t) = clip((t - start) / duration, 0, 1) (a jump from 0 to 1 at
+    ``start`` for a duration of 0) scales the flow through the face at x = 0; the rest,
+    1 - f, is a wall (solver.kernels.stepper, "The gate").
+    """
+
+    # the range of numerics.t_end: a gate that opens after the run's end holds the release
+    start: float = key(Num(REQUIRED, "s", "time after release at which the gate starts to open",
+                           lo=0.0, hi=1.0e6))
+    duration: float = key(Num(REQUIRED, "s", "time the gate takes to open fully (0: at once)",
+                              lo=0.0, hi=1.0e6))
+
+
+#: what ``release.gate`` may be
+GATE_ALLOWED = "null (no gate: the release is free at t = 0) or a mapping {start: s, duration: s}"
+
+
 #: the release shape's area over its bounding rectangle's (L H)
 SHAPE_FACTOR = {"rectangle": 1.0, "wedge": 0.5, "parabola": 2.0 / 3.0}
 
@@ -350,6 +370,8 @@ class Release:
     # the fastest rock avalanches reach about 100 m/s
     velocity: float = key(Num(0.0, "m/s", "initial velocity of the release (0: released from "
                               "rest)", lo=-100.0, hi=100.0))
+    # null (the seed's instantaneous release) or a Gate; checked in validate()
+    gate: Gate | None = key(None)
 
     def size(self, aspect_ratio: float | None = None) -> tuple:
         """(length L, height H) in m from the volume, width and eps = H / L.
@@ -445,6 +467,7 @@ def _specs(cls) -> dict:
 #: every key a scene may hold, with its spec, read off the dataclasses (nested dicts)
 SCHEMA = _specs(SceneSpec)
 SEGMENT = _specs(Segment)
+GATE = _specs(Gate)
 
 
 def typed(data: dict, cls=SceneSpec):
@@ -456,6 +479,8 @@ def typed(data: dict, cls=SceneSpec):
             v = typed(v, f.metadata["section"])
         elif cls is Bed and f.name == "segments":
             v = tuple(typed(s, Segment) for s in v)
+        elif cls is Release and f.name == "gate":
+            v = None if v is None else typed(v, Gate)
         elif isinstance(v, list):
             v = tuple(v)
         kw[f.name] = v
@@ -508,6 +533,41 @@ def _segments(raw, key="bed.segments"):
     return out
 
 
+def _gate(raw, key="release.gate"):
+    """``release.gate`` checked: None, or {start, duration} in s (both required, both >= 0)."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict):
+        raise InputError(key, raw, GATE_ALLOWED)
+    out = {}
+    _walk(GATE, raw, key + ".", out)
+    return out
+
+
+def check_gate(out: dict):
+    """What a gate needs of the rest of a scene dict (validate's), else InputError.
+
+    The finite-volume grid has a face at the gate (x = 0) only for a wedge
+    (solver.scene.grid_layout: a rectangle's or parabola's grid is laid from the wall at
+    its back, and x = 0 then falls inside a cell); the Lagrangian scheme's moving
+    elements have no fixed face to close.
+    """
+    gate = out["release"]["gate"]
+    if gate is None:
+        return
+    shape = out["release"]["shape"]
+    if shape != "wedge":
+        raise InputError("release.gate", gate, "null (no gate) unless release.shape is 'wedge'",
+                         f"release.shape is {shape!r}: its grid is laid from the wall at the "
+                         "release's back and has no face at the gate (x = 0)")
+    if out["numerics"]["scheme"] == LAGRANGIAN:
+        raise InputError("release.gate", gate, "null (no gate) with numerics.scheme "
+                         f"{LAGRANGIAN!r}; a gate needs a finite-volume scheme "
+                         f"({', '.join(repr(s) for s in ALL_SCHEMES if s != LAGRANGIAN)})",
+                         "the Lagrangian scheme's moving elements have no face at the gate to "
+                         "close")
+
+
 def validate(data: dict) -> dict:
     """Check a parsed scene against :data:`SCHEMA`; return it with defaults filled in.
 
@@ -520,6 +580,7 @@ def validate(data: dict) -> dict:
     out: dict = {}
     _walk(SCHEMA, data, "", out)
     out["bed"]["segments"] = _segments(out["bed"].get("segments"))
+    out["release"]["gate"] = _gate(out["release"].get("gate"))
     eff = out.get("effects", "auto")
     if eff is None:
         eff = "auto"
@@ -546,6 +607,7 @@ def validate(data: dict) -> dict:
                          "head and ramp together cannot exceed the flow length")
     if "consolidation" in eff:
         check_consolidation(out, "listed in effects")
+    check_gate(out)
     num = out["numerics"]
     for i, t in enumerate(out["output"]["times"]):
         if t > num["t_end"]:

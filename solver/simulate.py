@@ -77,12 +77,17 @@ class Problem:
         self.effects = scene.effects
         num, mat, pp, out = scene.numerics, scene.material, scene.pore_pressure, scene.output
         # the finite-volume stepper; the Lagrangian scheme has its own (solver.lagrangian)
-        self.kernel = (make_stepper(self.effects, num.scheme, pp.frame)
+        gate = scene.release.gate
+        self.kernel = (make_stepper(self.effects, num.scheme, pp.frame, gate=gate is not None)
                        if num.scheme in SCHEMES else None)
         grid = scene.grid()
         self.grid = grid
         n = grid.x.size
         self.n = n
+        # the gate's face (ghosted index): between the last cell behind x = 0 and the
+        # first on the bed (a wedge's grid has a face there: scene.grid_layout; the
+        # schema refuses a gate for the other shapes)
+        self.gate_face = int(np.count_nonzero(grid.x < 0.0)) + 2 if gate is not None else 0
         pad = lambda a: np.concatenate([a[:1], a[:1], a, a[-1:], a[-1:]])  # noqa: E731
         dx = grid.dx
         xg = np.concatenate([grid.x[:1] - 2 * dx, grid.x[:1] - dx, grid.x,
@@ -139,7 +144,9 @@ class Problem:
             ramp_fraction=float(self.lam[3]), h_dry=float(self.h_dry), cfl=float(self.cfl),
             threshold=float(self.threshold), hyd_dt=float(self.hyd_dt),
             early_stop=bool(self.early_stop), consolidation_rate=float(self.consolidation_rate),
-            lam_hydrostatic=float(self.lam_hydrostatic))
+            lam_hydrostatic=float(self.lam_hydrostatic), gate_face=self.gate_face,
+            gate_start=float(gate.start) if gate is not None else 0.0,
+            gate_duration=float(gate.duration) if gate is not None else 0.0)
 
     def initial_state(self):
         """The state u[NVAR, n + 4] at t = 0 (ghost cells not yet filled)."""

@@ -35,6 +35,9 @@ Constants = namedtuple("Constants", [
     "early_stop",     # end the run when the flow is at rest for good (bool)
     "consolidation_rate",  # (pi^2 / 4) D, D the hydraulic diffusivity (m2/s); 0 when off
     "lam_hydrostatic",     # lam of hydrostatic pore pressure, rho_f / rho (-); 0 when off
+    "gate_face",      # the face at the gate, x = 0 (ghosted index, int); 0 without a gate
+    "gate_start",     # the gate's opening start (s); 0 without a gate
+    "gate_duration",  # ... and its duration (s, 0: at once); 0 without a gate
 ])
 
 # Work rows w[NWORK, n + 4].
@@ -66,7 +69,8 @@ W_HE = 24    # ... and at its east face (reconstructed, predicted by the Hancock
 W_VE = 25
 W_S = 26     # the largest wave speed at face i (m/s)
 W_CS = 27    # the cell speed |v| + sqrt(beta h) of cell i (m/s), for the Hancock step's dt
-NWORK = 28
+W_GATE = 28  # the gate's momentum-flux correction of cell i (m3/s2); 0 but at the two gate cells
+NWORK = 29
 
 # Gauge rows gst[NGAUGE, n_gauges].
 G_ARRIVAL = 0    # arrival time (s), NaN until the depth first exceeds the threshold

@@ -51,6 +51,20 @@ cells at each end; index i = 2 .. n+1 are the real cells):
   step the excess of every wet cell's lam over hydrostatic relaxes at its own
   depth by the exact exponential over dt (``drain``, ``physics.consolidate``),
   a Lie splitting that moves no mass and no momentum.
+* The gate (``release.gate``, switch ``GATE``): the face at x = 0 (c.gate_face)
+  is a blend of the open face and a wall by the opening fraction f(t)
+  (``gate_fraction``): its mass and tracer fluxes are f times the open
+  face's, and each of its two cells sees the momentum flux f (open) +
+  (1 - f) (its own reflective wall: the HLL flux against its mirror state,
+  which carries no mass).  The open face's values stay in the face rows,
+  which both cells read; each cell's difference to its blend is a row of
+  its own (W_GATE, 0 but at the two gate cells) that the momentum update
+  subtracts (``gate_blend``).  f is taken at mid-step for the one-stage
+  Hancock step (in both stages of its two-stage step from rest) and at
+  each stage's time, t and t + dt, for SSP-RK2.  With f = 1 nothing is
+  changed, so a gate open from t = 0 is the run without one, to the bit;
+  the early stop waits until the gate is fully open.  Without a gate the
+  switch is off and none of this is compiled.
 * Curvature (``physics.normal_acceleration``) enters the normal stress of
   the friction only, not the pressure's g cos(th) (README, the model's limits).
 * Only cells within two of the wet region are updated.  A one-stage step
@@ -98,7 +112,7 @@ from solver.kernels.layout import (
     I_STATUS, I_STEPS, MOMENTUM, ST_EMPTY, ST_FAILED, ST_STEPS, ST_STOPPED, ST_TIME,
     STAGE_NEGATIVE, STAGE_NONFINITE, STAGE_OK, TRACER, W_BETA, W_DLAM, W_EPA, W_FADV,
     W_FH, W_FM, W_H1, W_H2, W_K, W_LAM, W_M1, W_M2, W_PW, W_Q1, W_Q2, W_C, W_V, W_VCAP,
-    W_CS, W_HE, W_HW, W_S, W_VE, W_VW,
+    W_CS, W_GATE, W_HE, W_HW, W_S, W_VE, W_VW,
 )
 from solver.kernels.options import EFFECTS, FRAMES, SCHEMES
 
@@ -202,7 +216,7 @@ def checked_choice(effects, frame: str) -> tuple:
     return effects, (frame if "pore_pressure" in effects else "flow")
 
 
-def make_stepper(effects, scheme: str, frame: str = "flow") -> Stepper:
+def make_stepper(effects, scheme: str, frame: str = "flow", gate: bool = False) -> Stepper:
     """The time stepper that computes exactly ``effects`` with ``scheme``.
 
     Parameters
@@ -214,6 +228,9 @@ def make_stepper(effects, scheme: str, frame: str = "flow") -> Stepper:
     frame : str
         The pore-pressure frame, ``"flow"`` or ``"material"`` (ignored without
         ``pore_pressure``).
+    gate : bool
+        Whether the scene has a gate (``release.gate``) that the face at
+        ``Constants.gate_face`` blends with a wall; its own compiled kernel.
 
     Returns
     -------
@@ -224,13 +241,13 @@ def make_stepper(effects, scheme: str, frame: str = "flow") -> Stepper:
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; allowed: {list(SCHEMES)}")
     effects, frame = checked_choice(effects, frame)
-    key = (effects, scheme, frame)
+    key = (effects, scheme, frame, bool(gate))
     if key not in _made:
         _made[key] = _build(*key)
     return _made[key]
 
 
-def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
+def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> Stepper:
     # The choice, as the constants the pieces test (frozen: numba folds them).
     BED_FRICTION = "bed_friction" in effects
     PORE_PRESSURE = "pore_pressure" in effects
@@ -242,8 +259,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
     MATERIAL_FRAME = PORE_PRESSURE and frame == "material"
     FLOW_FRAME = PORE_PRESSURE and not MATERIAL_FRAME
     CONSOLIDATION = "consolidation" in effects and MATERIAL_FRAME  # (checked_choice)
+    GATE = bool(gate)      # the face at x = 0 is a gate that opens (release.gate)
     DIGEST = SOURCE_DIGEST
-    tag = choice_tag(*sorted(effects), scheme, frame)
+    # (a kernel without a gate keeps the tag, and so the names and code, it had before)
+    tag = choice_tag(*sorted(effects), scheme, frame, *(("gate",) if GATE else ()))
     # this choice's pieces and entry points, under names that say the choice (named)
 
     def piece(fn):
@@ -290,6 +309,56 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         if VISCOUS:
             qq = physics.viscous_drag(qq, h, dt, nu)
         return qq
+
+    @point
+    def gate_fraction(t, c):
+        """The gate's opening fraction f at time t (s): 1 without a gate.
+
+        clip((t - start) / duration, 0, 1), a jump at start for a duration of
+        0; exactly 1 once the gate is open.
+        """
+        if not GATE:
+            return 1.0
+        if c.gate_duration > 0.0:
+            return physics.fmin(physics.fmax((t - c.gate_start) / c.gate_duration, 0.0), 1.0)
+        return 1.0 if t >= c.gate_start else 0.0
+
+    @piece
+    def gate_blend(beta, hw, vw, he, ve, fhs, fad, pws, fms, fspeed, gcorr, c, a, b, fg):
+        """The gate's face (c.gate_face) as f = fg of the open face and 1 - f of a wall.
+
+        The mass and tracer fluxes become f times the open face's.  The open
+        face's momentum flux stays in fad and pws, which both cells read; each
+        gate cell's correction to its blend, (1 - f) (its wall's flux less the
+        open one's, with its own beta), goes into its gcorr (row W_GATE), which
+        new_momenta subtracts: the upslope cell's wall is the HLL flux against
+        its mirror state (hl, -vl), the downslope cell's against (hr, -vr);
+        neither moves mass.  The face's wave speed is the largest of the three
+        (a wave reflected at a closed gate sets dt).  Nothing changes at f = 1.
+        """
+        g = c.gate_face
+        gcorr[g - 1] = 0.0
+        gcorr[g] = 0.0
+        if fg >= 1.0 or g < a or g > b + 1:
+            return
+        h_dry = c.h_dry
+        hl = he[g - 1]
+        vl = ve[g - 1]
+        hr = hw[g]
+        vr = vw[g]
+        _, fal, pwl, sl = physics.hll_face(hl, vl, hl, -vl, beta[g - 1], h_dry)
+        _, far, pwr, sr = physics.hll_face(hr, -vr, hr, vr, beta[g], h_dry)
+        shut = 1.0 - fg
+        fa = fad[g]
+        pw = pws[g]
+        # cell g - 1 has the face on its east (its update subtracts the east flux),
+        # cell g on its west (it adds the west flux)
+        gcorr[g - 1] = shut * ((fal - fa) + beta[g - 1] * (pwl - pw))
+        gcorr[g] = -shut * ((far - fa) + beta[g] * (pwr - pw))
+        fhs[g] = fg * fhs[g]
+        if MATERIAL_FRAME:
+            fms[g] = fg * fms[g]
+        fspeed[g] = physics.fmax(physics.fmax(fspeed[g], sl), sr)
 
     # ---------------------------------------------------------- face values
 
@@ -562,13 +631,14 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             ve[i] = ve_
 
     @piece
-    def face_fluxes(h, q, v, lam, beta, hw, vw, he, ve, fhs, fad, pws, fms, fspeed, c, a, b,
-                    lhdx):
+    def face_fluxes(h, q, v, lam, beta, hw, vw, he, ve, fhs, fad, pws, fms, fspeed, gcorr, c, a,
+                    b, lhdx, fg):
         """The fluxes at faces a..b+1 (rows W_FH, W_FADV, W_PW, W_FM); returns the largest speed.
 
         Face f lies between cells f - 1 and f; between two cells at rest
         physics.rest_face, else physics.hll_face.  Face 2 is the upslope wall:
-        nothing crosses it.
+        nothing crosses it.  With a gate, its face is then blended with a wall
+        by its opening fraction fg (gate_blend, into gcorr).
         """
         h_dry = c.h_dry
         for f in range(a, b + 2):
@@ -591,6 +661,9 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                     fms[f] = fh * lam_face(h, v, lam, f - 1, 1.0, h_dry, lhdx)
                 else:
                     fms[f] = fh * lam_face(h, v, lam, f, -1.0, h_dry, lhdx)
+        if GATE:
+            # one face, after the loop: the loop itself stays as it is (and vectorised)
+            gate_blend(beta, hw, vw, he, ve, fhs, fad, pws, fms, fspeed, gcorr, c, a, b, fg)
         if a == 2:
             fhs[2] = 0.0
             if MATERIAL_FRAME:
@@ -626,7 +699,7 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
 
     @piece
     def new_momenta(h, q, lh, hn, qn, lhn, v, lam, beta, kk, dlam, csig, vcaps, fad, pws, fms,
-                    sin_t, cos_t, kappa, c, a, e, dt, r):
+                    gcorr, sin_t, cos_t, kappa, c, a, e, dt, r):
         """The stage's momenta of cells a..e into qn (and the tracer into lhn).
 
         The explicit fluxes and sources; then, without earth pressure,
@@ -650,6 +723,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 hm = h[i]
             qs = (q[i] - r * ((fad[i + 1] - fad[i]) + beta[i] * (pws[i + 1] - pws[i]))
                   + dt * g * sin_t[i] * hm)
+            if GATE:
+                # each gate cell's own blend of the gate face (gate_blend); 0 elsewhere,
+                # read in every cell so that the loop stays free of branches
+                qs -= r * gcorr[i]
             acc_i = g * abs(sin_t[i])
             if EARTH_PRESSURE and PORE_PRESSURE:
                 # The part of the longitudinal stress from the pore-pressure gradient
@@ -695,8 +772,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
         """
 
         @piece
-        def sweep(h, q, lh, hn, qn, lhn, w, bed, c, a, b, dt, h_scale):
+        def sweep(h, q, lh, hn, qn, lhn, w, bed, c, a, b, dt, h_scale, fg):
             """Face fluxes of cells a..b and/or one forward-Euler stage into (hn, qn, lhn).
+
+            ``fg`` is the gate's opening fraction for the stage's fluxes (1 without a gate).
 
             The fluxes come from the cell coefficients in w (cell_coefficients)
             and are left in rows W_FH, W_FADV, W_PW (and W_FM).  The update:
@@ -746,14 +825,14 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                             w[W_HE], w[W_VE], c, a, b, 0.5 * dt, 0.5 * r)
                 # the tracer's face values move half a step with the Hancock step only
                 smax = face_fluxes(h, q, v, lam, beta, w[W_HW], w[W_VW], w[W_HE], w[W_VE],
-                                   fhs, fad, pws, fms, w[W_S], c, a, b,
-                                   0.5 * r if HANCOCK else 0.0)
+                                   fhs, fad, pws, fms, w[W_S], w[W_GATE], c, a, b,
+                                   0.5 * r if HANCOCK else 0.0, fg)
             if not UPDATE:
                 return smax, STAGE_OK, -1, 0.0, empty_tally(a, b)
             e, clipped = new_depths(h, fhs, hn, a, b, r, -NEG_TOL * h_scale)
             vcaps = w[W_VCAP]
             new_momenta(h, q, lh, hn, qn, lhn, v, lam, beta, kk, dlam, w[W_C], vcaps, fad, pws,
-                        fms, sin_t, cos_t, kappa, c, a, e, dt, r)
+                        fms, w[W_GATE], sin_t, cos_t, kappa, c, a, e, dt, r)
             if EARTH_PRESSURE:
                 if e < b:
                     return smax, STAGE_NEGATIVE, e + 1, clipped, empty_tally(a, b)
@@ -783,10 +862,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
     flux_update = make_sweep(True, True)   # every other stage
 
     @piece
-    def faces(h, q, lh, w, bed, c, a, b, dt, mass):
+    def faces(h, q, lh, w, bed, c, a, b, dt, mass, fg):
         """Cell coefficients and face fluxes for cells a..b; returns the max face speed."""
         cell_coefficients(h, q, lh, w, bed, c, a, b, mass)
-        return fluxes(h, q, lh, h, q, lh, w, bed, c, a, b, dt, 0.0)[0]
+        return fluxes(h, q, lh, h, q, lh, w, bed, c, a, b, dt, 0.0, fg)[0]
 
     @point
     def resist(qs, hn, vcap, v, lam, cos_t, kappa, c, dt):
@@ -1040,15 +1119,20 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 cmax = cell_coefficients(h, q, lh, w, bed, c, a, b, mass)
                 sest = max(cmax, s_prev)
                 dt = t_stop - t if sest <= 0.0 else min(cfl * dx / sest, dt_acc, t_stop - t)
+                # the gate's opening at mid-step (every stage of a one-stage scheme's step)
+                fg = gate_fraction(t + 0.5 * dt, c)
                 smax, code, bad, clip, summary = flux_update(h, q, lh, h2, q2, lh2, w, bed, c,
-                                                             a, b, dt, h_scale)
+                                                             a, b, dt, h_scale, fg)
                 if smax * dt > 1.5 * cfl * dx:
                     dt = min(cfl * dx / smax, dt_acc)
+                    fg = gate_fraction(t + 0.5 * dt, c)
                     smax, code, bad, clip, summary = flux_update(h, q, lh, h2, q2, lh2, w, bed,
-                                                                 c, a, b, dt, h_scale)
+                                                                 c, a, b, dt, h_scale, fg)
                 s_prev = smax
             else:
-                smax = faces(h, q, lh, w, bed, c, a, b, 0.0, mass)
+                # SSP-RK2's first stage: the gate's opening at the step's start
+                fg = gate_fraction(t, c)
+                smax = faces(h, q, lh, w, bed, c, a, b, 0.0, mass, fg)
                 code = STAGE_OK
                 bad = -1
                 clip = 0.0
@@ -1061,7 +1145,10 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                 st_i[I_FAIL] = a
                 status = ST_FAILED
                 break
-            if smax <= 0.0 and c.early_stop:
+            # a state behind a gate that is not yet fully open is not final: the early
+            # stops below wait for it (gate_fraction is 1 without a gate)
+            gate_open = gate_fraction(t, c) >= 1.0
+            if smax <= 0.0 and c.early_stop and gate_open:
                 # Every face has both sides at or below h_dry: no wave can move
                 # anything, ever; the state is final (only dry films are left).
                 status = ST_STOPPED
@@ -1075,12 +1162,13 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             tries = 0
             while True:
                 if HANCOCK and tries > 0:
+                    fg = gate_fraction(t + 0.5 * dt, c)
                     _, code, bad, clip, summary = flux_update(h, q, lh, h2, q2, lh2, w, bed, c,
-                                                              a, b, dt, h_scale)
+                                                              a, b, dt, h_scale, fg)
                 elif not HANCOCK:
                     # SSP-RK2's first stage: its fluxes do not depend on dt
                     _, code, bad, clip, summary = update(h, q, lh, h2, q2, lh2, w, bed, c, a, b,
-                                                         dt, h_scale)
+                                                         dt, h_scale, fg)
                 out = w[W_FH, n + 2] if b == n + 1 else 0.0
                 if code == STAGE_OK and two:
                     # The two cells beside the range on each side are dry (or
@@ -1091,8 +1179,11 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
                         lh2[i] = lh[i]
                     grid.fill_ghosts(h2, q2, lh2, n)
                     cell_coefficients(h2, q2, lh2, w, bed, c, a, b, summary[5])
+                    # stage 2: SSP-RK2's at t + dt; the one-stage scheme's Heun step from
+                    # rest keeps its mid-step opening
+                    f2 = fg if HANCOCK else gate_fraction(t + dt, c)
                     _, code, bad, clip2, _ = flux_update(h2, q2, lh2, hn, qn, lhn, w, bed, c, a,
-                                                         b, dt, h_scale)
+                                                         b, dt, h_scale, f2)
                     clip = 0.5 * (clip + clip2)
                     if b == n + 1:
                         out = 0.5 * (out + w[W_FH, n + 2])
@@ -1144,11 +1235,14 @@ def _build(effects: frozenset, scheme: str, frame: str) -> Stepper:
             # the spare (the state before the step, or stage 1) is zero outside the
             # range the next step writes
             clear_outside(h2, q2, lh2, a, b, max(2, lo - 2), min(n + 1, hi + 2))
-            if c.early_stop and at_rest and not moving and not changed and not drained:
+            if (c.early_stop and at_rest and not moving and not changed and not drained
+                    and gate_open):
                 # This step started and ended with every cell at rest and moved no
                 # mass (and, with consolidation, changed no lam): friction held
                 # every cell, and the next step would repeat it exactly.  The
-                # state is final.
+                # state is final.  (With a gate: only if it was fully open over
+                # the whole step, gate_open at its start, which every stage's
+                # opening is at or after.)
                 status = ST_STOPPED
                 break
             at_rest = not moving
