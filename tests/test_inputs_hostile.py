@@ -249,6 +249,10 @@ EXTREME_CASES = [
     (["material.fluid_viscosity=1.0e+300"], ["material.fluid_viscosity", "[0, 10000] Pa s"]),
     (["material.profile_m=1.0e+300"], ["material.profile_m", "[0, 100]"]),
     (["output.depth_threshold=1.0e+300"], ["output.depth_threshold", "(0, 1000] m"]),
+    (["release.gate={start: 1.0e+308, duration: 0.5}"], ["release.gate.start", "1e+308",
+                                                          "[0, 1e+06] s"]),
+    (["release.gate={start: 0.2, duration: .inf}"], ["release.gate.duration", "inf",
+                                                      "finite"]),
     (["description=" + "d" * 2000], ["description", "at most 1000 characters",
                                      "(2,000 characters)"]),
 ]

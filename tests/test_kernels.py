@@ -122,24 +122,29 @@ OWNED = {
     "consolidation": ["physics11consolidate", "drain"],
     "hancock": ["predict"],
     "rk2": ["reconstruct"],
+    "gate": ["gate_blend", "gate_fraction"],
 }
-IR_CASES = [([], "hll2", "flow"), (ALL, "hll2", "material"), (ALL, "hll2-rk2", "flow"),
-            (["viscous"], "hll1", "flow"), (["bed_friction", "pore_pressure"], "hll2", "flow"),
-            (["bed_friction", "curvature", "earth_pressure"], "hll2-rk2", "flow"),
-            (ALL + ["consolidation"], "hll2", "material"),
-            (["pore_pressure", "consolidation"], "hll2-rk2", "material")]
+IR_CASES = [([], "hll2", "flow", False), (ALL, "hll2", "material", False),
+            (ALL, "hll2-rk2", "flow", False), (["viscous"], "hll1", "flow", False),
+            (["bed_friction", "pore_pressure"], "hll2", "flow", False),
+            (["bed_friction", "curvature", "earth_pressure"], "hll2-rk2", "flow", False),
+            (ALL + ["consolidation"], "hll2", "material", False),
+            (["pore_pressure", "consolidation"], "hll2-rk2", "material", False),
+            (ALL, "hll2", "material", True), (["bed_friction"], "hll2-rk2", "flow", True)]
 IR_SCRIPT = """
 import json, re, sys
 from solver.scene import load_scene
 from solver.simulate import run
 from solver.kernels.stepper import make_stepper
 out = []
-for eff, scheme, frame in json.loads(sys.argv[1]):
+for eff, scheme, frame, gate in json.loads(sys.argv[1]):
     ov = [("effects", eff), ("numerics.scheme", scheme), ("pore_pressure.frame", frame),
           ("numerics.t_end", 0.05), ("output.times", [0.05]), ("material.fluid_viscosity", 0.5),
           ("material.hydraulic_diffusivity", 1e-3)]
+    if gate:
+        ov.append(("release.gate", {"start": 0.01, "duration": 0.02}))
     run(load_scene("surge-runout", ov), progress=lambda m: None)
-    adv = make_stepper(eff, scheme, frame).advance
+    adv = make_stepper(eff, scheme, frame, gate=gate).advance
     ir = adv.inspect_llvm(adv.signatures[0])
     out.append(sorted(set(re.findall(r'(?:define|declare)[^@]*@"?([^"(]+)', ir))))
 print(json.dumps(out))
@@ -163,9 +168,11 @@ def test_effects_not_compiled_in(tmp_path):
     res = subprocess.run([sys.executable, "-c", IR_SCRIPT, json.dumps(IR_CASES)], env=env,
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-3000:]
-    for (effects, scheme, frame), names in zip(IR_CASES, json.loads(res.stdout)):
+    for (effects, scheme, frame, gate), names in zip(IR_CASES, json.loads(res.stdout)):
         pore = "pore_pressure" in effects
         on = set(effects) | {"hancock" if SCHEMES[scheme][1] == "hancock" else "rk2"}
+        if gate:
+            on.add("gate")
         if pore:
             on.add("material_frame" if frame == "material" else "flow_frame")
         if "bed_friction" not in effects:

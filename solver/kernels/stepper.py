@@ -312,13 +312,11 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
 
     @point
     def gate_fraction(t, c):
-        """The gate's opening fraction f at time t (s): 1 without a gate.
+        """The gate's opening fraction f at time t (s) (called only with GATE).
 
         clip((t - start) / duration, 0, 1), a jump at start for a duration of
         0; exactly 1 once the gate is open.
         """
-        if not GATE:
-            return 1.0
         if c.gate_duration > 0.0:
             return physics.fmin(physics.fmax((t - c.gate_start) / c.gate_duration, 0.0), 1.0)
         return 1.0 if t >= c.gate_start else 0.0
@@ -1119,19 +1117,25 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
                 cmax = cell_coefficients(h, q, lh, w, bed, c, a, b, mass)
                 sest = max(cmax, s_prev)
                 dt = t_stop - t if sest <= 0.0 else min(cfl * dx / sest, dt_acc, t_stop - t)
-                # the gate's opening at mid-step (every stage of a one-stage scheme's step)
-                fg = gate_fraction(t + 0.5 * dt, c)
+                # the gate's opening at mid-step (every stage of a one-stage scheme's step);
+                # without a gate, 1 and no call (the code is the code without the switch)
+                fg = 1.0
+                if GATE:
+                    fg = gate_fraction(t + 0.5 * dt, c)
                 smax, code, bad, clip, summary = flux_update(h, q, lh, h2, q2, lh2, w, bed, c,
                                                              a, b, dt, h_scale, fg)
                 if smax * dt > 1.5 * cfl * dx:
                     dt = min(cfl * dx / smax, dt_acc)
-                    fg = gate_fraction(t + 0.5 * dt, c)
+                    if GATE:
+                        fg = gate_fraction(t + 0.5 * dt, c)
                     smax, code, bad, clip, summary = flux_update(h, q, lh, h2, q2, lh2, w, bed,
                                                                  c, a, b, dt, h_scale, fg)
                 s_prev = smax
             else:
                 # SSP-RK2's first stage: the gate's opening at the step's start
-                fg = gate_fraction(t, c)
+                fg = 1.0
+                if GATE:
+                    fg = gate_fraction(t, c)
                 smax = faces(h, q, lh, w, bed, c, a, b, 0.0, mass, fg)
                 code = STAGE_OK
                 bad = -1
@@ -1146,8 +1150,10 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
                 status = ST_FAILED
                 break
             # a state behind a gate that is not yet fully open is not final: the early
-            # stops below wait for it (gate_fraction is 1 without a gate)
-            gate_open = gate_fraction(t, c) >= 1.0
+            # stops below wait for it
+            gate_open = True
+            if GATE:
+                gate_open = gate_fraction(t, c) >= 1.0
             if smax <= 0.0 and c.early_stop and gate_open:
                 # Every face has both sides at or below h_dry: no wave can move
                 # anything, ever; the state is final (only dry films are left).
@@ -1162,7 +1168,8 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
             tries = 0
             while True:
                 if HANCOCK and tries > 0:
-                    fg = gate_fraction(t + 0.5 * dt, c)
+                    if GATE:
+                        fg = gate_fraction(t + 0.5 * dt, c)
                     _, code, bad, clip, summary = flux_update(h, q, lh, h2, q2, lh2, w, bed, c,
                                                               a, b, dt, h_scale, fg)
                 elif not HANCOCK:
@@ -1181,7 +1188,9 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
                     cell_coefficients(h2, q2, lh2, w, bed, c, a, b, summary[5])
                     # stage 2: SSP-RK2's at t + dt; the one-stage scheme's Heun step from
                     # rest keeps its mid-step opening
-                    f2 = fg if HANCOCK else gate_fraction(t + dt, c)
+                    f2 = fg
+                    if GATE and not HANCOCK:
+                        f2 = gate_fraction(t + dt, c)
                     _, code, bad, clip2, _ = flux_update(h2, q2, lh2, hn, qn, lhn, w, bed, c, a,
                                                          b, dt, h_scale, f2)
                     clip = 0.5 * (clip + clip2)
