@@ -71,7 +71,9 @@ def test_gate_open_at_zero_is_no_gate(scheme, frame):
 
 def test_opening_limits_the_flow():
     """While it opens, less passes than without the gate, and less the slower it opens."""
-    times = [0.2, 0.3, 0.4, 0.5, 0.6, 0.75, 1.0]
+    # (0.15 s: a snapshot is interpolated within its step, and a step that ends after
+    # 0.2 s has its mid-step opening above 0: the steps here are ~0.01 s)
+    times = [0.15, 0.3, 0.4, 0.5, 0.6, 0.75, 1.0]
     ov = SMALL + ["numerics.t_end=1.5", f"output.times={times}"]
     free = quiet(load_scene(FLUME, ov))
     dx = load_scene(FLUME, ov).grid().dx
@@ -83,7 +85,7 @@ def test_opening_limits_the_flow():
         passed[duration] = on_bed(r, dx)
         arrival[duration] = r.summary["gauges"][0]["arrival_time"]
     v_free = on_bed(free, dx)
-    assert v_free[0] > 0.0                      # without the gate the flow is out by 0.2 s
+    assert v_free[0] > 0.0                      # without the gate the flow is out by 0.15 s
     for d, v in passed.items():
         assert v[0] == 0.0, d                   # nothing passes before the gate opens
         assert np.all(v[1:] < v_free[1:]), (d, v, v_free)
@@ -144,6 +146,8 @@ def test_early_stop_waits_for_the_gate():
     bed = r.x > 0.0
     # at rest behind the gate until it opens, to the bit
     assert np.array_equal(r.depth[1], r.depth[0]) and np.array_equal(r.depth[2], r.depth[0])
+    # (the wall holds the cell at the gate: with the open face's pressure alone it would move)
+    assert np.all(r.velocity[:3] == 0.0)
     assert np.all(r.depth[:3, bed] == 0.0)
     # ... and not stopped then: after the opening it flows onto the bed
     assert s["t_stop"] > 1.0
