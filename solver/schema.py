@@ -331,7 +331,7 @@ class PorePressure:
 
 @dataclass(frozen=True)
 class Gate:
-    """The headgate at x = 0 (``release.gate``): it opens linearly from ``start`` over ``duration``.
+    """The headgate at x = 0 (``release.gate``), opening linearly from ``start`` over ``duration``.
 
     Its opening fraction f(t) = clip((t - start) / duration, 0, 1) (a jump from 0 to 1 at
     ``start`` for a duration of 0) scales the flow through the face at x = 0; the rest,
