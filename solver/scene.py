@@ -280,8 +280,9 @@ def parse_yaml(text: str, what: str, prefix: str = ""):
 def apply_overrides(data: dict, overrides) -> dict:
     """Apply ``KEY=VALUE`` strings (dotted keys, YAML values) to a scene dict.
 
-    A key given twice as a string (``--set a=1 --set a=2``) is refused rather than the last
-    one silently winning; a ``(key, value)`` pair after the strings overrides them (the
+    A key given twice as a string (``--set a=1 --set a=2``), or with the mapping that holds
+    it (``--set a.b=1 --set a={b: 2}``), is refused rather than the last one silently
+    winning; a ``(key, value)`` pair after the strings overrides them (the
     accuracy study sets its own ``numerics.cells`` over the user's this way).
     """
     data = copy.deepcopy(data)
@@ -291,10 +292,16 @@ def apply_overrides(data: dict, overrides) -> dict:
             if "=" not in item:
                 raise InputError("--set", item, "KEY=VALUE with a dotted scene key")
             key, text = item.split("=", 1)
-            if key.strip() in given:
-                raise InputError("--set", item, "each scene key once",
-                                 f"{key.strip()} is also set by --set {given[key.strip()]}")
-            given[key.strip()] = item
+            k = key.strip()
+            # the same key twice, or a key and a mapping that holds it (release.gate.start
+            # and release.gate): either way one would silently replace the other
+            clash = next((g for g in given if g == k or g.startswith(k + ".")
+                          or k.startswith(g + ".")), None)
+            if clash is not None:
+                raise InputError("--set", item, "each scene key once, and not both a key and "
+                                 "the mapping that holds it",
+                                 f"{k} is also set by --set {given[clash]}")
+            given[k] = item
             value = load_yaml_text(text, f"--set {key.strip()}", key.strip())
         else:
             key, value = item

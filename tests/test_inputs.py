@@ -68,6 +68,12 @@ CASES = [
     (["material.phi_bed_deg=30", "material.phi_bed_deg=26"],
      ["--set", "material.phi_bed_deg=26", "each scene key once",
       "also set by --set material.phi_bed_deg=30"]),
+    # a key and the mapping that holds it, in either order: one would replace the other
+    (["release.gate.start=0.25", "release.gate={start: 0.2, duration: 0.55}"],
+     ["--set", "release.gate={start: 0.2, duration: 0.55}", "not both a key and the mapping",
+      "also set by --set release.gate.start=0.25"]),
+    (["material={phi_bed_deg: 28, phi_int_deg: 42}", "material.phi_bed_deg=30"],
+     ["--set", "material.phi_bed_deg=30", "also set by --set material={phi_bed_deg: 28"]),
 ]
 
 
