@@ -502,10 +502,9 @@ def resolved_scene(cfg: dict):
             # a sampled key that the scene needs (e.g. the diffusivity once consolidation is
             # listed): each sample has its value, but the base scene (the report's base run,
             # the corners' checks) is a scene of its own
-            why = (f"{why}; it is a study parameter, and the study's base scene needs a value "
-                   f"too: give one in study.scene_overrides") if why else (
-                "it is a study parameter, and the study's base scene needs a value too: give "
-                "one in study.scene_overrides")
+            hint = ("it is a study parameter, and the study's base scene needs a value too: "
+                    "give one in study.scene_overrides")
+            why = f"{why}; {hint}" if why else hint
         raise InputError(where, e.value, e.allowed, why) from None
 
 
