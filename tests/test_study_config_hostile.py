@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from solver.errors import InputError
+from solver.errors import InputError, short_repr
 from solver.study import config as C
 from solver.study.sample import sample, study_spec
 from solver.study.testing import tiny_config
@@ -239,7 +239,8 @@ def test_scene_file_not_utf8(tmp_path):
     cfg = tiny_config()
     cfg["study"]["scene"] = str(p)
     msg = refusal(cfg)
-    assert msg.startswith(f"config study.scene: got '{p}'") and "UTF-8" in msg and "0xe9" in msg
+    assert (msg.startswith(f"config study.scene: got {short_repr(str(p))}") and "UTF-8" in msg
+            and "0xe9" in msg)
 
 
 def test_spec_records_the_scene_file_and_hash():
@@ -303,7 +304,9 @@ def test_snakemake_stops_before_any_job(tmp_path, refused_address):
         (("study",), [1, 2], "config study: got [1, 2]; allowed: a mapping"),
         (("study", "scene_overrides", "gauges"), [],
          "config study.scene_overrides.gauges: got []; allowed: at least one gauge"),
-        (("study", "scene"), str(latin), f"config study.scene: got '{latin}'; allowed: "),
+        # (a long temporary path, as under pytest-xdist, is echoed cut: short_repr)
+        (("study", "scene"), str(latin),
+         f"config study.scene: got {short_repr(str(latin))}; allowed: "),
         (("study", "outputs"), ["runout_speed"],
          "config study.outputs[0]: got 'runout_speed'; allowed: one of: arrival_time, "
          "peak_depth"),
