@@ -133,6 +133,33 @@ def largest(x, a, b):
     return m
 
 
+@njit(**JIT)
+def mass_sum(h, a, b):
+    """The sum of h[a..b] (m), in four interleaved partial sums added at the end.
+
+    One fixed order, so every caller (the time stepper's passes, the initial
+    flow-frame profile) gets the same number for the same state.  A single
+    running sum is a chain of dependent additions that LLVM may not reorder
+    (no fast-math ``reassoc``): 0.55 us for the flume's 622 cells against
+    0.14 us with four chains (measured; it is taken once a step).
+    """
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    i = a
+    while i + 3 <= b:
+        s0 += h[i]
+        s1 += h[i + 1]
+        s2 += h[i + 2]
+        s3 += h[i + 3]
+        i += 4
+    while i <= b:
+        s0 += h[i]
+        i += 1
+    return (s0 + s1) + (s2 + s3)
+
+
 @njit(**POINT)
 def zero(a, b):
     """No slope: piecewise-constant (first-order) reconstruction."""
@@ -421,8 +448,8 @@ def flow_frame_lambda(s, head, body, head_fraction, ramp_fraction):
 def flow_frame_extent(h, x, a, b, mass, extent_fraction):
     """The flow's current extent (x_tail, x_front) (m) for :func:`flow_frame_profile`.
 
-    ``mass`` is the sum of h[a..b] in that order (the caller may have summed it
-    in another loop).  The extent runs from the tail, behind which lies
+    ``mass`` is :func:`mass_sum` of h[a..b] (the caller may have taken it in
+    another pass).  The extent runs from the tail, behind which lies
     ``extent_fraction`` of the mass in cells a..b, to the front, ahead of
     which lies as much; both ends are found inside a cell, with the mass
     spread evenly over it.
@@ -464,10 +491,7 @@ def flow_frame_profile(h, x, a, b, lo, hi, head, body, head_fraction, ramp_fract
     lam in every cell; the outputs jumped between neighbouring inputs.)  The
     time stepper does the same in its own loops (solver.kernels.stepper).
     """
-    mass = 0.0
-    for i in range(a, b + 1):
-        mass += h[i]
-    x_tail, x_front = flow_frame_extent(h, x, a, b, mass, extent_fraction)
+    x_tail, x_front = flow_frame_extent(h, x, a, b, mass_sum(h, a, b), extent_fraction)
     inv_length = 1.0 / max(x_front - x_tail, x[3] - x[2])
     for i in range(lo, hi + 1):
         s = (x_front - x[i]) * inv_length

@@ -83,8 +83,9 @@ fluxes (``face_fluxes``), the new depths and momenta (``new_depths``,
 ``new_momenta``), the ramp's implicit step run by run and friction
 (``resist_all``), and the new state's flags.  What keeps a loop scalar is
 kept out of it: a running maximum (``physics.largest``, a vectorised maxnum
-reduction, is taken apart), a sum in cell order (``wet_mass``), an early
-exit (the scans for the wet range and for a bad cell), and any call: the
+reduction, is taken apart), a sum's chain of dependent additions (``wet_mass``
+adds in four chains, ``physics.mass_sum``), an early exit (the scans for the
+wet range and for a bad cell), and any call: the
 per-cell pieces (``@point``) and the point-wise plug-ins (``physics.POINT``)
 are inlined by numba, and min, max and sqrt are compare-and-select and LLVM
 intrinsics (``physics.fmin``, ``fmax``, ``sqrt``: numba's builtins are calls).
@@ -447,15 +448,13 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
     def wet_mass(h, a, b):
         """The sum of the depths of cells a..b (m) where the flow-frame extent needs it, else 0.
 
-        Summed in cell order (also for a new state, :func:`wet_summary`), so
-        the extent (physics.flow_frame_extent) sees the same number whichever
-        pass computed it.
+        physics.mass_sum, one fixed order (also for a new state,
+        :func:`wet_summary`), so the extent (physics.flow_frame_extent) sees the
+        same number whichever pass computed it.
         """
-        mass = 0.0
         if FLOW_FRAME:
-            for i in range(a, b + 1):
-                mass += h[i]
-        return mass
+            return physics.mass_sum(h, a, b)
+        return 0.0
 
     @piece
     def cell_state(h, q, lh, v, lam, x, c, lo, hi, x_front, inv_length):
