@@ -1,0 +1,194 @@
+"""The floor under the study pipeline's fixed cost: what starting its processes costs alone.
+
+    python benchmarks/pipeline_floor.py [--repeat 3] [--N 64] [--noise-samples 32]
+                                        [--folder DIR] [--keep DIR]
+
+Issue 9 asks the fixed cost around a 768-run study (Snakemake itself, sample, the
+cluster's start, analyze, report) to be under 10 s.  ``benchmarks/pipeline.py`` measures
+that cost; this script measures how much of it is processes starting and importing their
+libraries, which no change inside a job can remove.  It
+
+1. runs a study of ``benchmarks/pipeline.py``'s shape (N = 64, 96 noise runs,
+   ``accuracy_in_report: false``) through ``snakemake -j2`` once, untimed, unless
+   ``--folder`` names a finished one;
+2. for each of the jobs ``sample``, ``analyze`` and ``report``: takes its exact shell command
+   from ``snakemake -n -p --forcerun sample`` in that folder, runs it ``--repeat`` times in turn
+   as it is (wall time) and under ``python -X importtime`` (the sum of every top-level import,
+   those done inside functions too), and times a bare interpreter (``python -c pass``);
+   a job's work is its wall time less the interpreter's start and its imports (the report
+   is run with ``--processes 2``, as ``snakemake -j2`` runs it);
+3. times Snakemake's own floor: the same chain of four jobs (sample -> simulate -> analyze ->
+   report, and ``all``) whose commands are ``true``, through ``snakemake -j2`` in a fresh
+   folder, and a dry run of the finished study (reading the workflow and its config check);
+4. reads the cluster's start and the workers' warm-up from the simulate job's log.
+
+It prints the medians and the floor: Snakemake's null chain + each job's interpreter and
+imports + the cluster's start, against the 10 s target.  Run it with the machine otherwise
+idle: the load is printed before each timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shlex
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from pipeline import ROOT, _env, _load, log_times, run_once, snakemake_cmd, write_config
+
+JOBS = ("sample", "analyze", "report")
+
+NULL_SNAKEFILE = """\
+# the study's chain of jobs, each a command that does nothing
+rule all:
+    input: "report.html"
+rule sample:
+    output: "samples.csv", "study.json"
+    shell: "true; touch {output}"
+rule simulate:
+    input: "samples.csv", "study.json"
+    output: "study.zarr.done", "noise.zarr.done"
+    shell: "true; touch {output}"
+rule analyze:
+    input: "study.zarr.done", "noise.zarr.done"
+    output: "sobol.zarr.done"
+    shell: "true; touch {output}"
+rule report:
+    input: "study.zarr.done", "sobol.zarr.done", "noise.zarr.done"
+    output: "report.html"
+    shell: "true; touch {output}"
+"""
+
+
+def job_commands(folder: Path, cfgfile: Path) -> dict:
+    """{rule: its shell command, without the ``2>&1 | tee LOG`` and the marker step}."""
+    cmd = snakemake_cmd(ROOT, folder, cfgfile) + ["-n", "-p", "--forcerun", "sample"]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=_env(ROOT), check=True).stdout
+    found = {}
+    rule = None
+    for line in out.splitlines():
+        m = re.match(r"(?:local)?rule (\w+):", line)
+        if m:
+            rule = m.group(1)
+        elif line.startswith("Shell command: ") and rule in JOBS:
+            sh = line[len("Shell command: "):].split(" 2>&1 | tee ")[0]
+            if rule == "report":
+                # snakemake -j2 gives the report its 2 threads; a dry run says 1
+                sh = sh.replace("--processes 1", "--processes 2")
+            found[rule] = sh
+    missing = [j for j in JOBS if j not in found]
+    if missing:
+        raise SystemExit(f"pipeline_floor: no shell command for {missing} in the dry run of "
+                         f"{folder}")
+    return found
+
+
+def timed(args, cwd: Path, env=None) -> tuple:
+    """(wall seconds, stderr) of one command."""
+    t0 = time.perf_counter()
+    r = subprocess.run(args, cwd=cwd, capture_output=True, text=True, env=env or _env(ROOT))
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"pipeline_floor: {args[:4]} failed (exit {r.returncode}):\n"
+                         + r.stderr[-2000:])
+    return wall, r.stderr
+
+
+def import_seconds(stderr: str) -> float:
+    """The sum of the top-level imports' cumulative times in a ``-X importtime`` log (s)."""
+    total = 0
+    for line in stderr.splitlines():
+        m = re.match(r"import time:\s+\d+ \|\s+(\d+) \| (\S.*)$", line)
+        if m:  # a name with no leading space: imported at top level (or in a function)
+            total += int(m.group(1))
+    return total * 1e-6
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--repeat", type=int, default=3, help="timings of each job (default 3)")
+    p.add_argument("--N", type=int, default=64, help="Sobol base size of the study (12 N runs)")
+    p.add_argument("--noise-samples", type=int, default=32, help="study.noise.samples")
+    p.add_argument("--folder", default=None,
+                   help="a finished study folder of benchmarks/pipeline.py (--keep); else one "
+                        "is made, untimed")
+    p.add_argument("--keep", default=None, help="keep the folders made here in this folder")
+    a = p.parse_args(argv)
+    base = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="pipeline-floor-"))
+    base.mkdir(parents=True, exist_ok=True)
+    py = sys.executable
+    print(f"pipeline floor: {os.cpu_count()} cores; python {py}")
+    if a.folder:
+        folder = Path(a.folder).resolve()
+        cfg = folder / "pipeline.yaml"
+    else:
+        folder = base / "study"
+        if folder.exists():
+            shutil.rmtree(folder)
+        folder.mkdir()
+        cfg = write_config(folder, "pipeline", a.N, a.noise_samples, False)
+        t0 = time.perf_counter()
+        run_once(ROOT, folder, cfg, "pipeline")
+        print(f"  the study (untimed here) ran in {time.perf_counter() - t0:.1f} s: {folder}")
+    cmds = job_commands(folder, cfg)
+    logs = log_times(folder, "pipeline")
+
+    bare, walls, imps = [], {j: [] for j in JOBS}, {j: [] for j in JOBS}
+    for i in range(a.repeat):
+        print(f"  round {i + 1}/{a.repeat} (load before: {_load()})")
+        bare.append(timed([py, "-c", "pass"], folder)[0])
+        for j in JOBS:
+            args = shlex.split(cmds[j])
+            assert args[0] == "python", args
+            walls[j].append(timed([py] + args[1:], folder)[0])
+            imps[j].append(import_seconds(timed([py, "-X", "importtime"] + args[1:],
+                                                folder)[1]))
+
+    null_dir = base / "null"
+    if null_dir.exists():
+        shutil.rmtree(null_dir)
+    null_dir.mkdir()
+    (null_dir / "Snakefile").write_text(NULL_SNAKEFILE)
+    exe = Path(py).parent / "snakemake"
+    snake = str(exe) if exe.exists() else "snakemake"
+    null_runs, dry_runs = [], []
+    for i in range(a.repeat):
+        for f in null_dir.glob("*"):
+            if f.name != "Snakefile":
+                shutil.rmtree(f) if f.is_dir() else f.unlink()
+        null_runs.append(timed([snake, "-j2", "--quiet"], null_dir)[0])
+        dry_runs.append(timed(snakemake_cmd(ROOT, folder, cfg) + ["-n", "--quiet"], folder)[0])
+
+    med = statistics.median
+    start = med(bare)
+    print(f"\n  medians of {a.repeat} (s):")
+    print(f"  {'job':<10}{'wall':>8}{'python start':>14}{'imports':>10}{'work':>8}")
+    floor_jobs = 0.0
+    for j in JOBS:
+        w, im = med(walls[j]), med(imps[j])
+        floor_jobs += start + im
+        print(f"  {j:<10}{w:8.2f}{start:14.2f}{im:10.2f}{w - start - im:8.2f}")
+    cs = logs.get("cluster_start") or 0.0
+    print(f"  the cluster's start (simulate log): {cs:.2f} s; its workers' warm-up "
+          f"{(logs.get('warm_up') or 0.0):.2f} s (not counted)")
+    print(f"  Snakemake, a chain of the study's four jobs doing nothing: {med(null_runs):.2f} s; "
+          f"a dry run of the finished study: {med(dry_runs):.2f} s")
+    floor = med(null_runs) + floor_jobs + cs
+    real = sum(med(walls[j]) for j in JOBS) + med(null_runs) + cs
+    print(f"  FLOOR of the fixed cost as issue 9 lists it (Snakemake's null chain + each job's "
+          f"python start and imports + the cluster's start): {floor:.2f} s (target < 10 s); "
+          f"with the jobs' work: {real:.2f} s")
+    if not a.keep:
+        shutil.rmtree(base, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
