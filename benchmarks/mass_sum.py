@@ -32,29 +32,22 @@ def one_chain(h, a, b):
 
 
 @njit(**JIT)
-def _many_one(h, n, b):
+def _many(fn, h, n, b):
+    """n sums by ``fn`` (a dispatcher argument: numba compiles one _many per ``fn``, with a
+    direct call)."""
     x = 0.0
     for k in range(n):
-        x += one_chain(h, 2, b)
+        x += fn(h, 2, b)
         h[2] += 1.0e-300  # a new input each time: nothing is hoisted out of the loop
     return x
 
 
-@njit(**JIT)
-def _many_four(h, n, b):
-    x = 0.0
-    for k in range(n):
-        x += mass_sum(h, 2, b)
-        h[2] += 1.0e-300
-    return x
-
-
 def best_ns(fn, h, b, n, repeat):
-    fn(h, 10, b)
+    _many(fn, h, 10, b)
     best = float("inf")
     for _ in range(repeat):
         t0 = time.process_time()
-        fn(h, n, b)
+        _many(fn, h, n, b)
         best = min(best, time.process_time() - t0)
     return best / n * 1e9
 
@@ -69,8 +62,8 @@ def main(argv=None):
     for cells in a.cells:
         h = np.random.default_rng(1).random(cells + 4)
         b = cells + 1
-        one = best_ns(_many_one, h, b, n, a.repeat)
-        four = best_ns(_many_four, h, b, n, a.repeat)
+        one = best_ns(one_chain, h, b, n, a.repeat)
+        four = best_ns(mass_sum, h, b, n, a.repeat)
         print(f"{cells:6d} {one:13.0f} {four:12.0f} {one / four:6.2f}")
         if cells == 622:
             print(f"       the flume (2,087 steps): {one * 2087e-6:.2f} ms -> "
