@@ -12,7 +12,6 @@ themselves (``Result.nodes``).
 from __future__ import annotations
 
 import math
-import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -22,10 +21,9 @@ from solver.kernels import lagrangian as K
 from solver.kernels import layout as T
 from solver.kernels.physics import flow_frame_lambda
 from solver.scene import Scene
-from solver.simulate import Problem, Result, run_summary
+from solver.simulate import Problem, Result, advance_in_chunks, run_summary
 
-CHUNK_STEPS = 4000
-PROGRESS_AFTER = 2.0  # s of wall time before a run starts printing progress
+CHUNK_STEPS = 4000  # steps per kernel call (simulate.advance_in_chunks)
 
 
 def initial_elements(scene: Scene, n: int):
@@ -136,19 +134,8 @@ def run_lagrangian(scene: Scene, progress) -> Result:
     st_f = np.zeros(T.NF)
     st_i[T.I_HYD] = 1
     st_i[T.I_SNAP] = k0
-    args = lambda steps: (lx, le, bed, p.constants, nu_a, x_wall, x_end, p.t_end,  # noqa: E731
-                          steps, p.gauges, gst, hyd, p.times, snap_x, snap_u, snap_l, st_i,
-                          st_f)
-    stepper.advance(*args(0))  # loads the compiled kernel outside the timing
-    steps = 0
-    status = T.ST_TIME
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    last = t0
-    while st_f[T.F_T] < p.t_end:
-        stepper.advance(*args(CHUNK_STEPS))
-        steps += int(st_i[T.I_STEPS])
-        status = int(st_i[T.I_STATUS])
+
+    def failed(status, steps):
         if status == T.ST_FAILED:
             j = int(st_i[T.I_FAIL])
             xj = 0.5 * (lx[K.L_X, j] + lx[K.L_X, min(j + 1, n)])
@@ -161,16 +148,12 @@ def run_lagrangian(scene: Scene, progress) -> Result:
             raise SimulationError(
                 f"scene {scene.name}: the Lagrangian solution became non-finite at "
                 f"t = {st_f[T.F_T]:.6g} s, after {steps} steps")
-        if status in (T.ST_STOPPED, T.ST_EMPTY):
-            break
-        now = time.perf_counter()
-        if now - t0 > PROGRESS_AFTER and now - last > PROGRESS_AFTER:
-            last = now
-            progress(f"[{scene.name}] t = {st_f[T.F_T]:.3f} / {p.t_end:g} s "
-                     f"({100 * st_f[T.F_T] / p.t_end:.0f}%), {steps} steps, "
-                     f"{now - t0:.1f} s wall (lagrangian)")
-    wall = time.perf_counter() - t0
-    cpu = time.process_time() - c0
+
+    steps, _, status, wall, cpu = advance_in_chunks(
+        lambda steps: stepper.advance(lx, le, bed, p.constants, nu_a, x_wall, x_end, p.t_end,
+                                      steps, p.gauges, gst, hyd, p.times, snap_x, snap_u,
+                                      snap_l, st_i, st_f),
+        CHUNK_STEPS, st_i, st_f, p.t_end, failed, progress, scene.name, " (lagrangian)")
     ks = int(st_i[T.I_SNAP])
     snap_x[ks:], snap_u[ks:] = lx[K.L_X], lx[K.L_U]
     if drains:

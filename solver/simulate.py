@@ -228,6 +228,47 @@ def run_summary(scene: Scene, p: "Problem", arrival, peak, runout, status: int,
     return summary
 
 
+def advance_in_chunks(advance, chunk, st_i, st_f, t_end, failed, progress, name, label=""):
+    """Drive a kernel to ``t_end`` in calls of ``chunk`` steps, with progress; timed.
+
+    ``advance(steps)`` runs the kernel for at most ``steps`` steps (it is called once with
+    0 first, which loads the compiled kernel outside the timing); it reads and writes its
+    status in ``st_i`` and ``st_f`` (solver.kernels.layout's slots).  After each call
+    ``failed(status, steps)`` raises the scheme's SimulationError if the run failed; a
+    stopped or emptied state ends the run.  Progress lines every PROGRESS_AFTER s of wall
+    time, once a run has taken that long (``label`` is appended).
+
+    Returns
+    -------
+    steps, cells, status : int
+        Time steps, cell-updates (I_CELLS summed) and the last status (ST_*).
+    wall, cpu : float
+        The calls' wall and CPU time (s).
+    """
+    advance(0)
+    steps = 0
+    cells = 0
+    status = T.ST_TIME
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    last = t0
+    while st_f[T.F_T] < t_end:
+        advance(chunk)
+        steps += int(st_i[T.I_STEPS])
+        cells += int(st_i[T.I_CELLS])
+        status = int(st_i[T.I_STATUS])
+        failed(status, steps)
+        if status in (T.ST_STOPPED, T.ST_EMPTY):
+            break
+        now = time.perf_counter()
+        if now - t0 > PROGRESS_AFTER and now - last > PROGRESS_AFTER:
+            last = now
+            progress(f"[{name}] t = {st_f[T.F_T]:.3f} / {t_end:g} s "
+                     f"({100 * st_f[T.F_T] / t_end:.0f}%), {steps} steps, "
+                     f"{now - t0:.1f} s wall{label}")
+    return steps, cells, status, time.perf_counter() - t0, time.process_time() - c0
+
+
 def run(scene: Scene, progress=None) -> Result:
     """Simulate ``scene`` to ``numerics.t_end``.
 
@@ -286,20 +327,8 @@ def run(scene: Scene, progress=None) -> Result:
     snap[:, :k0] = u[:, None, :]
     st_i[T.I_SNAP] = k0
     kern = p.kernel.advance
-    args = lambda steps: (u, w, p.bed, p.constants, p.t_end, steps,  # noqa: E731
-                          p.gauge_i, p.gauge_w, gst, hyd, p.times, snap, st_i, st_f)
-    kern(*args(0))  # zero steps: loads the compiled kernel outside the timing
-    steps = 0
-    cells = 0
-    status = T.ST_TIME
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    last_report = t0
-    while st_f[T.F_T] < p.t_end:
-        kern(*args(CHUNK_STEPS))
-        steps += int(st_i[T.I_STEPS])
-        cells += int(st_i[T.I_CELLS])
-        status = int(st_i[T.I_STATUS])
+
+    def failed(status, steps):
         if status == T.ST_FAILED:
             c = int(st_i[T.I_FAIL]) - 2
             xc = p.grid.x[min(max(c, 0), n - 1)]
@@ -307,16 +336,11 @@ def run(scene: Scene, progress=None) -> Result:
                 f"scene {scene.name}: the solution became non-finite or negative at "
                 f"t = {st_f[T.F_T]:.6g} s, x = {xc:.4g} m (cell {c}), after {steps} steps "
                 f"(dt = {st_f[T.F_DT]:.3g} s); try a smaller numerics.cfl or another scheme")
-        if status in (T.ST_STOPPED, T.ST_EMPTY):
-            break
-        now = time.perf_counter()
-        if now - t0 > PROGRESS_AFTER and now - last_report > PROGRESS_AFTER:
-            last_report = now
-            progress(f"[{scene.name}] t = {st_f[T.F_T]:.3f} / {p.t_end:g} s "
-                     f"({100 * st_f[T.F_T] / p.t_end:.0f}%), {steps} steps, "
-                     f"{now - t0:.1f} s wall")
-    wall = time.perf_counter() - t0
-    cpu = time.process_time() - c0
+
+    steps, cells, status, wall, cpu = advance_in_chunks(
+        lambda steps: kern(u, w, p.bed, p.constants, p.t_end, steps, p.gauge_i, p.gauge_w,
+                           gst, hyd, p.times, snap, st_i, st_f),
+        CHUNK_STEPS, st_i, st_f, p.t_end, failed, progress, scene.name)
     # A stopped or emptied state is final: later snapshots and samples equal it.
     ks = int(st_i[T.I_SNAP])
     snap[:, ks:] = u[:, None, :]
