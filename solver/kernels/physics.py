@@ -140,8 +140,8 @@ def mass_sum(h, a, b):
     One fixed order, so every caller (the time stepper's passes, the initial
     flow-frame profile) gets the same number for the same state.  A single
     running sum is a chain of dependent additions that LLVM may not reorder
-    (no fast-math ``reassoc``): 0.55 us for the flume's 622 cells against
-    0.14 us with four chains (measured; it is taken once a step).
+    (no fast-math ``reassoc``): 0.53 us for the flume's 622 cells against
+    0.14 us with four chains (benchmarks/mass_sum.py; it is taken once a step).
     """
     s0 = 0.0
     s1 = 0.0

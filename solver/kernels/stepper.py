@@ -89,9 +89,12 @@ wet range and for a bad cell), and any call: the
 per-cell pieces (``@point``) and the point-wise plug-ins (``physics.POINT``)
 are inlined by numba, and min, max and sqrt are compare-and-select and LLVM
 intrinsics (``physics.fmin``, ``fmax``, ``sqrt``: numba's builtins are calls).
-Every cell's arithmetic is the IEEE value of the same expressions as before,
-so the outputs are the same to the bit (the flume, hll2: 0.51 -> 0.68 of a
-bare kernel's speed at 622 cells, 0.55 -> 0.81 at 2487; benchmarks/bare_kernel.py).
+Every cell's arithmetic was the IEEE value of the same expressions as before
+that round, so the outputs were the same to the bit (the flume, hll2: 0.51 ->
+0.68 of a bare kernel's speed at 622 cells, 0.55 -> 0.81 at 2487;
+benchmarks/bare_kernel.py).  The four-chain mass sum came later and changes
+flow-frame runs in the last bits (benchmarks/mass_sum.py: 531 -> 135 ns a
+622-cell sum).
 """
 
 from __future__ import annotations
