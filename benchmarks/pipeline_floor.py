@@ -20,7 +20,9 @@ libraries, which no change inside a job can remove.  It
 3. times Snakemake's own floor: the same chain of four jobs (sample -> simulate -> analyze ->
    report, and ``all``) whose commands are ``true``, through ``snakemake -j2`` in a fresh
    folder, and a dry run of the finished study (reading the workflow and its config check);
-4. reads the cluster's start and the workers' warm-up from the simulate job's log.
+4. reads the cluster's start and the workers' warm-up from the simulate job's log (with
+   ``--folder``, the log of that folder's study, as fast or slow as the machine was then: for
+   numbers of one window, let the script make its own study).
 
 It prints the medians and the floor: Snakemake's null chain + each job's interpreter and
 imports + the cluster's start, against the 10 s target.  Run it with the machine otherwise
