@@ -96,9 +96,14 @@ def _load() -> str:
         "" if others is None else f"; other processes {others:.0f}% of a core")
 
 
-def snakemake_cmd(source: Path, folder: Path, cfgfile: Path, *targets) -> list:
+def snakemake_exe() -> str:
+    """The ``snakemake`` beside this interpreter (its venv's), else the one on PATH."""
     exe = Path(sys.executable).parent / "snakemake"
-    return [str(exe) if exe.exists() else "snakemake", *targets, "-j2", "--snakefile",
+    return str(exe) if exe.exists() else "snakemake"
+
+
+def snakemake_cmd(source: Path, folder: Path, cfgfile: Path, *targets) -> list:
+    return [snakemake_exe(), *targets, "-j2", "--snakefile",
             str(source / "Snakefile"), "--directory", str(folder), "--configfile",
             str(source / "config" / "config.yaml"), str(cfgfile)]
 

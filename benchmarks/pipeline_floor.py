@@ -43,7 +43,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from pipeline import ROOT, _env, _load, log_times, run_once, snakemake_cmd, write_config
+from pipeline import (ROOT, _env, _load, log_times, run_once, snakemake_cmd, snakemake_exe,
+                      write_config)
 
 JOBS = ("sample", "analyze", "report")
 
@@ -158,8 +159,7 @@ def main(argv=None):
         shutil.rmtree(null_dir)
     null_dir.mkdir()
     (null_dir / "Snakefile").write_text(NULL_SNAKEFILE)
-    exe = Path(py).parent / "snakemake"
-    snake = str(exe) if exe.exists() else "snakemake"
+    snake = snakemake_exe()
     null_runs, dry_runs = [], []
     for i in range(a.repeat):
         for f in null_dir.glob("*"):
