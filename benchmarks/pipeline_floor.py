@@ -22,7 +22,16 @@ libraries, which no change inside a job can remove.  It
    folder, and a dry run of the finished study (reading the workflow and its config check);
 4. reads the cluster's start and the workers' warm-up from the simulate job's log (with
    ``--folder``, the log of that folder's study, as fast or slow as the machine was then: for
-   numbers of one window, let the script make its own study).
+   numbers of one window, let the script make its own study);
+5. bounds what fewer processes could save: times each job's imports as one interpreter
+   that imports the modules the job's own process held at its end (``sys.modules``, not
+   those its forked children imported; a wall time, without the importtime's overhead), the
+   same for the modules of analyze and report together (one job doing both), and Snakemake
+   running a chain of two null jobs (simulate -> report: the sample job folded into
+   simulate, analyze into report).  Its floor -- that chain, the
+   cluster's start and the merged job's imports, with the sample job's imports counted as
+   free -- and the same with the analyze and report jobs' present work shared perfectly over
+   both cores is a lower bound of the fixed cost of any such layout of these libraries.
 
 It prints the medians and the floor: Snakemake's null chain + each job's interpreter and
 imports + the cluster's start, against the 10 s target.  Run it with the machine otherwise
@@ -93,6 +102,20 @@ def job_commands(folder: Path, cfgfile: Path) -> dict:
     return found
 
 
+NULL_SNAKEFILE_MERGED = """\
+# the study's chain with sample folded into simulate and analyze into report
+rule all:
+    input: "report.html"
+rule simulate:
+    output: "samples.csv", "study.json", "study.zarr.done", "noise.zarr.done"
+    shell: "true; touch {output}"
+rule report:
+    input: "study.zarr.done", "noise.zarr.done"
+    output: "sobol.zarr.done", "report.html"
+    shell: "true; touch {output}"
+"""
+
+
 def timed(args, cwd: Path, env=None) -> tuple:
     """(wall seconds, stderr) of one command."""
     t0 = time.perf_counter()
@@ -112,6 +135,37 @@ def import_seconds(stderr: str) -> float:
         if m:  # a name with no leading space: imported at top level (or in a function)
             total += int(m.group(1))
     return total * 1e-6
+
+
+def imported(py: str, args: list, cwd: Path) -> list:
+    """The modules the process of the job ``python -m MODULE ARGS...`` holds when it ends
+    (its ``sys.modules``; a forked child's imports are not in it), in import order."""
+    assert args[0] == "-m", args
+    with tempfile.NamedTemporaryFile("r", suffix=".txt") as f:
+        code = ("import atexit, runpy, sys\n"
+                "atexit.register(lambda: open(%r, 'w').write('\\n'.join(sys.modules)))\n"
+                "sys.argv = %r\n"
+                "runpy.run_module(%r, run_name='__main__', alter_sys=True)\n"
+                % (f.name, [args[1]] + args[2:], args[1]))
+        timed([py, "-c", code], cwd)
+        names = f.read().split()
+    return [m for m in names if not m.startswith("__main__")]
+
+
+def import_wall(py: str, modules, cwd: Path) -> float:
+    """Wall seconds of one interpreter that imports ``modules`` (and starts)."""
+    code = ("import importlib\nfor m in %r:\n    try:\n        importlib.import_module(m)\n"
+            "    except Exception:\n        pass\n" % (list(modules),))
+    return timed([py, "-c", code], cwd)[0]
+
+
+def null_chain(snakefile: str, folder: Path) -> float:
+    """Wall seconds of ``snakemake -j2`` running the null chain ``snakefile`` in ``folder``."""
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir()
+    (folder / "Snakefile").write_text(snakefile)
+    return timed([snakemake_exe(), "-j2", "--quiet"], folder)[0]
 
 
 def main(argv=None):
@@ -144,6 +198,7 @@ def main(argv=None):
     logs = log_times(folder, "pipeline")
 
     bare, walls, imps = [], {j: [] for j in JOBS}, {j: [] for j in JOBS}
+    mods = {}
     for i in range(a.repeat):
         print(f"  round {i + 1}/{a.repeat} (load before: {_load()})")
         bare.append(timed([py, "-c", "pass"], folder)[0])
@@ -153,6 +208,14 @@ def main(argv=None):
             walls[j].append(timed([py] + args[1:], folder)[0])
             imps[j].append(import_seconds(timed([py, "-X", "importtime"] + args[1:],
                                                 folder)[1]))
+            if j not in mods:
+                mods[j] = imported(py, args[1:], folder)
+    together = mods["analyze"] + [m for m in mods["report"] if m not in mods["analyze"]]
+    iwall = {j: [] for j in JOBS + ("analyze+report",)}
+    for i in range(a.repeat):
+        for j in JOBS:
+            iwall[j].append(import_wall(py, mods[j], folder))
+        iwall["analyze+report"].append(import_wall(py, together, folder))
 
     null_dir = base / "null"
     if null_dir.exists():
@@ -187,6 +250,25 @@ def main(argv=None):
     print(f"  FLOOR of the fixed cost as issue 9 lists it (Snakemake's null chain + each job's "
           f"python start and imports + the cluster's start): {floor:.2f} s (target < 10 s); "
           f"with the jobs' work: {real:.2f} s")
+
+    merged_runs = [null_chain(NULL_SNAKEFILE_MERGED, base / "null-merged")
+                   for _ in range(a.repeat)]
+    iw = {j: med(v) for j, v in iwall.items()}
+    print("\n  fewer processes: each job's imports as one interpreter importing the same "
+          "modules (wall, s):")
+    print("  " + "; ".join(f"{j} {iw[j]:.2f}" for j in JOBS + ("analyze+report",))
+          + f" (saves {iw['analyze'] + iw['report'] - iw['analyze+report']:.2f} s of two)")
+    print(f"  Snakemake, a chain of two jobs doing nothing (sample in simulate, analyze in "
+          f"report): {med(merged_runs):.2f} s")
+    low = med(merged_runs) + cs + iw["analyze+report"]
+    work = sum(max(med(walls[j]) - start - med(imps[j]), 0.0) for j in ("analyze", "report"))
+    # the analyze job's work runs on one core, the report's on two: their CPU seconds
+    cpu = max(med(walls["analyze"]) - start - med(imps["analyze"]), 0.0) + 2.0 * max(
+        med(walls["report"]) - start - med(imps["report"]), 0.0)
+    print(f"  FLOOR of such a layout (that chain + the cluster's start + the merged job's "
+          f"imports; the sample job's imports free): {low:.2f} s; with the analyze and report "
+          f"jobs' present work ({work:.2f} s of wall, {cpu:.2f} s of CPU) shared perfectly "
+          f"over both cores: {low + 0.5 * cpu:.2f} s (target < 10 s)")
     if not a.keep:
         shutil.rmtree(base, ignore_errors=True)
     return 0
