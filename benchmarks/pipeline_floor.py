@@ -231,44 +231,45 @@ def main(argv=None):
         null_runs.append(timed([snake, "-j2", "--quiet"], null_dir)[0])
         dry_runs.append(timed(snakemake_cmd(ROOT, folder, cfg) + ["-n", "--quiet"], folder)[0])
 
+    merged_runs = [null_chain(NULL_SNAKEFILE_MERGED, base / "null-merged")
+                   for _ in range(a.repeat)]
+
     med = statistics.median
     start = med(bare)
+    iw = {j: med(v) for j, v in iwall.items()}
+    work = {j: max(med(walls[j]) - iw[j], 0.0) for j in JOBS}
     print(f"\n  medians of {a.repeat} (s):")
-    print(f"  {'job':<10}{'wall':>8}{'python start':>14}{'imports':>10}{'work':>8}")
-    floor_jobs = 0.0
+    print(f"  {'job':<10}{'wall':>8}{'python start':>14}{'imports':>10}{'imports, wall':>15}"
+          f"{'work':>8}")
     for j in JOBS:
-        w, im = med(walls[j]), med(imps[j])
-        floor_jobs += start + im
-        print(f"  {j:<10}{w:8.2f}{start:14.2f}{im:10.2f}{w - start - im:8.2f}")
+        print(f"  {j:<10}{med(walls[j]):8.2f}{start:14.2f}{med(imps[j]):10.2f}{iw[j]:15.2f}"
+              f"{work[j]:8.2f}")
+    print("  (imports: the sum of -X importtime's top-level imports, children's too; imports, "
+          "wall: one interpreter that starts and imports the modules the job's process held; "
+          "work: wall - imports, wall)")
     cs = logs.get("cluster_start") or 0.0
     print(f"  the cluster's start (simulate log): {cs:.2f} s; its workers' warm-up "
           f"{(logs.get('warm_up') or 0.0):.2f} s (not counted)")
     print(f"  Snakemake, a chain of the study's four jobs doing nothing: {med(null_runs):.2f} s; "
           f"a dry run of the finished study: {med(dry_runs):.2f} s")
-    floor = med(null_runs) + floor_jobs + cs
+    floor = med(null_runs) + sum(iw[j] for j in JOBS) + cs
     real = sum(med(walls[j]) for j in JOBS) + med(null_runs) + cs
     print(f"  FLOOR of the fixed cost as issue 9 lists it (Snakemake's null chain + each job's "
-          f"python start and imports + the cluster's start): {floor:.2f} s (target < 10 s); "
+          f"start and imports, wall + the cluster's start): {floor:.2f} s (target < 10 s); "
           f"with the jobs' work: {real:.2f} s")
 
-    merged_runs = [null_chain(NULL_SNAKEFILE_MERGED, base / "null-merged")
-                   for _ in range(a.repeat)]
-    iw = {j: med(v) for j, v in iwall.items()}
-    print("\n  fewer processes: each job's imports as one interpreter importing the same "
-          "modules (wall, s):")
-    print("  " + "; ".join(f"{j} {iw[j]:.2f}" for j in JOBS + ("analyze+report",))
-          + f" (saves {iw['analyze'] + iw['report'] - iw['analyze+report']:.2f} s of two)")
-    print(f"  Snakemake, a chain of two jobs doing nothing (sample in simulate, analyze in "
-          f"report): {med(merged_runs):.2f} s")
+    print(f"\n  fewer processes: analyze and report's modules in one interpreter "
+          f"{iw['analyze+report']:.2f} s (saves "
+          f"{iw['analyze'] + iw['report'] - iw['analyze+report']:.2f} s of two); Snakemake, "
+          f"a chain of two jobs doing nothing (sample in simulate, analyze in report): "
+          f"{med(merged_runs):.2f} s")
     low = med(merged_runs) + cs + iw["analyze+report"]
-    work = sum(max(med(walls[j]) - start - med(imps[j]), 0.0) for j in ("analyze", "report"))
     # the analyze job's work runs on one core, the report's on two: their CPU seconds
-    cpu = max(med(walls["analyze"]) - start - med(imps["analyze"]), 0.0) + 2.0 * max(
-        med(walls["report"]) - start - med(imps["report"]), 0.0)
+    cpu = work["analyze"] + 2.0 * work["report"]
     print(f"  FLOOR of such a layout (that chain + the cluster's start + the merged job's "
           f"imports; the sample job's imports free): {low:.2f} s; with the analyze and report "
-          f"jobs' present work ({work:.2f} s of wall, {cpu:.2f} s of CPU) shared perfectly "
-          f"over both cores: {low + 0.5 * cpu:.2f} s (target < 10 s)")
+          f"jobs' present work ({cpu:.2f} s of CPU) shared perfectly over both cores: "
+          f"{low + 0.5 * cpu:.2f} s (target < 10 s)")
     if not a.keep:
         shutil.rmtree(base, ignore_errors=True)
     return 0
