@@ -236,7 +236,8 @@ def show(label: str, r: dict, rules) -> None:
 
 
 def median_of(runs, key, sub=None):
-    vals = [(r[key] if sub is None else r[key].get(sub)) for r in runs]
+    # (a checkout of another layout may lack a rule, and so the fixed cost as listed)
+    vals = [(r.get(key) if sub is None else r[key].get(sub)) for r in runs]
     vals = [v for v in vals if v is not None]
     return statistics.median(vals) if vals else None
 
