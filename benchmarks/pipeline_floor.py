@@ -137,6 +137,20 @@ def import_seconds(stderr: str) -> float:
     return total * 1e-6
 
 
+def timed_cpu(args, cwd: Path) -> tuple:
+    """(wall seconds, CPU seconds) of one command, its children's CPU included (those it
+    waited for: a job's forked pool and its base run)."""
+    import resource
+
+    def cpu():
+        r = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return r.ru_utime + r.ru_stime
+
+    c0 = cpu()
+    wall = timed(args, cwd)[0]
+    return wall, cpu() - c0
+
+
 def imported(py: str, args: list, cwd: Path) -> list:
     """The modules the process of the job ``python -m MODULE ARGS...`` holds when it ends
     (its ``sys.modules``; a forked child's imports are not in it), in import order."""
@@ -198,6 +212,7 @@ def main(argv=None):
     logs = log_times(folder, "pipeline")
 
     bare, walls, imps = [], {j: [] for j in JOBS}, {j: [] for j in JOBS}
+    cpus = {j: [] for j in JOBS}
     mods = {}
     for i in range(a.repeat):
         print(f"  round {i + 1}/{a.repeat} (load before: {_load()})")
@@ -205,7 +220,9 @@ def main(argv=None):
         for j in JOBS:
             args = shlex.split(cmds[j])
             assert args[0] == "python", args
-            walls[j].append(timed([py] + args[1:], folder)[0])
+            w, c = timed_cpu([py] + args[1:], folder)
+            walls[j].append(w)
+            cpus[j].append(c)
             imps[j].append(import_seconds(timed([py, "-X", "importtime"] + args[1:],
                                                 folder)[1]))
             if j not in mods:
@@ -264,12 +281,15 @@ def main(argv=None):
           f"a chain of two jobs doing nothing (sample in simulate, analyze in report): "
           f"{med(merged_runs):.2f} s")
     low = med(merged_runs) + cs + iw["analyze+report"]
-    # the analyze job's work runs on one core, the report's on two: their CPU seconds
-    cpu = work["analyze"] + 2.0 * work["report"]
+    # the analyze and report jobs' CPU (their children's too) less their imports (one
+    # core's worth: an interpreter imports on one thread)
+    cpu = sum(max(med(cpus[j]) - iw[j], 0.0) for j in ("analyze", "report"))
+    print("  the jobs' CPU, children included: "
+          + ", ".join(f"{j} {med(cpus[j]):.2f} s" for j in JOBS))
     print(f"  FLOOR of such a layout (that chain + the cluster's start + the merged job's "
           f"imports; the sample job's imports free): {low:.2f} s; with the analyze and report "
-          f"jobs' present work ({cpu:.2f} s of CPU) shared perfectly over both cores: "
-          f"{low + 0.5 * cpu:.2f} s (target < 10 s)")
+          f"jobs' present work ({cpu:.2f} s of CPU beyond their imports) shared perfectly "
+          f"over both cores: {low + 0.5 * cpu:.2f} s (target < 10 s)")
     if not a.keep:
         shutil.rmtree(base, ignore_errors=True)
     return 0
