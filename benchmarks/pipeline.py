@@ -257,7 +257,7 @@ def warm_numba_cache(source: Path) -> float:
     subprocess.run([sys.executable, "-m", "solver", "run", "usgs-flume-1995", "--set",
                     "numerics.t_end=0.2", "--set",
                     "output.times=[0.1]", "--json"], env=_env(source), check=True,
-                   capture_output=True)
+                   capture_output=True, cwd=source)  # (-m puts the cwd first on sys.path)
     return time.perf_counter() - t0
 
 
