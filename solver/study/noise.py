@@ -528,6 +528,9 @@ def out_of_bounds(ds: xr.Dataset, study_path="results/<study>/study.zarr") -> li
 # ------------------------------------------------------------------------------------- CLI
 
 def main(argv=None):
+    from solver.errors import DebrisflowError
+    from solver.study import runner
+
     p = argparse.ArgumentParser(prog="python -m solver.study.noise",
                                 description="rerun M study samples with their inputs moved "
                                 "by a relative step: the numerical noise, into noise.zarr")
@@ -538,17 +541,8 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=None, help="default: the study's seed")
     p.add_argument("--method", choices=METHODS, default="pair",
                    help="pair: var(Y+ - Y) / 2; second_difference: var(Y+ - 2 Y + Y-) / 6")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--threads-per-worker", type=int, default=1)
-    p.add_argument("--scheduler-address", default=None)
-    p.add_argument("--dashboard", default=None,
-                   help="[HOST]:PORT for the local cluster's dask dashboard (needs bokeh)")
-    p.add_argument("--watch-pid", type=int, default=None,
-                   help="stop when this process ends (Snakemake passes itself)")
+    runner.add_cluster_arguments(p, "stop when this process ends (Snakemake passes itself)")
     a = p.parse_args(argv)
-    from solver.errors import DebrisflowError
-    from solver.study import runner
-
     signal.signal(signal.SIGTERM, runner._on_sigterm)
     if a.watch_pid:
         runner.watch_parent(a.watch_pid, log=lambda m: _stderr(m.replace("simulate:", "noise:")))

@@ -566,19 +566,25 @@ def simulate(spec: dict, X: np.ndarray, out, *, workers=2, threads_per_worker=1,
     return stats
 
 
+def add_cluster_arguments(p: argparse.ArgumentParser, watch_help: str) -> None:
+    """The dask cluster's options of a command that runs on one (this one and
+    ``python -m solver.study.noise``): ``--workers``, ``--threads-per-worker``,
+    ``--scheduler-address``, ``--dashboard``, ``--watch-pid`` (``watch_help``)."""
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--threads-per-worker", type=int, default=1)
+    p.add_argument("--scheduler-address", default=None)
+    p.add_argument("--dashboard", default=None,
+                   help="[HOST]:PORT for the local cluster's dask dashboard (needs bokeh)")
+    p.add_argument("--watch-pid", type=int, default=None, help=watch_help)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m solver.study.runner",
                                 description="run a study's samples on dask into study.zarr")
     p.add_argument("--spec", required=True, help="study.json written by the sample step")
     p.add_argument("--samples", required=True, help="samples.csv written by the sample step")
     p.add_argument("--out", required=True, help="the study.zarr to write")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--threads-per-worker", type=int, default=1)
-    p.add_argument("--scheduler-address", default=None)
-    p.add_argument("--dashboard", default=None,
-                   help="[HOST]:PORT for the local cluster's dask dashboard (needs bokeh)")
-    p.add_argument("--watch-pid", type=int, default=None,
-                   help="stop (keeping finished chunks) when this process ends")
+    add_cluster_arguments(p, "stop (keeping finished chunks) when this process ends")
     p.add_argument("--lock-timeout", type=float, default=120.0,
                    help="seconds to wait for another runner of the same study to finish")
     g = p.add_argument_group("noise", "then the study's numerical noise (solver.study.noise) "
