@@ -234,22 +234,12 @@ def main(argv=None):
             iwall[j].append(import_wall(py, mods[j], folder))
         iwall["analyze+report"].append(import_wall(py, together, folder))
 
-    null_dir = base / "null"
-    if null_dir.exists():
-        shutil.rmtree(null_dir)
-    null_dir.mkdir()
-    (null_dir / "Snakefile").write_text(NULL_SNAKEFILE)
-    snake = snakemake_exe()
-    null_runs, dry_runs = [], []
+    # both null chains in a fresh folder each round (no .snakemake from the last), in turn
+    null_runs, merged_runs, dry_runs = [], [], []
     for i in range(a.repeat):
-        for f in null_dir.glob("*"):
-            if f.name != "Snakefile":
-                shutil.rmtree(f) if f.is_dir() else f.unlink()
-        null_runs.append(timed([snake, "-j2", "--quiet"], null_dir)[0])
+        null_runs.append(null_chain(NULL_SNAKEFILE, base / "null"))
+        merged_runs.append(null_chain(NULL_SNAKEFILE_MERGED, base / "null-merged"))
         dry_runs.append(timed(snakemake_cmd(ROOT, folder, cfg) + ["-n", "--quiet"], folder)[0])
-
-    merged_runs = [null_chain(NULL_SNAKEFILE_MERGED, base / "null-merged")
-                   for _ in range(a.repeat)]
 
     med = statistics.median
     start = med(bare)
