@@ -384,6 +384,35 @@ def test_report_drawn_by_two_processes_is_the_page_one_draws(finished, tmp_path,
     assert _children() == before
 
 
+def test_every_text_of_every_report_figure_lies_inside_it(finished, tmp_path):
+    """Titles, labels and tick labels are not clipped by the figure's edge: the layout
+    (tight_layout, then no engine left for savefig to run again) keeps them all in."""
+    import matplotlib.text
+
+    from solver.study import figures as F
+    from solver.study import store as S
+    from solver.study.analyze import analyze_store
+
+    store, _, _ = _copy(finished, tmp_path)
+    analyze_store(store, tmp_path / "sobol.zarr", num_resamples=20)
+    ds, sob = S.load_verified(store), S.open_zarr(tmp_path / "sobol.zarr").load()
+    plt = F._plt()
+    figs = {"indices": F.fig_indices(sob), "s2": F.fig_s2(sob),
+            "scatter": F.fig_scatter(ds, "arrival_time"), "envelope": F.fig_envelope(ds),
+            "convergence": F.fig_convergence(sob), "runstats": F.fig_runstats(ds)}
+    for name, fig in figs.items():
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        # the union of what was drawn (matplotlib's own: tick labels outside an axis' view
+        # are not drawn, and not in it), in inches, against the figure's size
+        drawn, size = fig.get_tightbbox(r), fig.get_size_inches()
+        assert (drawn.x0 >= -0.01 and drawn.y0 >= -0.01 and drawn.x1 <= size[0] + 0.01
+                and drawn.y1 <= size[1] + 0.01), (name, drawn, size)
+        n = sum(1 for t in fig.findobj(matplotlib.text.Text) if t.get_text())
+        assert n > 10, name  # there are texts to keep in
+        plt.close(fig)
+
+
 def test_tampered_attributes_are_damage(finished, tmp_path, capsys):
     from solver.study.analyze import main as analyze
 

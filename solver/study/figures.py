@@ -43,8 +43,22 @@ def _plt():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    plt.rcParams.update({"font.size": 9, "axes.titlesize": 9, "figure.dpi": 100})
+    # no automatic layout engine from a user's matplotlibrc: each figure picks its own
+    # (:func:`_tight`, or constrained for S2)
+    plt.rcParams.update({"font.size": 9, "axes.titlesize": 9, "figure.dpi": 100,
+                         "figure.autolayout": False, "figure.constrained_layout.use": False})
     return plt
+
+
+def _tight(fig):
+    """``fig`` laid out once by ``tight_layout``, with no layout engine left on it.
+
+    ``tight_layout`` leaves a placeholder engine behind, and ``savefig`` draws a figure
+    that has an engine twice (once to lay it out): without it, once (the 15-panel scatter
+    figure saved in 0.73 s instead of 0.98 s, issue 9)."""
+    fig.tight_layout()
+    fig.set_layout_engine(None)
+    return fig
 
 
 def _short(name):
@@ -93,8 +107,7 @@ def fig_indices(sob):
     else:
         fig.suptitle(f"Sobol indices with {100 * float(sob.attrs['conf_level']):g}% bootstrap "
                      f"intervals (N = {sob.attrs['N']})")
-    fig.tight_layout()
-    return fig
+    return _tight(fig)
 
 
 def fig_s2(sob):
@@ -148,7 +161,8 @@ def fig_scatter(ds, output):
     Y = ds[output].values
     reached = ds["reached"].values
     u = OUTPUTS.get(output, "1")
-    fig, axes = plt.subplots(G, D, figsize=(2.3 * D, 2.0 * G), squeeze=False, sharey="row")
+    fig, axes = plt.subplots(G, D, figsize=(2.3 * D, 2.0 * G), squeeze=False, sharex="col",
+                             sharey="row")  # a column is one parameter: its ticks once
     for g in range(G):
         for j, name in enumerate(names):
             ax = axes[g, j]
@@ -168,8 +182,7 @@ def fig_scatter(ds, output):
                 ax.set_ylabel(f"{LABELS.get(output, output)} ({u})\nat {gauges[g]:g} m")
     fig.suptitle(f"{LABELS.get(output, output)} against each parameter "
                  f"({ds.sizes['sample']} runs)")
-    fig.tight_layout()
-    return fig
+    return _tight(fig)
 
 
 def base_run(ds):
@@ -208,8 +221,7 @@ def fig_envelope(ds, base=None):
             ax.set_ylabel("flow depth (m)")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("hydrograph envelope of all samples")
-    fig.tight_layout()
-    return fig
+    return _tight(fig)
 
 
 def fig_convergence(sob):
@@ -244,8 +256,7 @@ def fig_convergence(sob):
                  "design's first n runs" if emu else
                  "convergence: ST (solid, with interval) and S1 (dotted) from the first "
                  "N (2D+2) runs")
-    fig.tight_layout()
-    return fig
+    return _tight(fig)
 
 
 def fig_runstats(ds):
@@ -261,8 +272,7 @@ def fig_runstats(ds):
     axes[1].set_xlabel("time steps per run")
     axes[1].set_ylabel("solver wall time (ms)")
     fig.suptitle("run statistics")
-    fig.tight_layout()
-    return fig
+    return _tight(fig)
 
 
 def png(fig, path=None) -> str:
