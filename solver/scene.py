@@ -335,7 +335,9 @@ def load_scene(scene, overrides=()) -> "Scene":
         ``"material.phi_bed_deg=30"`` style overrides.
     """
     if isinstance(scene, dict):
-        data, default_name = copy.deepcopy(scene), scene.get("name", "scene")
+        # not copied here: apply_overrides copies it, and nothing before changes it (a
+        # second deepcopy was a tenth of a study sample's scene, 0.03 of 0.33 ms)
+        data, default_name = scene, scene.get("name", "scene")
     else:
         path = resolve_scene_path(str(scene))
         data = read_yaml_file(path, "SCENE")
