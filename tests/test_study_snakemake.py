@@ -72,7 +72,9 @@ def test_study_outputs(e2e):
         assert sob[v].dims == ("output", "gauge", "parameter", "parameter_2")
     assert list(sob["output"].values) == ["arrival_time", "peak_depth"]
     assert int(sob["censored"].values[2]) == int((~reached[:, 2]).sum()) > 0
-    analyze_log = (out / "logs" / "analyze.log").read_text()
+    # the indices were computed by the report job (rule analyze is for them alone)
+    assert not (out / "logs" / "analyze.log").exists()
+    analyze_log = (out / "logs" / "report.log").read_text()
     assert "never reached it (arrival censored at t_end = 6 s)" in analyze_log
     sim_log = (out / "logs" / "simulate.log").read_text()
     assert re.search(r"simulate: 96/96 runs \(100%\), [\d.]+ runs/s", sim_log)

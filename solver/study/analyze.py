@@ -467,6 +467,16 @@ def analyze_store(study_path, out_path, *, num_resamples=200, conf_level=0.95, l
     emulator)."""
     ds = S.load_verified(study_path)  # every chunk against its checksum, read once
     noise = S.open_zarr(noise_path).load() if noise_path else None  # CRC32C checked on read
+    return analyze_loaded(ds, noise, study_path, out_path, num_resamples=num_resamples,
+                          conf_level=conf_level, log=log, emulator=emulator)
+
+
+def analyze_loaded(ds, noise, study_path, out_path, *, num_resamples=200, conf_level=0.95,
+                   log=None, emulator=None):
+    """:func:`analyze_store` of a study dataset already read and verified (``ds``, and
+    ``noise``, the noise dataset or None): write ``sobol.zarr`` at ``out_path``, log what
+    the analysis found, return the dataset (the report computes the indices this way,
+    from the stores it reads once: :func:`solver.study.report.build_report`)."""
     res = analyze_dataset(ds, num_resamples=num_resamples, conf_level=conf_level,
                           store_path=str(study_path), log=log, noise=noise,
                           emulator=emulator)

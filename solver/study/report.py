@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from solver.errors import DebrisflowError
 from solver.study import store as S
 from solver.study.config import OUTPUTS
 from solver.study.figures import (LABELS, WARN_SHARE, base_run, fig_convergence, fig_envelope,
@@ -416,7 +417,7 @@ def emulator_section(sob) -> str:
     return txt + tab
 
 
-#: the work of one page that takes time, by key, while :func:`run_work` runs it
+#: the work of one page that takes time, by key, while :class:`_Work` runs it
 _WORK: dict = {}
 
 
@@ -424,28 +425,61 @@ def _do(key):
     return _WORK[key]()
 
 
-def run_work(work: dict, processes: int = 1) -> dict:
-    """``{key: work[key]()}``, in up to ``processes`` forked processes (issue 9: the
-    figures and the physical-bounds check are independent, ~4 s of CPU on a 768-run study;
-    the report job holds 2 cores, which nothing else uses at the end of a study).  The
-    children inherit the data and the imported modules (fork), so nothing is pickled but
-    the results; in ``work``'s order, the longest first.  Serial with 1 process, or where
-    processes cannot be forked."""
-    import multiprocessing
+#: the figures drawn from the indices alone (``sobol.zarr``), by key
+SOBOL_FIGURES = {"indices": fig_indices, "s2": fig_s2, "convergence": fig_convergence}
 
-    global _WORK
-    if processes <= 1 or len(work) < 2 or "fork" not in multiprocessing.get_all_start_methods():
-        return {k: f() for k, f in work.items()}
-    from concurrent.futures import ProcessPoolExecutor
 
-    _WORK = work
-    try:
-        with ProcessPoolExecutor(max_workers=min(processes, len(work)),
-                                 mp_context=multiprocessing.get_context("fork")) as ex:
-            futures = {k: ex.submit(_do, k) for k in work}
-            return {k: f.result() for k, f in futures.items()}
-    finally:
+def _sobol_figure(key, sob, path):
+    """One figure of :data:`SOBOL_FIGURES` (module level: the indices travel by pickle to
+    processes forked before they existed)."""
+    return png(SOBOL_FIGURES[key](sob), path)
+
+
+class _Work:
+    """The page's slow pieces in up to ``processes`` forked processes, as they are ready.
+
+    :meth:`start` runs ``work`` (``{key: callable}``, the longest first): the forked
+    children inherit its callables, the data and the imported modules, so nothing is
+    pickled but the results.  :meth:`submit` adds a call of a module-level function whose
+    arguments travel by pickle (the indices, computed after the children started: issue
+    9, the study's own figures are drawn while SALib runs).  :meth:`results` waits for
+    all.  Serial (each piece run where it is given) with 1 process, or where processes
+    cannot be forked: the page is the same."""
+
+    def __init__(self, processes: int = 1):
+        import multiprocessing
+
+        self.serial = processes <= 1 or "fork" not in multiprocessing.get_all_start_methods()
+        self.processes, self.pool, self.futures, self.done = processes, None, {}, {}
+
+    def start(self, work: dict):
+        global _WORK
+        if self.serial:
+            self.done.update({k: f() for k, f in work.items()})
+            return
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        _WORK = work  # what the children are forked with (each forks at a submit)
+        self.pool = ProcessPoolExecutor(max_workers=self.processes,
+                                        mp_context=multiprocessing.get_context("fork"))
+        self.futures.update({k: self.pool.submit(_do, k) for k in work})
+
+    def submit(self, key, fn, *args):
+        if self.pool is None:
+            self.done[key] = fn(*args)
+        else:
+            self.futures[key] = self.pool.submit(fn, *args)
+
+    def results(self) -> dict:
+        return self.done | {k: f.result() for k, f in self.futures.items()}
+
+    def close(self):
+        global _WORK
         _WORK = {}
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
 
 
 class _BaseRun:
@@ -509,12 +543,17 @@ def start_base_run(study_path):
 
 
 def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, log=None,
-                 accuracy_dirs=(), noise_path=None, processes=1):
+                 accuracy_dirs=(), noise_path=None, processes=1, analysis=None):
     """Rule ``report``: write the page (and its figures into ``figures_dir``).
 
     ``accuracy_dirs``: folders written by ``debrisflow accuracy`` (what accuracy
     costs in time), shown at the end of the page.  ``processes``: how many processes
-    draw the figures and check the physical bounds (:func:`run_work`).
+    draw the figures and check the physical bounds (:class:`_Work`).  ``analysis``:
+    None where ``sobol_path`` holds the indices (rule ``analyze`` wrote it), else the
+    analysis's settings (``num_resamples``, ``conf_level``, ``emulator``:
+    :func:`solver.study.analyze.analyze_loaded`), and the indices are computed here into
+    ``sobol_path`` from the stores this reads once, while the figures of the study alone
+    are drawn (issue 9: the workflow's rule ``report`` does this, one process less).
     """
     # the base scene's run (numba and the kernel loaded, ~1 s of CPU) starts first, in a
     # process of its own, so that it runs on the second core while this one reads the
@@ -522,7 +561,8 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
     base_job = start_base_run(study_path) if base and processes > 1 else None
     try:
         ds = S.load_verified(study_path)  # every chunk against its checksum, read once
-        sob = S.open_zarr(sobol_path).load()
+        # the indices of rule analyze: a damaged sobol.zarr is named before any drawing
+        given = S.open_zarr(sobol_path).load() if analysis is None else None
         noise = S.open_zarr(noise_path).load() if noise_path else None
         from solver.study.figures import _plt
         from solver.study.noise import out_of_bounds
@@ -547,15 +587,42 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
             return fig_envelope(ds, None)
         return fig_envelope(ds, early if early is not None else base_run(ds))
 
+    # the study's own pieces (the indices are not needed for them) first, the longest first
+    # (measured on a 768-run study): the envelope with its base run, the scatter plots,
+    # the run statistics, the bounds check
+    outputs = json.loads(ds.attrs["outputs"])  # the outputs the indices are of (analyze's)
+    study_work = {"envelope": lambda: png(envelope(), fdir / "envelope.png")}
+    for o in outputs:
+        study_work[f"scatter_{o}"] = (lambda o=o: png(fig_scatter(ds, o),
+                                                      fdir / f"scatter_{o}.png"))
+    study_work["runstats"] = lambda: png(fig_runstats(ds), fdir / "runstats.png")
+    study_work["bounds"] = lambda: out_of_bounds(ds, str(study_path))
+    pieces = _Work(processes)
+    try:
+        pieces.start(study_work)
+        if analysis is not None:  # the indices, here, while the study's figures are drawn
+            from solver.study.analyze import analyze_loaded
+
+            analyze_loaded(ds, noise, study_path, sobol_path, log=log, **analysis)
+            # read back as written: the page is the one a sobol.zarr of rule analyze gives
+        sob = given if analysis is None else S.open_zarr(sobol_path).load()
+        emu = sob.attrs.get("study_method") == "emulator"
+        with_convergence = not emu or "n_train" in sob.coords
+        for k in ("s2", "convergence", "indices"):  # the longest first
+            if k != "convergence" or with_convergence:
+                pieces.submit(k, _sobol_figure, k, sob, fdir / f"{k}.png")
+        done = pieces.results()
+    finally:
+        pieces.close()
     whiskers = ("the half-width of the interval over the emulator's posterior paths and "
                 "the bootstrap (its ends: the index table)"
                 if sob.attrs.get("study_method") == "emulator"
                 else "the bootstrap confidence interval")
-    figs = [("indices", "Sobol indices per output and gauge", lambda: fig_indices(sob),
+    figs = [("indices", "Sobol indices per output and gauge",
              "First-order (S1) and total (ST) indices: the share of the output's variance due "
              "to each parameter alone, and with all its interactions. Bars: the estimate; "
              f"whiskers: {whiskers}."),
-            ("s2", "Second-order indices", lambda: fig_s2(sob),
+            ("s2", "Second-order indices",
              "S2[i, j]: the share of variance due to the interaction of two parameters only.")]
     for o in map(str, sob["output"].values):
         n_cens = int(np.sum(sob["censored"].values)) if "censored" in sob else 0
@@ -565,35 +632,24 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
                  "censored).") if o == "arrival_time" else
                 "Each dot is one run (where the flow never reached the gauge, the largest "
                 "depth that did, below the arrival threshold).")
-        figs.append((f"scatter_{o}", f"{LABELS.get(o, o)} against each parameter",
-                     (lambda o=o: fig_scatter(ds, o)), note))
-    figs.append(("envelope", "Hydrograph envelope at each gauge", envelope,
+        figs.append((f"scatter_{o}", f"{LABELS.get(o, o)} against each parameter", note))
+    figs.append(("envelope", "Hydrograph envelope at each gauge",
                  "Flow depth at each gauge over time: the range of all samples, their 5-95% "
                  "band and median, and the base scene (no parameter changed)."))
-    emu = sob.attrs.get("study_method") == "emulator"
     if not emu:
-        figs.append(("convergence", "Convergence with N", lambda: fig_convergence(sob),
+        figs.append(("convergence", "Convergence with N",
                      "The indices from the first N (2D+2) runs, N = 8, 16, ...: the scrambled "
                      "Sobol sample of a smaller N is the prefix of the larger one, so this "
                      "costs no extra run."))
-    elif "n_train" in sob.coords:
+    elif with_convergence:
         figs.append(("convergence", "Indices against the training runs",
-                     lambda: fig_convergence(sob),
                      "The indices of an emulator fitted to the design's first n runs (the "
                      "first 2^k points of a scrambled Sobol design are a balanced design: "
                      "no extra run), with a quarter of the paths and no optimiser restarts "
                      "below the full budget."))
-    figs.append(("runstats", "Run statistics", lambda: fig_runstats(ds), ""))
-    work = {key: (lambda key=key, make=make: png(make(), fdir / f"{key}.png"))
-            for key, _, make, _ in figs}
-    work["bounds"] = lambda: out_of_bounds(ds, str(study_path))
-    # the longest first (measured on a 768-run study): the envelope with its base run,
-    # S2, the convergence, the scatter plots, the bounds check
-    first = [k for k in ("envelope", "s2", "convergence") if k in work]
-    work = {k: work[k] for k in first + [k for k in work if k not in first]}
-    done = run_work(work, processes)
+    figs.append(("runstats", "Run statistics", ""))
     viol = done["bounds"]
-    parts = [(key, title, done[key], caption) for key, title, _, caption in figs]
+    parts = [(key, title, done[key], caption) for key, title, caption in figs]
     D = prob["num_vars"]
     t_end = float(ds.attrs.get("t_end", np.nan))
     ptab = parameter_table(prob)
@@ -727,13 +783,29 @@ def main(argv=None):
                    help="folders written by `debrisflow accuracy` to include")
     p.add_argument("--processes", type=int, default=1,
                    help="processes that draw the figures (default 1)")
+    g = p.add_argument_group("the indices", "with --analyze, the Sobol indices are computed "
+                             "into --sobol first, as `python -m solver.study.analyze` does, "
+                             "while the study's own figures are drawn")
+    g.add_argument("--analyze", action="store_true", help="compute the indices into --sobol")
+    g.add_argument("--bootstrap", type=int, default=200)
+    g.add_argument("--conf-level", type=float, default=0.95)
+    g.add_argument("--emulator", default="", help="the config's study.emulator (JSON), for a "
+                   "study whose method is emulator (empty: the schema's defaults)")
     a = p.parse_args(argv)
+    analysis = None
+    if a.analyze:
+        analysis = {"num_resamples": a.bootstrap, "conf_level": a.conf_level,
+                    "emulator": json.loads(a.emulator) if a.emulator else None}
     try:
         build_report(a.study, a.sobol, a.out, a.figures,
                      log=lambda m: print(m, file=sys.stderr, flush=True),
-                     accuracy_dirs=a.accuracy, noise_path=a.noise, processes=a.processes)
+                     accuracy_dirs=a.accuracy, noise_path=a.noise, processes=a.processes,
+                     analysis=analysis)
     except S.StoreDamaged as e:
         print(f"report: {e}", file=sys.stderr)
+        return e.exit_code
+    except DebrisflowError as e:  # failed or pending samples (3): the analysis says which
+        print(str(e), file=sys.stderr)
         return e.exit_code
     return 0
 

@@ -1,5 +1,8 @@
 # Config: validated once against the schema, then checked against the scene's rules,
 # all before any job starts (a bad bound stops here, nothing is run).
+import json
+import shlex
+
 from solver.errors import InputError
 from solver.study import config as study_config
 from solver.study import markers as study_markers
@@ -66,3 +69,9 @@ DONE = {k: study_markers.marker(v) for k, v in STORE.items()}
 # dataset was deleted: the job runs again
 study_markers.drop_stale([(DONE[k], STORE[k]) for k in STORE])
 study_markers.drop_orphan_summaries(f"{R}/samples")
+# the analysis's settings, as the analyze and report commands take them (a change reruns
+# whichever job makes the indices); the emulator's only for an emulator study (a Saltelli
+# study's command, and so its rerun triggers, are what they were)
+ANALYSIS_ARGS = (f"--bootstrap {CFG['study']['bootstrap']} --conf-level {CFG['study']['conf_level']}"
+                 + (f" --emulator {shlex.quote(json.dumps(CFG['study']['emulator']))}"
+                    if CFG["study"]["method"] == "emulator" else ""))

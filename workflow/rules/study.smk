@@ -1,6 +1,5 @@
 # The study's rules: input/output/log/params/threads and one call each.
 import json
-import shlex
 from pathlib import Path
 
 
@@ -80,6 +79,14 @@ rule simulate:
         "{params.noise_store:q} {output.noise:q}"
 
 
+# `snakemake -j2 results/<study>/sobol.zarr.done` (or `analyze`): the indices alone, by
+# rule analyze; the study itself (`snakemake -j2`) gets them from rule report, which
+# computes them in its own process while it draws the study's figures (issue 9: one
+# process and its imports less, and the second core busy while SALib runs). Both write
+# the same sobol.zarr; where a target could come from either, analyze makes it.
+ruleorder: analyze > report
+
+
 rule analyze:
     input:
         study=DONE["study"],
@@ -90,12 +97,7 @@ rule analyze:
         study=lambda wc, input: study_markers.store_of(input.study),
         noise=lambda wc, input: study_markers.store_of(input.noise),
         store=lambda wc, output: study_markers.store_of(output[0]),
-        bootstrap=CFG["study"]["bootstrap"],
-        conf=CFG["study"]["conf_level"],
-        # the emulator's settings, only for an emulator study (a Saltelli study's command,
-        # and so its rerun triggers, are what they were)
-        emulator=(f"--emulator {shlex.quote(json.dumps(CFG['study']['emulator']))}"
-                  if CFG["study"]["method"] == "emulator" else ""),
+        analysis=ANALYSIS_ARGS,
     log:
         f"{R}/logs/analyze.log",
     benchmark:
@@ -104,25 +106,25 @@ rule analyze:
         ENV
     shell:
         "python -m solver.study.analyze --study {params.study:q} --noise {params.noise:q} "
-        "--out {params.store:q} --bootstrap {params.bootstrap} --conf-level {params.conf} "
-        "{params.emulator} "
+        "--out {params.store:q} {params.analysis} "
         "2>&1 | tee {log:q}; python -m solver.study.markers {params.store:q} {output:q}"
 
 
 rule report:
     input:
         study=DONE["study"],
-        sobol=DONE["sobol"],
         noise=DONE["noise"],
         # what accuracy costs in time (workflow/rules/accuracy.smk), shown in the report
         accuracy=ACCURACY_REPORT if CFG["study"].get("accuracy_in_report", True) else [],
     output:
         html=report(REPORT, caption="../report/report.rst", category="Study"),
         figures=directory(f"{R}/figures"),
+        sobol=DONE["sobol"],
     params:
         study=lambda wc, input: study_markers.store_of(input.study),
-        sobol=lambda wc, input: study_markers.store_of(input.sobol),
         noise=lambda wc, input: study_markers.store_of(input.noise),
+        sobol=lambda wc, output: study_markers.store_of(output.sobol),
+        analysis=ANALYSIS_ARGS,
         accuracy_dirs=lambda wc, input: " ".join(sorted({str(Path(f).parent)
                                                         for f in input.accuracy})),
     # its figures are drawn by this many processes (nothing else runs at the end of a study)
@@ -134,9 +136,11 @@ rule report:
     conda:
         ENV
     shell:
-        "python -m solver.study.report --study {params.study:q} --sobol {params.sobol:q} "
-        "--noise {params.noise:q} --out {output.html:q} --figures {output.figures:q} "
-        "--accuracy {params.accuracy_dirs} --processes {threads} 2>&1 | tee {log:q}"
+        "python -m solver.study.report --study {params.study:q} --noise {params.noise:q} "
+        "--sobol {params.sobol:q} --analyze {params.analysis} --out {output.html:q} "
+        "--figures {output.figures:q} --accuracy {params.accuracy_dirs} "
+        "--processes {threads} 2>&1 | tee {log:q}; "
+        "python -m solver.study.markers {params.sobol:q} {output.sobol:q}"
 
 
 rule sample_run:
