@@ -20,8 +20,9 @@ and as medians:
   less the noise runs' fan-out too (what is left that is not the solver running);
 * the fixed cost as issue 9 lists it: Snakemake itself + sample + the cluster's start +
   analyze + report (the rest of the simulate job -- its store, the workers' warm-up, the
-  noise runs, the cluster's close -- not counted; a checkout whose report job computes
-  the indices has no analyze job);
+  noise runs, the cluster's close -- not counted; a checkout whose simulate job samples
+  and whose report job computes the indices has no sample or analyze job: what they did
+  is in those jobs' times, and the sampling within the simulate job is not counted);
 * the cluster's start and the workers' warm-up, where the logs say them.
 
 ``--accuracy`` then times the one-off accuracy jobs (``snakemake -j2 accuracy_all``: the
@@ -206,11 +207,12 @@ def run_once(source: Path, folder: Path, cfgfile: Path, study: str, targets=(),
         res["fixed"] = total - res["fan_out"]
         res["fixed_less_noise"] = res["fixed"] - (res["noise_fan_out"] or 0.0)
     rr = res["rules"]
-    if all(k in rr for k in ("sample", "report")) and res["cluster_start"]:
+    if "report" in rr and res["cluster_start"]:
         # the fixed cost as issue 9 lists it: Snakemake, sample, the cluster's start,
         # analyze and report (not the rest of the simulate job: its store, warm-up, noise);
-        # a checkout whose report job computes the indices has no analyze job (0 s)
-        res["listed"] = (res["snakemake_own"] + rr["sample"] + res["cluster_start"]
+        # a checkout whose simulate job samples, or whose report job computes the indices,
+        # has no sample or analyze job (0 s: its time is in that job's)
+        res["listed"] = (res["snakemake_own"] + rr.get("sample", 0.0) + res["cluster_start"]
                          + rr.get("analyze", 0.0) + rr["report"])
     return res
 

@@ -356,9 +356,9 @@ def _jobs(out: str) -> set:
 
 @pytest.mark.slow
 def test_study_follows_its_scene(tmp_path):
-    """Editing the scene file reruns sample, simulate and analyze (it used to rerun none),
-    through the file's mtime and through the resolved scene's hash alone; a comment does not
-    change the hash."""
+    """Editing the scene file reruns simulate (which samples) and analyze (it used to rerun
+    none), through the file's mtime and through the resolved scene's hash alone; a comment
+    does not change the hash."""
     scene = tmp_path / "scene.yaml"
     shutil.copy(FLUME, scene)
     cfg = tiny_config(N=8, workers=1, parameters=ONE_PARAM)
@@ -379,9 +379,12 @@ def test_study_follows_its_scene(tmp_path):
     flume = FLUME.read_text()
     assert edit(flume + "# a comment\n", keep_mtime=True) == set()
     denser = flume.replace("density: 2000.0", "density: 2100.0")
-    assert edit(denser, keep_mtime=True) == {"sample", "simulate", "analyze"}
-    assert edit(denser, keep_mtime=False) == {"sample", "simulate", "analyze"}
-    r = _snakemake(tmp_path, cfg, "results/tiny/study.zarr.done")  # sample, simulate again
+    assert edit(denser, keep_mtime=True) == {"simulate", "analyze"}
+    assert edit(denser, keep_mtime=False) == {"simulate", "analyze"}
+    # rule sample, for the matrix alone, follows the scene too
+    assert _jobs(_snakemake(tmp_path, cfg, "-n", "results/tiny/samples.csv").stdout) == {
+        "sample"}
+    r = _snakemake(tmp_path, cfg, "results/tiny/study.zarr.done")  # simulate again
     assert r.returncode == 0, r.stderr
     import xarray as xr
 

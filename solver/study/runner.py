@@ -581,8 +581,15 @@ def add_cluster_arguments(p: argparse.ArgumentParser, watch_help: str) -> None:
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m solver.study.runner",
                                 description="run a study's samples on dask into study.zarr")
-    p.add_argument("--spec", required=True, help="study.json written by the sample step")
-    p.add_argument("--samples", required=True, help="samples.csv written by the sample step")
+    p.add_argument("--spec", required=True, help="study.json written by the sample step "
+                   "(with --study: written here, once the runs are done)")
+    p.add_argument("--samples", required=True, help="samples.csv written by the sample step "
+                   "(with --study: written here, once the runs are done)")
+    p.add_argument("--study", default=None, help="the config's study section (JSON, "
+                   "validated: solver.study.config.validate_config): sample here first, as "
+                   "`python -m solver.study.sample` does, while the cluster starts")
+    p.add_argument("--dask", default="{}", help="with --study: the config's dask section "
+                   "(JSON)")
     p.add_argument("--out", required=True, help="the study.zarr to write")
     add_cluster_arguments(p, "stop (keeping finished chunks) when this process ends")
     p.add_argument("--lock-timeout", type=float, default=120.0,
@@ -606,8 +613,21 @@ def main(argv=None):
                    dashboard=a.dashboard or None)
     finished = False
     try:
-        spec = json.loads(Path(a.spec).read_text())
-        names, X = read_csv(a.samples)
+        if a.study is not None:
+            # the study's spec (its scene, read) first, then the cluster starts and its
+            # workers warm up while the matrix is sampled (SALib's and scipy.stats' import,
+            # ~1 s) and the store is prepared: no sample job before this one (issue 9)
+            from solver.study.sample import sample_matrix, study_spec
+
+            spec = study_spec({"study": json.loads(a.study), "dask": json.loads(a.dask)})
+            if _has_pending(a.out):
+                pool.start(spec.get("model", "debrisflow"), spec["scene_yaml"])
+            X = sample_matrix(spec, log=_stderr)  # as the CSV holds it (repr: exact)
+            spec = json.loads(json.dumps(spec))  # as study.json holds it
+            names = spec["problem"]["names"]
+        else:
+            spec = json.loads(Path(a.spec).read_text())
+            names, X = read_csv(a.samples)
         if names != spec["problem"]["names"]:
             _stderr(f"simulate: {a.samples}: columns {names} do not match {a.spec}")
             return 2
@@ -622,6 +642,10 @@ def main(argv=None):
                  meanwhile=_import_noise_step if a.noise_out else None)
         if a.noise_out:
             _noise(a, pool)
+        if a.study is not None:  # last: a study stopped before leaves no half-made outputs
+            from solver.study.sample import write_sample
+
+            write_sample(spec, X, a.samples, a.spec)
         finished = True
     except (KeyboardInterrupt, Stopped) as e:
         why = "interrupted" if isinstance(e, KeyboardInterrupt) else f"stopped ({e})"

@@ -178,14 +178,15 @@ def make_matrix(spec: dict) -> np.ndarray:
 
 def sample_step(cfg: dict, samples_csv, spec_json, log=None) -> np.ndarray:
     """Rule ``sample``: write the parameter matrix (CSV) and the study spec (JSON)."""
-    import json
-    from pathlib import Path
-
     spec = study_spec(cfg)
+    X = sample_matrix(spec, log)
+    write_sample(spec, X, samples_csv, spec_json)
+    return X
+
+
+def sample_matrix(spec: dict, log=None) -> np.ndarray:
+    """The run matrix of a study spec (:func:`study_spec`), said in the log."""
     X = make_matrix(spec)
-    Path(samples_csv).parent.mkdir(parents=True, exist_ok=True)
-    write_csv(samples_csv, spec["problem"], X)
-    Path(spec_json).write_text(json.dumps(spec, indent=1) + "\n")
     if log and spec.get("method") == "emulator":
         log(f"sample: the emulator's {spec['design']} design of {X.shape[0]} runs "
             f"(D = {spec['problem']['num_vars']}), seed {spec['seed']}")
@@ -194,6 +195,23 @@ def sample_step(cfg: dict, samples_csv, spec_json, log=None) -> np.ndarray:
             f"(D = {spec['problem']['num_vars']}, second order {spec['second_order']}), "
             f"seed {spec['seed']}")
     return X
+
+
+def write_sample(spec: dict, X: np.ndarray, samples_csv, spec_json) -> None:
+    """``samples.csv`` (:func:`write_csv`) and ``study.json``, each written aside and
+    renamed into place (the study runner writes them when its runs are done: a study
+    stopped before leaves none behind for Snakemake to call incomplete)."""
+    import json
+    import os
+    from pathlib import Path
+
+    for path, write in ((Path(samples_csv), lambda p: write_csv(p, spec["problem"], X)),
+                        (Path(spec_json),
+                         lambda p: p.write_text(json.dumps(spec, indent=1) + "\n"))):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.writing-{os.getpid()}")
+        write(tmp)
+        os.replace(tmp, path)
 
 
 def main(argv=None) -> int:

@@ -3,19 +3,27 @@ import json
 from pathlib import Path
 
 
+# `snakemake -j2 results/<study>/samples.csv` (or `sample`): the matrix alone, by rule
+# sample; the study itself (`snakemake -j2`) gets it from rule simulate, whose runner
+# samples while its cluster starts (issue 9: one job, its process and imports less). Both
+# write the same samples.csv and study.json; where a target could come from either,
+# sample makes it.
+ruleorder: sample > simulate
+
+
 rule sample:
     # A study follows its scene: the scene file is an input (edited -> newer) and the hash
     # of the resolved scene (file, scene_overrides, solver defaults) a param, so any change
-    # re-samples, and simulate, analyze and report follow (their inputs change).
+    # re-samples (Snakemake's params trigger); the same in rule simulate, which samples
+    # the study's own matrix.
     input:
         scene=SCENE["file"],
     output:
         samples=f"{R}/samples.csv",
         spec=f"{R}/study.json",
     params:
-        # any change of the study's settings re-samples (Snakemake's params trigger); the
-        # validated sections, as JSON for the command (keys in their order: the order of
-        # study.parameters is the order of the sample matrix's columns)
+        # the validated sections, as JSON for the command (keys in their order: the order
+        # of study.parameters is the order of the sample matrix's columns)
         study=json.dumps(CFG["study"]),
         dask=json.dumps(CFG["dask"]),
         scene_sha256=SCENE["sha256"],
@@ -32,22 +40,29 @@ rule sample:
 
 
 rule simulate:
-    # The study's runs on dask into study.zarr, then on the same cluster its numerical noise
+    # The study's matrix (as rule sample writes it, sampled while the cluster starts), its
+    # runs on dask into study.zarr, then on the same cluster its numerical noise
     # (solver/study/noise.py) into noise.zarr: M study samples rerun as stored and with
     # every input moved by a relative step, 2 M or 3 M runs, timed in the noise log. One job,
     # so the local cluster starts and its workers warm up once (issue 9: a second job for
-    # the noise started a second cluster, 3-4 s); noise runs already in noise.zarr for this
+    # the noise started a second cluster, 3-4 s); runs already in the stores for this
     # study and these settings are not rerun (`--forcerun simulate` recomputes nothing).
     input:
-        spec=f"{R}/study.json",
-        samples=f"{R}/samples.csv",
+        scene=SCENE["file"],
     output:
+        samples=f"{R}/samples.csv",
+        spec=f"{R}/study.json",
         # the markers of study.zarr and noise.zarr (workflow/rules/common.smk), written once
         # they are
         study=DONE["study"],
         noise=DONE["noise"],
     threads: SIM_THREADS
     params:
+        # any change of the study's settings or its resolved scene reruns it (as rule
+        # sample): the validated sections, as JSON for the command
+        study=json.dumps(CFG["study"]),
+        dask=json.dumps(CFG["dask"]),
+        scene_sha256=SCENE["sha256"],
         # the stores' paths, from their markers (solver/study/markers.py)
         store=lambda wc, output: study_markers.store_of(output.study),
         noise_store=lambda wc, output: study_markers.store_of(output.noise),
@@ -69,7 +84,8 @@ rule simulate:
     shell:
         # --watch-pid $PPID: $PPID is Snakemake itself (the shell's parent), so the runner
         # and its dask workers stop when Snakemake dies, even by kill -9 (never orphans)
-        "python -m solver.study.runner --spec {input.spec:q} --samples {input.samples:q} "
+        "python -m solver.study.runner --study {params.study:q} --dask {params.dask:q} "
+        "--spec {output.spec:q} --samples {output.samples:q} "
         "--out {params.store:q} --workers {params.workers} --threads-per-worker {params.tpw} "
         "{params.address} {params.dashboard} --watch-pid $PPID "
         "--noise-out {params.noise_store:q} --noise-samples {params.noise_samples} "
