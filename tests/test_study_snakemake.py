@@ -96,6 +96,52 @@ def test_study_outputs(e2e):
     assert "Runs outside physical bounds" in page and "is dominated at 2 m by" in page
 
 
+def test_the_two_jobs_write_what_the_single_rules_write(e2e, tmp_path, monkeypatch):
+    """The study's two jobs sample (in simulate) and analyze (in report) themselves: rules
+    sample and analyze, run for their outputs alone, write the same matrix and spec byte for
+    byte, the same indices bit for bit, and the page drawn from their sobol.zarr is the same."""
+    import xarray as xr
+
+    out = e2e["out"]
+    keep = tmp_path / "two-jobs"
+    keep.mkdir()
+    for f in ("samples.csv", "study.json", "report.html"):
+        shutil.copy(out / f, keep / f)
+    shutil.copytree(out / "sobol.zarr", keep / "sobol.zarr")
+    try:
+        # one target at a time: with both, the DAG holds simulate and report too, and
+        # Snakemake calls their shared outputs ambiguous; analyze first (after rule sample
+        # rewrote samples.csv, simulate's own output, Snakemake reruns simulate, which then
+        # recomputes nothing: docs/study.md, "Steps")
+        for target, rule in (("sobol.zarr.done", "analyze"), ("samples.csv", "sample")):
+            r = snakemake(e2e["folder"], e2e["cfg"], f"results/tiny/{target}", "--forcerun",
+                          rule)
+            assert r.returncode == 0, r.stderr[-3000:]
+            jobs = re.findall(r"^(?:local)?rule (\w+):", r.stderr + r.stdout, re.M)
+            assert jobs == [rule], jobs
+        for f in ("samples.csv", "study.json"):
+            assert (out / f).read_bytes() == (keep / f).read_bytes(), f
+        a = xr.open_zarr(out / "sobol.zarr", consolidated=True).load()
+        b = xr.open_zarr(keep / "sobol.zarr", consolidated=True).load()
+        assert set(a.data_vars) == set(b.data_vars)
+        # the same attributes, but for the history: when, and the command that wrote it
+        assert {k: v for k, v in a.attrs.items() if k != "history"} == {
+            k: v for k, v in b.attrs.items() if k != "history"}
+        assert "analyze.py" in a.attrs["history"] and "report.py" in b.attrs["history"]
+        for v in a.data_vars:
+            assert np.array_equal(a[v].values, b[v].values, equal_nan=a[v].dtype.kind == "f"), v
+        from solver.study.report import build_report
+
+        monkeypatch.chdir(e2e["folder"])  # the paths the page names, as the job gave them
+        page = build_report("results/tiny/study.zarr", "results/tiny/sobol.zarr",
+                            tmp_path / "r.html", tmp_path / "fig",
+                            noise_path="results/tiny/noise.zarr", processes=2)
+        assert page.read_bytes() == (keep / "report.html").read_bytes()
+    finally:  # the module's other tests see the files as the two jobs left them
+        for f in ("samples.csv", "study.json"):
+            shutil.copy(keep / f, out / f)
+
+
 def test_report_is_self_contained(e2e):
     page = (e2e["out"] / "report.html").read_text()
     refs = re.findall(r"""(?:src|href)\s*=\s*['"]([^'"]*)['"]""", page)
