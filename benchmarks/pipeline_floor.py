@@ -11,8 +11,10 @@ libraries, which no change inside a job can remove.  It
 1. runs a study of ``benchmarks/pipeline.py``'s shape (N = 64, 96 noise runs,
    ``accuracy_in_report: false``) through ``snakemake -j2`` once, untimed, unless
    ``--folder`` names a finished one;
-2. for each of the jobs ``sample``, ``analyze`` and ``report``: takes its exact shell command
-   from ``snakemake -n -p --forcerun sample`` in that folder, runs it ``--repeat`` times in turn
+2. for each of the jobs ``sample``, ``analyze`` and ``report`` of the four-job layout the
+   study had before it ran two jobs (rules ``sample`` and ``analyze`` remain for their
+   outputs alone): takes its exact shell command from dry runs in that folder (the report's
+   without ``--analyze``), runs it ``--repeat`` times in turn
    as it is (wall time) and under ``python -X importtime`` (the sum of every top-level import,
    those done inside functions too), and times a bare interpreter (``python -c pass``);
    a job's work is its wall time less the interpreter's start and its imports (the report
@@ -80,24 +82,37 @@ rule report:
 
 
 def job_commands(folder: Path, cfgfile: Path) -> dict:
-    """{rule: its shell command, without the ``2>&1 | tee LOG`` and the marker step}."""
-    cmd = snakemake_cmd(ROOT, folder, cfgfile) + ["-n", "-p", "--forcerun", "sample"]
-    out = subprocess.run(cmd, capture_output=True, text=True, env=_env(ROOT), check=True).stdout
+    """{rule: its shell command, without the ``2>&1 | tee LOG`` and the marker step}: the
+    four-job layout of before issue 9's two jobs.  Rules ``sample`` and ``analyze`` still
+    exist for their outputs alone, so their commands come from dry runs of those targets;
+    the report's from the study's own dry run, without ``--analyze`` and its settings (the
+    report as it ran after a job of analyze's)."""
+    import yaml
+
+    study = yaml.safe_load(cfgfile.read_text())["study"]["name"]
     found = {}
-    rule = None
-    for line in out.splitlines():
-        m = re.match(r"(?:local)?rule (\w+):", line)
-        if m:
-            rule = m.group(1)
-        elif line.startswith("Shell command: ") and rule in JOBS:
-            sh = line[len("Shell command: "):].split(" 2>&1 | tee ")[0]
-            if rule == "report":
-                # snakemake -j2 gives the report its 2 threads; a dry run says 1
-                sh = sh.replace("--processes 1", "--processes 2")
-            found[rule] = sh
+    for targets, rule in ((["results/%s/samples.csv" % study], "sample"),
+                          (["results/%s/sobol.zarr.done" % study], "analyze"), ([], "report")):
+        base = snakemake_cmd(ROOT, folder, cfgfile)  # targets first: --configfile takes
+        cmd = base[:1] + targets + base[1:] + ["-n", "-p", "--forcerun", rule]  # a list
+        out = subprocess.run(cmd, capture_output=True, text=True, env=_env(ROOT),
+                             check=True).stdout
+        now = None
+        for line in out.splitlines():
+            m = re.match(r"(?:local)?rule (\w+):", line)
+            if m:
+                now = m.group(1)
+            elif line.startswith("Shell command: ") and now == rule:
+                sh = line[len("Shell command: "):].split(" 2>&1 | tee ")[0]
+                if rule == "report":
+                    # snakemake -j2 gives the report its 2 threads; a dry run says 1
+                    sh = sh.replace("--processes 1", "--processes 2")
+                    sh = re.sub(r" --analyze --bootstrap \S+ --conf-level \S+"
+                                r"( --emulator '[^']*')?", "", sh)
+                found[rule] = sh
     missing = [j for j in JOBS if j not in found]
     if missing:
-        raise SystemExit(f"pipeline_floor: no shell command for {missing} in the dry run of "
+        raise SystemExit(f"pipeline_floor: no shell command for {missing} in the dry runs of "
                          f"{folder}")
     return found
 
