@@ -128,6 +128,30 @@ def test_failed_samples_stop_the_analysis_naming_them(tmp_path):
     assert e.value.exit_code == 3
 
 
+@pytest.mark.parametrize("processes", [1, 2])
+def test_failed_samples_stop_the_report_job_that_analyses(tmp_path, capsys, processes):
+    """The study's report job computes the indices (``--analyze``) while its forked
+    processes draw the study's own figures: failed samples stop it as they stop rule
+    analyze (exit 3, the samples and the rerun named), with no page, no indices and no
+    process left behind."""
+    import multiprocessing
+
+    from solver.study.report import main as report
+
+    n = 16 * 8
+    status = ["ok"] * n
+    status[5] = "failed: SimulationError: the solution became non-finite at t = 2 s"
+    path, _ = _fake_store(tmp_path, status=status)
+    before = {c.pid for c in multiprocessing.active_children()}
+    assert report(["--study", str(path), "--sobol", str(tmp_path / "sobol.zarr"), "--analyze",
+                   "--out", str(tmp_path / "r.html"), "--processes", str(processes)]) == 3
+    err = capsys.readouterr().err
+    assert "1 of 128 samples failed" in err and f"debrisflow rerun {path} 5" in err, err
+    assert "Traceback" not in err
+    assert not (tmp_path / "r.html").exists() and not (tmp_path / "sobol.zarr").exists()
+    assert {c.pid for c in multiprocessing.active_children()} == before
+
+
 def test_pending_samples_stop_the_analysis(tmp_path):
     X = sample(ISHIGAMI, 8, True, seed=4)
     S.create(tmp_path / "p.zarr", X=X, problem=ISHIGAMI, N=8, seed=4, second_order=True,

@@ -588,13 +588,13 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
         return fig_envelope(ds, early if early is not None else base_run(ds))
 
     # the study's own pieces (the indices are not needed for them) first, the longest first
-    # (measured on a 768-run study): the envelope with its base run, the scatter plots,
-    # the run statistics, the bounds check
+    # (benchmarks/report_figures.py): the scatter plots, the envelope (and its base run,
+    # where the early one did not run), the run statistics, the bounds check
     outputs = json.loads(ds.attrs["outputs"])  # the outputs the indices are of (analyze's)
-    study_work = {"envelope": lambda: png(envelope(), fdir / "envelope.png")}
-    for o in outputs:
-        study_work[f"scatter_{o}"] = (lambda o=o: png(fig_scatter(ds, o),
-                                                      fdir / f"scatter_{o}.png"))
+    study_work = {f"scatter_{o}": (lambda o=o: png(fig_scatter(ds, o),
+                                                   fdir / f"scatter_{o}.png"))
+                  for o in outputs}
+    study_work["envelope"] = lambda: png(envelope(), fdir / "envelope.png")
     study_work["runstats"] = lambda: png(fig_runstats(ds), fdir / "runstats.png")
     study_work["bounds"] = lambda: out_of_bounds(ds, str(study_path))
     pieces = _Work(processes)
@@ -604,7 +604,7 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
             from solver.study.analyze import analyze_loaded
 
             analyze_loaded(ds, noise, study_path, sobol_path, log=log, **analysis)
-            # read back as written: the page is the one a sobol.zarr of rule analyze gives
+        # computed here, read back as written: the page is the one rule analyze's gives
         sob = given if analysis is None else S.open_zarr(sobol_path).load()
         emu = sob.attrs.get("study_method") == "emulator"
         with_convergence = not emu or "n_train" in sob.coords
