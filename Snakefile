@@ -5,8 +5,10 @@
 #   snakemake -j2 results/<study>/samples/sample_17.json   one sample's full run dataset
 #   snakemake -j1 accuracy_all            the accuracy-cost study (issue #4, docs/accuracy.md)
 #
-# sample -> simulate (dask) -> analyze (SALib) -> report; the rules are thin: each calls
-# importable, unit-tested code in solver/study/ with explicit arguments.
+# sample -> simulate (dask) -> analyze (SALib) -> report, in two jobs: simulate samples
+# while its cluster starts, report analyses while it draws (rules sample and analyze make
+# samples.csv and sobol.zarr.done alone); the rules are thin: each calls importable,
+# unit-tested code in solver/study/ with explicit arguments.
 
 configfile: "config/config.yaml"
 
