@@ -336,7 +336,7 @@ def load_scene(scene, overrides=()) -> "Scene":
     """
     if isinstance(scene, dict):
         # not copied here: apply_overrides copies it, and nothing before changes it (a
-        # second deepcopy was a tenth of a study sample's scene, 0.03 of 0.33 ms)
+        # second deepcopy was 38 us of the 0.3-0.4 ms a study sample's scene takes)
         data, default_name = scene, scene.get("name", "scene")
     else:
         path = resolve_scene_path(str(scene))

@@ -615,8 +615,7 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
     finally:
         pieces.close()
     whiskers = ("the half-width of the interval over the emulator's posterior paths and "
-                "the bootstrap (its ends: the index table)"
-                if sob.attrs.get("study_method") == "emulator"
+                "the bootstrap (its ends: the index table)" if emu
                 else "the bootstrap confidence interval")
     figs = [("indices", "Sobol indices per output and gauge",
              "First-order (S1) and total (ST) indices: the share of the output's variance due "

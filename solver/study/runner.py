@@ -613,6 +613,7 @@ def main(argv=None):
                    dashboard=a.dashboard or None)
     finished = False
     try:
+        pending = _has_pending(a.out)
         if a.study is not None:
             # the study's spec (its scene, read) first, then the cluster starts and its
             # workers warm up while the matrix is sampled (SALib's and scipy.stats' import,
@@ -620,7 +621,7 @@ def main(argv=None):
             from solver.study.sample import sample_matrix, study_spec
 
             spec = study_spec({"study": json.loads(a.study), "dask": json.loads(a.dask)})
-            if _has_pending(a.out):
+            if pending:
                 pool.start(spec.get("model", "debrisflow"), spec["scene_yaml"])
             X = sample_matrix(spec, log=_stderr)  # as the CSV holds it (repr: exact)
             spec = json.loads(json.dumps(spec))  # as study.json holds it
@@ -628,11 +629,12 @@ def main(argv=None):
         else:
             spec = json.loads(Path(a.spec).read_text())
             names, X = read_csv(a.samples)
-        if names != spec["problem"]["names"]:
-            _stderr(f"simulate: {a.samples}: columns {names} do not match {a.spec}")
-            return 2
-        if _has_pending(a.out):
-            # the cluster starts and its workers warm up while the store is prepared
+            if names != spec["problem"]["names"]:
+                _stderr(f"simulate: {a.samples}: columns {names} do not match {a.spec}")
+                return 2
+        if pending:
+            # the cluster starts and its workers warm up while the store is prepared (with
+            # --study it started before the sampling: start does nothing the second time)
             pool.start(spec.get("model", "debrisflow"), spec["scene_yaml"])
         # the noise step's xarray (0.4 s to import, its first Dataset 0.4 s more, for the
         # dask.array it imports) is imported while the study's runs keep the workers busy,
