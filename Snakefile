@@ -22,3 +22,14 @@ rule all:
     input:
         REPORT,
     default_target: True
+
+
+# Snakemake's scheduler leaves a 1 s timer behind that its process waits for before exiting
+# (solver/study/rules.py: drop_scheduler_timers); once the jobs are done, it has nothing
+# left to wake
+onsuccess:
+    study_rules.drop_scheduler_timers()
+
+
+onerror:
+    study_rules.drop_scheduler_timers()

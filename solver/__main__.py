@@ -1,7 +1,6 @@
 """``python -m solver`` is the ``debrisflow`` command."""
 
-import sys
-
 from solver.cli import main
+from solver.teardown import quick_exit
 
-sys.exit(main())
+quick_exit(main())

@@ -146,5 +146,15 @@ def main(argv=None):
         return 130
 
 
+def console():
+    """The ``debrisflow`` command (``[project.scripts]``): :func:`main`, then an exit
+    without the interpreter's last garbage searches (:mod:`solver.teardown`)."""
+    from solver.teardown import quick_exit
+
+    quick_exit(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    from solver.teardown import quick_exit
+
+    quick_exit(main())

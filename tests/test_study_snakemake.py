@@ -28,7 +28,8 @@ SNAKEMAKE = str(Path(sys.executable).parent / "snakemake")
 def snakemake(folder, cfgfile, *targets, **kw):
     cmd = [SNAKEMAKE, *targets, "-j2", "--snakefile", str(ROOT / "Snakefile"), "--directory",
            str(folder), "--configfile", str(cfgfile)]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=300, **kw)
+    kw.setdefault("timeout", 300)
+    return subprocess.run(cmd, capture_output=True, text=True, **kw)
 
 
 def write_cfg(folder, cfg):
@@ -243,6 +244,21 @@ def test_one_samples_run_dataset_target(e2e):
     ds = S.open_zarr(e2e["out"] / "study.zarr")
     assert [g["peak_depth"] for g in summary["gauges"]] == list(ds["peak_depth"].values[3])
     np.testing.assert_array_equal(run["peak_depth"].values, ds["peak_depth"].values[3])
+
+
+def test_snakemake_does_not_wait_for_its_schedulers_timer(tmp_path):
+    """Snakemake's scheduler starts a non-daemon timer of its rate limiter's timespan after
+    each round that starts jobs, and its process waits for the last one before exiting.
+    With a ten-minute timespan that wait would outlast the timeout: the Snakefile's
+    onsuccess cancels the timer (solver.study.rules.drop_scheduler_timers)."""
+    cf = write_cfg(tmp_path, tiny_config(N=8))
+    try:
+        r = snakemake(tmp_path, cf, "results/tiny/samples.csv", "--max-jobs-per-timespan",
+                      "100/10m", timeout=240)
+    except subprocess.TimeoutExpired:
+        pytest.fail("snakemake waited for its scheduler's timer after the workflow was done")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (tmp_path / "results" / "tiny" / "samples.csv").is_file()
 
 
 def open_warning_free(store):

@@ -530,4 +530,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from solver.teardown import quick_exit
+
+    quick_exit(main())

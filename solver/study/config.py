@@ -49,6 +49,8 @@ SCHEMA_PATH = DATA / "config.schema.yaml"
 DEFAULT_CONFIG = DATA / "config.yaml"
 #: the outputs a study can analyse, with their units
 OUTPUTS = {"arrival_time": "s", "peak_depth": "m"}
+#: the share of an output's variance that is numerical noise above which the report warns
+WARN_SHARE = 0.01
 #: corners checked exhaustively up to this many parameters (2^D scene loads)
 MAX_CORNER_D = 10
 #: the most runs (rows of the Saltelli matrix, N (2D + 2) or N (D + 2)) a study may have:

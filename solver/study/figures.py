@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from solver.study import store as S
-from solver.study.config import OUTPUTS
-from solver.study.noise import WARN_SHARE  # the share above which the report warns
+from solver.study.config import OUTPUTS, WARN_SHARE
 
 LABELS = {"arrival_time": "arrival time", "peak_depth": "peak depth"}
 
@@ -43,8 +42,8 @@ def _plt():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    # no automatic layout engine from a user's matplotlibrc: each figure picks its own
-    # (:func:`_tight`, or constrained for S2)
+    # no automatic layout engine from a user's matplotlibrc: each figure is laid out once
+    # (:func:`_tight`)
     plt.rcParams.update({"font.size": 9, "axes.titlesize": 9, "figure.dpi": 100,
                          "figure.autolayout": False, "figure.constrained_layout.use": False})
     return plt
@@ -124,8 +123,12 @@ def fig_s2(sob):
     # enough (10.4 in, 1040 px, for 5 inputs and 3 gauges) that a page 760-1200 px wide
     # shows that text at 7-9 px (at 1.17 in a cell it was 19 in wide: 4 px at 800 px)
     cell = 0.6
-    fig, axes = plt.subplots(O, G, figsize=(cell * D * G + 1.4, cell * D * O + 0.9),
-                             squeeze=False, layout="constrained")
+    fig = plt.figure(figsize=(cell * D * G + 1.4, cell * D * O + 0.9))
+    # the colour bar in a column of its own, so that tight_layout lays the figure out in
+    # one pass (constrained layout, which makes room for a bar taken from the axes, cost
+    # 1.0-1.2 s against 0.70-0.77 s, issue 9)
+    grid = fig.add_gridspec(O, G + 1, width_ratios=[1] * G + [0.06])
+    axes = np.array([[fig.add_subplot(grid[o, g]) for g in range(G)] for o in range(O)])
     for o in range(O):
         for g in range(G):
             ax = axes[o, g]
@@ -145,9 +148,9 @@ def fig_s2(sob):
             ax.set_yticks(range(D), [_short(p) for p in params], fontsize=7)
             ax.set_title(f"S2 {LABELS.get(outs[o], outs[o])}, {float(gauges[g]):g} m",
                          fontsize=8)
-    fig.colorbar(im, ax=axes, shrink=0.6,
+    fig.colorbar(im, cax=fig.add_subplot(grid[:, G]),
                  label=f"second-order index (1), scale ±{vmax:.2g}")
-    return fig
+    return _tight(fig)
 
 
 def fig_scatter(ds, output):

@@ -52,8 +52,6 @@ from solver.provenance import cf_attrs
 #: the default noise set and step (config ``study.noise``)
 DEFAULT_SAMPLES = 256
 DEFAULT_RELATIVE_STEP = 1e-9
-#: share of the variance above which the report warns
-WARN_SHARE = 0.01
 #: ``pair``: base and one moved run; ``second_difference``: base and runs moved both ways
 METHODS = ("pair", "second_difference")
 
@@ -565,4 +563,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from solver.teardown import quick_exit
+
+    quick_exit(main())

@@ -60,6 +60,7 @@ import numpy as np
 
 from solver.study import store as S
 from solver.study.evaluate import SINGLE_THREAD_ENV, gauge_layout, run_chunk, warm_up
+from solver.teardown import freeze
 
 
 def fmt_duration(s: float) -> str:
@@ -178,6 +179,11 @@ class Cluster:
                 n = len(client.run(warm_up, *warm))
                 self._say(f"simulate: {n} workers warmed up in {time.perf_counter() - t0:.2f} s "
                           "(kernel loaded in each), while the store was prepared")
+                if cluster is not None:
+                    # this runner's own worker processes, their imports done: the garbage
+                    # collector leaves those objects alone from now on, and the workers'
+                    # exit does not search them (solver/teardown.py)
+                    client.run(freeze)
         except BaseException as e:  # noqa: BLE001  (raised again by get, in the main thread)
             self.error = e
 
@@ -715,4 +721,6 @@ def _noise(a, pool):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from solver.teardown import quick_exit
+
+    quick_exit(main())

@@ -231,8 +231,20 @@ def write_skeleton(path, variables: dict, attrs: dict, chunks: dict) -> None:
                            dtype=str if arr.dtype.kind == "O" else arr.dtype, fill_value=fill,
                            compressors=_compressors(), attributes=a,
                            dimension_names=list(dims), config={"write_empty_chunks": False})
-        z[...] = arr
+        # an array of the fill value alone has no chunk to write: not writing it saves
+        # zarr's ~0.5 ms per chunk (the results of a new study: 0.2 s, issue 9)
+        if not _only_fill(arr, fill):
+            z[...] = arr
     g.update_attributes(attrs)  # one write (attrs.update writes once per key)
+
+
+def _only_fill(arr: np.ndarray, fill) -> bool:
+    """Whether every element of ``arr`` is ``fill`` (NaN matching NaN)."""
+    if arr.size == 0:
+        return True
+    if isinstance(fill, float) and fill != fill:
+        return bool(np.isnan(arr).all())
+    return bool(np.all(arr == fill))
 
 
 def read_attrs(path) -> dict:
