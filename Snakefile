@@ -24,12 +24,15 @@ rule all:
     default_target: True
 
 
-# Snakemake's scheduler leaves a 1 s timer behind that its process waits for before exiting
-# (solver/study/rules.py: drop_scheduler_timers); once the jobs are done, it has nothing
-# left to wake
+# Once the jobs are done: Snakemake's scheduler leaves a 1 s timer behind that its process
+# waits for before exiting, with nothing left to wake (solver/study/rules.py:
+# drop_scheduler_timers), and the interpreter's last garbage searches over Snakemake's
+# imports took 0.35 s more (solver/teardown.py: freeze)
 onsuccess:
     study_rules.drop_scheduler_timers()
+    freeze()
 
 
 onerror:
     study_rules.drop_scheduler_timers()
+    freeze()

@@ -16,6 +16,7 @@ import base64
 import html
 import json
 import math
+import os
 import sys
 from importlib import resources
 from pathlib import Path
@@ -462,7 +463,8 @@ class _Work:
 
         _WORK = work  # what the children are forked with (each forks at a submit)
         self.pool = ProcessPoolExecutor(max_workers=self.processes,
-                                        mp_context=multiprocessing.get_context("fork"))
+                                        mp_context=multiprocessing.get_context("fork"),
+                                        initializer=os.nice, initargs=(10,))
         self.futures.update({k: self.pool.submit(_do, k) for k in work})
 
     def submit(self, key, fn, *args):
