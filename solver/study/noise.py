@@ -213,6 +213,16 @@ def _status(ds, name):
 
 # -------------------------------------------------------------------------- the noise runs
 
+def plan_rows(study_ds: xr.Dataset, samples: int) -> np.ndarray:
+    """The study samples the noise set reruns (:func:`noise_rows`), from the study's
+    attributes alone."""
+    from solver.study import store as S
+
+    N, so = int(study_ds.attrs["N"]), bool(int(study_ds.attrs["second_order"]))
+    return noise_rows(N, len(S.load_problem(study_ds)["names"]), so, samples,
+                      study_ds.attrs.get("method", "saltelli"))
+
+
 def noise_plan(study_ds: xr.Dataset, samples: int, relative_step: float, seed: int | None = None,
                method: str = "pair"):
     """(sample numbers, X base, X perturbed, X minus or None, signs) of the noise set."""
@@ -220,8 +230,7 @@ def noise_plan(study_ds: xr.Dataset, samples: int, relative_step: float, seed: i
 
     prob = S.load_problem(study_ds)
     names = prob["names"]
-    N, so = int(study_ds.attrs["N"]), bool(int(study_ds.attrs["second_order"]))
-    rows = noise_rows(N, len(names), so, samples, study_ds.attrs.get("method", "saltelli"))
+    rows = plan_rows(study_ds, samples)
     Xb = np.stack([study_ds[n].values[rows] for n in names], axis=1).astype(float)
     seed = int(study_ds.attrs["seed"]) if seed is None else int(seed)
     if method == "second_difference":
@@ -359,7 +368,12 @@ def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
     from solver.study.runner import make_client
 
     t_all = time.perf_counter()
-    sds = S.open_verified(study_path)
+    # the chunks of the samples it reruns, verified (their inputs and stored outputs are
+    # all of the study it reads; the whole store took 0.4 s of the simulate job, issue 9,
+    # and the report verifies it whole)
+    with S.open_zarr(study_path) as lazy:
+        rows = plan_rows(lazy, samples)
+    sds = S.open_verified(study_path, samples=rows)
     model = sds.attrs.get("model", "debrisflow")
     scene_yaml = sds.attrs["scene"]
     names = S.load_problem(sds)["names"]
