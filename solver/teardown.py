@@ -6,7 +6,7 @@ For the study's processes that is most of their import: measured (issue 9), a pr
 that imported what the report job imports (xarray, zarr, SALib with scipy.stats,
 matplotlib) took 0.37 s to exit, 0.045 s after :func:`gc.freeze`, which moves every
 object alive into a permanent generation that the collector skips; the runner took
-0.75 s, Snakemake itself 0.4 s.
+0.45-0.75 s, Snakemake itself 0.35-0.4 s.
 
 Nothing else changes: ``atexit`` handlers still run, files are closed and the standard
 streams flushed as before, objects are still freed when their last reference goes.

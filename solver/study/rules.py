@@ -40,7 +40,6 @@ def config_error(e):
                          "the --configfile)")
 
 
-
 def drop_scheduler_timers() -> int:
     """Cancel Snakemake's pending rescheduling timers, once its workflow is done; return
     how many were cancelled.
