@@ -23,11 +23,27 @@ from pathlib import Path
 
 #: zarr 3's warning that consolidated metadata is not in the zarr 3 specification (yet)
 _NOT_IN_SPEC = "Consolidated metadata is currently not part in the Zarr format 3 specification"
+#: chunks that zarr's codec pipeline reads or writes as one batch.  zarr's default, 1, pays
+#: the pipeline's overhead once per chunk: 0.8 ms for each 16-sample chunk of a study
+#: store, so a 6144-run study.zarr loaded in 1.9 s, and in 1.2 s with 32 (issue 9).  The
+#: same bytes are read and written, every chunk still checked against its CRC32C.
+CHUNK_BATCH = 32
+
+
+def zarr_module():
+    """zarr, imported, its codec pipeline batching :data:`CHUNK_BATCH` chunks where the
+    batch size is zarr's default (1); a batch size the user configured is kept.  An array
+    takes the setting when it is opened, so every store here is opened after this."""
+    import zarr
+
+    if zarr.config.get("codec_pipeline.batch_size") == 1:
+        zarr.config.set({"codec_pipeline.batch_size": CHUNK_BATCH})
+    return zarr
 
 
 def consolidate(path) -> None:
     """Consolidate the metadata of the finished zarr 3 store at ``path``."""
-    import zarr
+    zarr = zarr_module()
 
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=_NOT_IN_SPEC)
@@ -36,6 +52,7 @@ def consolidate(path) -> None:
 
 def write_dataset(ds, path, **kw) -> None:
     """``ds.to_zarr(path, consolidated=True, **kw)``: a finished store, written once."""
+    zarr_module()
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=_NOT_IN_SPEC)
         ds.to_zarr(str(path), consolidated=True, **kw)
@@ -67,6 +84,7 @@ def open_dataset(path, consolidated=None):
     """
     import xarray as xr
 
+    zarr_module()
     if consolidated is None:
         consolidated = is_consolidated(path)
     return xr.open_zarr(str(path), consolidated=bool(consolidated), chunks=None)

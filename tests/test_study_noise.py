@@ -130,6 +130,14 @@ def test_out_of_bounds_lists_an_impossible_arrival_with_its_rerun_command(tmp_pa
 
     page = bounds_section(v, "results/tiny/study.zarr")
     assert "debrisflow rerun results/tiny/study.zarr 3" in page and "0.02" in page
+    # in pieces (as the report checks it, one per process), the same list in the same order
+    # (compared by repr: a NaN value is not equal to itself)
+    for k in (2, 3, 7):
+        parts = np.array_split(np.arange(ds.sizes["sample"]), k)
+        assert repr([d for p in parts for d in N.out_of_bounds(ds, "results/tiny/study.zarr",
+                                                               p)]) == repr(v)
+    assert N.out_of_bounds(ds, "results/tiny/study.zarr", [4, 6, 8]) == []
+    assert [d["sample"] for d in N.out_of_bounds(ds, "results/tiny/study.zarr", [7])] == [7]
 
 
 def _noise_from(sds, rows, base, pert, status=None, reached_p=None, minus=None):

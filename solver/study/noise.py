@@ -483,8 +483,9 @@ def noise_step(study_path, out_path, *, samples=DEFAULT_SAMPLES,
 
 # -------------------------------------------------------------------- outside physical bounds
 
-def out_of_bounds(ds: xr.Dataset, study_path="results/<study>/study.zarr") -> list:
-    """Every run of a study dataset outside physical bounds, as dicts.
+def out_of_bounds(ds: xr.Dataset, study_path="results/<study>/study.zarr", samples=None) -> list:
+    """Every run of a study dataset outside physical bounds, as dicts (``samples``: the
+    sample numbers to check, default all; the report checks a large study in pieces).
 
     Each: ``sample``, ``gauge`` (m, or None), ``what``, ``value``, ``bound`` (text),
     ``command`` (the rerun).  Checked: an arrival (of a flow that reached the
@@ -513,6 +514,10 @@ def out_of_bounds(ds: xr.Dataset, study_path="results/<study>/study.zarr") -> li
                     "what": what, "value": float(value), "bound": bound,
                     "command": f"debrisflow rerun {study_path} {int(i)}"})
 
+    if samples is not None:
+        sel = np.zeros(ok.size, dtype=bool)
+        sel[np.asarray(samples, dtype=np.int64)] = True
+        ok = ok & sel
     for i in np.nonzero(ok)[0]:
         scene = None
         for g in range(gauges.size):

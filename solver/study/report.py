@@ -590,15 +590,20 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
         return fig_envelope(ds, early if early is not None else base_run(ds))
 
     # the study's own pieces (the indices are not needed for them) first, the longest first
-    # (benchmarks/report_figures.py): the scatter plots, the envelope (and its base run,
-    # where the early one did not run), the run statistics, the bounds check
+    # (benchmarks/report_figures.py): the bounds check in one piece per process (it builds
+    # every sample's scene, ~0.4 ms each: 2.4 s of the 6144-run default study, which as the
+    # last piece kept the report waiting after the figures of the indices, issue 9), the
+    # scatter plots, the envelope (and its base run, where the early one did not run), the
+    # run statistics
     outputs = json.loads(ds.attrs["outputs"])  # the outputs the indices are of (analyze's)
-    study_work = {f"scatter_{o}": (lambda o=o: png(fig_scatter(ds, o),
-                                                   fdir / f"scatter_{o}.png"))
-                  for o in outputs}
+    bound_parts = np.array_split(np.arange(ds.sizes["sample"]), max(1, processes))
+    study_work = {f"bounds_{k}": (lambda part=part: out_of_bounds(ds, str(study_path), part))
+                  for k, part in enumerate(bound_parts)}
+    study_work.update({f"scatter_{o}": (lambda o=o: png(fig_scatter(ds, o),
+                                                        fdir / f"scatter_{o}.png"))
+                       for o in outputs})
     study_work["envelope"] = lambda: png(envelope(), fdir / "envelope.png")
     study_work["runstats"] = lambda: png(fig_runstats(ds), fdir / "runstats.png")
-    study_work["bounds"] = lambda: out_of_bounds(ds, str(study_path))
     pieces = _Work(processes)
     try:
         pieces.start(study_work)
@@ -649,7 +654,8 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
                      "no extra run), with a quarter of the paths and no optimiser restarts "
                      "below the full budget."))
     figs.append(("runstats", "Run statistics", ""))
-    viol = done["bounds"]
+    # the pieces' lists, each sorted by sample, in the order of their samples
+    viol = [v for k in range(len(bound_parts)) for v in done[f"bounds_{k}"]]
     parts = [(key, title, done[key], caption) for key, title, caption in figs]
     D = prob["num_vars"]
     t_end = float(ds.attrs.get("t_end", np.nan))

@@ -61,6 +61,7 @@ import numpy as np
 from solver.errors import InputError
 # versions and the source hash are solver.provenance's (every store records them)
 from solver.provenance import cf_attrs, code_hash
+from solver.zarrio import zarr_module
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -213,7 +214,7 @@ def write_skeleton(path, variables: dict, attrs: dict, chunks: dict) -> None:
     needs neither xarray (0.4 s to import) nor the dask.array that xarray's first Dataset
     imports (0.4 s more): the runner builds its store while its cluster starts (issue 9).
     """
-    import zarr
+    zarr = zarr_module()
 
     g = zarr.open_group(str(path), mode="w-", zarr_format=3, use_consolidated=False)
     for name, (dims, arr, a) in variables.items():
@@ -249,7 +250,7 @@ def _only_fill(arr: np.ndarray, fill) -> bool:
 
 def read_attrs(path) -> dict:
     """The root attributes of the (unconsolidated) store at ``path``, with zarr alone."""
-    import zarr
+    zarr = zarr_module()
 
     return dict(zarr.open_group(str(path), mode="r", use_consolidated=False).attrs)
 
@@ -257,7 +258,7 @@ def read_attrs(path) -> dict:
 def read_status(path) -> np.ndarray:
     """``status`` of the store at ``path`` as :func:`status_array` gives it, with zarr
     alone (each chunk checked against its CRC32C as it is read)."""
-    import zarr
+    zarr = zarr_module()
 
     return _strings(zarr.open_group(str(path), mode="r", use_consolidated=False)["status"][...])
 
@@ -318,7 +319,7 @@ def is_done(status) -> np.ndarray:
 
 def pending_chunks(path):
     """Indices of the chunks that are not finished (some sample not done)."""
-    import zarr
+    zarr = zarr_module()
 
     g = zarr.open_group(str(path), mode="r", use_consolidated=False)  # opened once for both
     status, chunk = _strings(g["status"][...]), int(g.attrs["chunk"])
@@ -335,7 +336,7 @@ class Writer:
     """
 
     def __init__(self, path):
-        import zarr
+        zarr = zarr_module()
 
         self.path = Path(path)
         self.group = zarr.open_group(str(path), mode="r+", use_consolidated=False)
@@ -395,7 +396,7 @@ class Writer:
 def rewrite_inputs(path, names, X):
     """Rewrite the parameter arrays and the ``sample`` coordinate (they are a function
     of the sample matrix ``X``, which the store's fingerprint fixes)."""
-    import zarr
+    zarr = zarr_module()
 
     try:
         g = zarr.open_group(str(path), mode="r+", use_consolidated=False)
@@ -425,7 +426,7 @@ def write_chunk(path, start: int, stop: int, result: dict, chunk: int, n: int):
 
 def set_attrs(path, **attrs):
     """Update attributes (none of :data:`DEFINING_ATTRS`, whose hash would go stale)."""
-    import zarr
+    zarr = zarr_module()
 
     if set(attrs) & set(DEFINING_ATTRS):
         raise AssertionError(f"{sorted(set(attrs) & set(DEFINING_ATTRS))} define the store")
@@ -539,7 +540,7 @@ def verify(path, samples=None) -> list:
 
 
 def _verify(root: Path, samples, loaded=None) -> list:
-    import zarr
+    zarr = zarr_module()
 
     try:
         # the metadata files themselves, not a consolidated copy of them
