@@ -25,14 +25,11 @@ rule all:
 
 
 # Once the jobs are done: Snakemake's scheduler leaves a 1 s timer behind that its process
-# waits for before exiting, with nothing left to wake (solver/study/rules.py:
-# drop_scheduler_timers), and the interpreter's last garbage searches over Snakemake's
-# imports took 0.35 s more (solver/teardown.py: freeze)
+# waits for before exiting, with nothing left to wake, and the interpreter's last garbage
+# searches over Snakemake's imports took 0.35 s more (solver/study/rules.py: workflow_ended)
 onsuccess:
-    study_rules.drop_scheduler_timers()
-    freeze()
+    study_rules.workflow_ended()
 
 
 onerror:
-    study_rules.drop_scheduler_timers()
-    freeze()
+    study_rules.workflow_ended()

@@ -1,6 +1,5 @@
 """``python -m solver`` is the ``debrisflow`` command."""
 
-from solver.cli import main
-from solver.teardown import quick_exit
+from solver.cli import console
 
-quick_exit(main())
+console()

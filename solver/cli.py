@@ -155,6 +155,4 @@ def console():
 
 
 if __name__ == "__main__":
-    from solver.teardown import quick_exit
-
-    quick_exit(main())
+    console()

@@ -250,7 +250,7 @@ def test_snakemake_does_not_wait_for_its_schedulers_timer(tmp_path):
     """Snakemake's scheduler starts a non-daemon timer of its rate limiter's timespan after
     each round that starts jobs, and its process waits for the last one before exiting.
     With a ten-minute timespan that wait would outlast the timeout: the Snakefile's
-    onsuccess cancels the timer (solver.study.rules.drop_scheduler_timers)."""
+    onsuccess cancels the timer (solver.study.rules.workflow_ended)."""
     cf = write_cfg(tmp_path, tiny_config(N=8))
     try:
         r = snakemake(tmp_path, cf, "results/tiny/samples.csv", "--max-jobs-per-timespan",

@@ -534,10 +534,12 @@ def out_of_bounds(ds: xr.Dataset, study_path="results/<study>/study.zarr", sampl
                     add(i, g, "arrival_time", arr[i, g],
                         f">= {t_min:.4g} s (solver.bounds.earliest_arrival)")
     if "gauge_depth" in ds:
-        h = ds["gauge_depth"].values
+        rows = np.nonzero(ok)[0]  # the hydrographs of the checked runs alone
+        h = ds["gauge_depth"].values[rows]
         neg = np.nanmin(np.where(np.isfinite(h), h, np.inf), axis=2) < 0
-        for i, g in zip(*np.nonzero(neg & ok[:, None])):
-            add(i, g, "gauge_depth (hydrograph minimum)", float(np.nanmin(h[i, g])), ">= 0 m")
+        for r, g in zip(*np.nonzero(neg)):
+            add(rows[r], g, "gauge_depth (hydrograph minimum)", float(np.nanmin(h[r, g])),
+                ">= 0 m")
     out.sort(key=lambda d: (d["sample"], d["gauge"] if d["gauge"] is not None else -1))
     return out
 

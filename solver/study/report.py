@@ -589,12 +589,11 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
             return fig_envelope(ds, None)
         return fig_envelope(ds, early if early is not None else base_run(ds))
 
-    # the study's own pieces (the indices are not needed for them) first, the longest first
-    # (benchmarks/report_figures.py): the bounds check in one piece per process (it builds
-    # every sample's scene, ~0.4 ms each: 2.4 s of the 6144-run default study, which as the
-    # last piece kept the report waiting after the figures of the indices, issue 9), the
-    # scatter plots, the envelope (and its base run, where the early one did not run), the
-    # run statistics
+    # the study's own pieces (the indices are not needed for them) first: the bounds check
+    # in one piece per process (it builds every sample's scene, ~0.4 ms each: 2.4 s of the
+    # 6144-run default study, which as the last piece kept the report waiting after the
+    # figures of the indices, issue 9), then the longest first (benchmarks/report_figures.py): the scatter plots, the envelope
+    # (and its base run, where the early one did not run), the run statistics
     outputs = json.loads(ds.attrs["outputs"])  # the outputs the indices are of (analyze's)
     bound_parts = np.array_split(np.arange(ds.sizes["sample"]), max(1, processes))
     study_work = {f"bounds_{k}": (lambda part=part: out_of_bounds(ds, str(study_path), part))

@@ -40,6 +40,17 @@ def config_error(e):
                          "the --configfile)")
 
 
+def workflow_ended() -> None:
+    """The Snakefile's ``onsuccess`` and ``onerror``: the jobs are done, so Snakemake's
+    leftover scheduler timer is cancelled (:func:`drop_scheduler_timers`, 1.0 s) and its
+    exit skips the last garbage searches over its imports (:func:`solver.teardown.freeze`,
+    0.35 s)."""
+    from solver.teardown import freeze
+
+    drop_scheduler_timers()
+    freeze()
+
+
 def drop_scheduler_timers() -> int:
     """Cancel Snakemake's pending rescheduling timers, once its workflow is done; return
     how many were cancelled.

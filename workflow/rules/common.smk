@@ -7,7 +7,6 @@ from solver.errors import InputError
 from solver.study import config as study_config
 from solver.study import markers as study_markers
 from solver.study import rules as study_rules
-from solver.teardown import freeze
 
 
 # Each config file read again with the strict loader (Snakemake's own reading lets a key
