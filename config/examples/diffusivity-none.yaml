@@ -1,4 +1,4 @@
-# The baseline of config/examples/diffusivity.yaml (issue 12, item 6): the default study's five
+# The baseline of config/examples/diffusivity.yaml: the default study's five
 # inputs with lam carried by the material (pore_pressure.frame: material) and not drained, so
 # that the diffusivity study's indices compare with a study that differs from it only by the
 # drainage and by D.  (The default study lays lam over the flow's extent instead.)

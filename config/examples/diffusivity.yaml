@@ -1,4 +1,4 @@
-# A study over the hydraulic diffusivity (issue 12, item 6; docs/study.md "Distributions"):
+# A study over the hydraulic diffusivity (docs/study.md "Distributions"):
 # the default study's five inputs and the debris' hydraulic diffusivity D, log-uniform over
 # 1e-3 to 0.3 m2/s, with lam carried by the material and relaxing by drainage through the
 # flow's surface (effect consolidation; README, the Model, "Consolidation"). Its baseline,

@@ -8,7 +8,7 @@
 # config/config.yaml's, and its study.parameters replaces the default set.
 #
 # The three are the inputs with the largest total indices at the 67 m gauge in the default
-# study (docs/study.md, "The default study before and after issue 8": ST of the 67 m arrival
+# study (docs/study.md, "Results of the default study": ST of the 67 m arrival
 # 0.54 body, 0.28 phi_bed, 0.23 head); material.phi_int_deg (ST <= 0.023 for every output)
 # and release.aspect_ratio (large only at 2 m) stay at the scene's values.
 # 64 (2 x 3 + 2) = 512 runs and 3 x 64 noise runs; the accuracy study is left out of the
