@@ -10,14 +10,21 @@ Iverson, R.M. (1997), The physics of debris flows, Rev. Geophys. 35(3),
 
 __version__ = "0.1.0"
 
+# Every ``import solver.anything`` runs this file first: importing the solver here would
+# make each of them (``debrisflow --help``, Snakemake's own process reading the study's
+# config, ``python -m solver.study ...``) import numpy, numba and the kernels, seconds
+# together (``python -X importtime``).  So the two entry points import on their first call.
+
 
 def load_scene(scene, overrides=()):
-    from solver.scene import load_scene as _load
+    """:func:`solver.scene.load_scene`: a scene file, name or dict, validated."""
+    from solver.scene import load_scene as load  # noqa: PLC0415  (see above)
 
-    return _load(scene, overrides)
+    return load(scene, overrides)
 
 
 def run(scene):
-    from solver.simulate import run as _run
+    """:func:`solver.simulate.run`: one simulation of a loaded scene."""
+    from solver.simulate import run as simulate  # noqa: PLC0415  (see above)
 
-    return _run(scene)
+    return simulate(scene)

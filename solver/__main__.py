@@ -1,5 +1,5 @@
 """``python -m solver`` is the ``debrisflow`` command."""
 
-from solver.cli import console
+from solver.cli import main
 
-console()
+raise SystemExit(main())

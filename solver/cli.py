@@ -10,6 +10,15 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
+
+from solver.errors import DebrisflowError, InputError
+from solver.scene import list_scenes, load_scene
+
+# The commands import what only they need where they run: numba and the kernels
+# (solver.simulate), xarray (solver.dataset, the study's rerun) and matplotlib (the
+# accuracy study) take seconds to import together, which `debrisflow --help`,
+# `debrisflow scenes` and a bad argument should not wait for (`python -X importtime`).
 
 
 class _Parser(argparse.ArgumentParser):
@@ -52,40 +61,34 @@ def _print_summary(summary, as_json):
 
 
 def cmd_run(args):
-    from solver.scene import load_scene
-    from solver.simulate import run
+    from solver.simulate import run  # noqa: PLC0415  (numba: see the imports above)
 
     scene = load_scene(args.scene, args.set)
     if args.out is not None:
-        from solver.dataset import check_out_path  # (import errors before computing)
+        # xarray: only a run that writes its dataset imports it
+        from solver import dataset  # noqa: PLC0415
 
-        check_out_path(args.out)
+        dataset.check_out_path(args.out)  # before anything is computed
     result = run(scene)
-    if args.out:
-        from solver.dataset import provenance, write
-        write(result, args.out, provenance(scene, args.set))
+    if args.out is not None:
+        dataset.write(result, args.out, dataset.provenance(scene, args.set))
         print(f"wrote {args.out}", file=sys.stderr)
     _print_summary(result.summary, args.json)
     return 0
 
 
 def cmd_scenes(args):
-    from solver.scene import list_scenes
-
     for name, desc in list_scenes():
         print(f"{name:24s} {desc}")
     return 0
 
 
 def cmd_rerun(args):
-    from solver.study.rerun import rerun
+    # zarr, xarray and numba: see the imports above
+    from solver.dataset import check_out_path  # noqa: PLC0415
+    from solver.study.rerun import rerun  # noqa: PLC0415
 
     if args.out is not None:
-        from pathlib import Path
-
-        from solver.dataset import check_out_path
-        from solver.errors import InputError
-
         check_out_path(args.out)
         if Path(args.out).resolve() == Path(args.store).resolve():
             raise InputError("--out", args.out, "a path other than STUDY.zarr",
@@ -96,7 +99,7 @@ def cmd_rerun(args):
 
 
 def cmd_accuracy(args):
-    from solver.accuracy import accuracy_cli
+    from solver.accuracy import accuracy_cli  # noqa: PLC0415  (matplotlib: see above)
 
     return accuracy_cli(args.scene, cells=args.cells, schemes=args.schemes, out=args.out,
                         overrides=args.set)
@@ -133,8 +136,6 @@ def build_parser():
 
 
 def main(argv=None):
-    from solver.errors import DebrisflowError
-
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
@@ -147,12 +148,9 @@ def main(argv=None):
 
 
 def console():
-    """The ``debrisflow`` command (``[project.scripts]``): :func:`main`, then an exit
-    without the interpreter's last garbage searches (:mod:`solver.teardown`)."""
-    from solver.teardown import quick_exit
-
-    quick_exit(main())
+    """The ``debrisflow`` command (``[project.scripts]``): exits with :func:`main`'s code."""
+    sys.exit(main())
 
 
 if __name__ == "__main__":
-    console()
+    sys.exit(main())

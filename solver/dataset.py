@@ -10,6 +10,8 @@ import numpy as np
 import xarray as xr
 
 from solver.errors import InputError
+from solver.provenance import cf_attrs
+from solver.zarrio import write_dataset
 
 #: files that mark a folder as a zarr store (v3, v2)
 ZARR_MARKERS = ("zarr.json", ".zgroup", ".zarray", ".zattrs")
@@ -26,12 +28,11 @@ def _attr(v):
 
 
 def provenance(scene, overrides=(), command=None) -> dict:
-    """Attributes that say where a run dataset came from (issue 10): the fully resolved
-    scene (YAML), the ``--set`` overrides as given (JSON), and :func:`solver.provenance.
-    cf_attrs` (Conventions, title, source, history with the command, versions, code hash).
+    """Attributes that say where a run dataset came from: the fully resolved scene
+    (YAML), the ``--set`` overrides as given (JSON), and :func:`solver.provenance.cf_attrs`
+    (Conventions, title, source, history with the command, versions, code hash), so that
+    the run can be repeated from the dataset alone.
     """
-    from solver.provenance import cf_attrs
-
     out = cf_attrs(f"debrisflow run of scene {scene.name}", command)
     out["scene_yaml"] = scene.to_yaml()
     out["overrides"] = json.dumps([o if isinstance(o, str) else f"{o[0]}={o[1]!r}"
@@ -149,6 +150,4 @@ def check_out_path(path, key="--out") -> Path:
 def write(result, path, attrs=None) -> None:
     """Write the run dataset to a zarr store at ``path`` (overwritten), with ``attrs``;
     a finished store, so its metadata is consolidated (:mod:`solver.zarrio`)."""
-    from solver.zarrio import write_dataset
-
     write_dataset(to_dataset(result, attrs), path, mode="w")

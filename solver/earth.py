@@ -4,12 +4,12 @@
 
 the active (extending flow, dv/dx > 0) and passive (compressing, dv/dx < 0)
 coefficients of Savage & Hutter (1989, doi:10.1017/S0022112089000340).
-Undefined when phi_bed > phi_int.
+Undefined when phi_bed > phi_int: a scene is refused there before anything is
+computed (:func:`solver.effects.check_friction_angles`), so here it is a
+ValueError, a caller's mistake.
 """
 
 import math
-
-from solver.errors import InputError
 
 
 def earth_pressure_coefficients(phi_int_deg: float, phi_bed_deg: float):
@@ -27,8 +27,7 @@ def earth_pressure_coefficients(phi_int_deg: float, phi_bed_deg: float):
         if disc > -1e-12:  # phi_bed == phi_int up to round-off
             disc = 0.0
         else:
-            raise InputError("material.phi_bed_deg", phi_bed_deg,
-                             f"at most material.phi_int_deg = {phi_int_deg:g} deg",
-                             "eq. (1c) has no real value when phi_bed > phi_int")
+            raise ValueError(f"eq. (1c) has no real value for phi_bed = {phi_bed_deg:g} deg > "
+                             f"phi_int = {phi_int_deg:g} deg")
     r = math.sqrt(disc)
     return 2.0 * (1.0 - r) / ci - 1.0, 2.0 * (1.0 + r) / ci - 1.0

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 
+from solver.errors import InputError
 from solver.kernels.options import EFFECTS
 from solver.schema import check_consolidation
 
@@ -79,8 +80,8 @@ def choose(scene) -> tuple:
     decide("bed_friction", lam_min < 1.0 and m.phi_bed_deg > 0.0,
            f"friction scale {sc['friction']:.3g}",
            "lambda = 1 everywhere or phi_bed = 0: no basal friction")
-    decide("earth_pressure", lam_min < 1.0, f"longitudinal scale eps = {sc['longitudinal']:.3g}",
-           "lambda = 1 everywhere makes K = 1")
+    decide("earth_pressure", earth_pressure_on("auto", lam_min),
+           f"longitudinal scale eps = {sc['longitudinal']:.3g}", "lambda = 1 everywhere makes K = 1")
     ref = max(sc["friction"] if "bed_friction" in on else 0.0, sc["longitudinal"])
     visc_on = m.fluid_viscosity > 0 and sc["viscous"] >= VISCOUS_RATIO * ref
     decide("viscous", visc_on,
@@ -90,6 +91,44 @@ def choose(scene) -> tuple:
     decide("curvature", scene.has_bend, "the bed bends", "the bed has no bend")
     consolidation(scene, sc, on, reasons)
     return tuple(e for e in EFFECTS if e in on), reasons, sc
+
+
+def earth_pressure_on(effects, lam_min: float) -> bool:
+    """Whether earth pressure is computed, for a scene's ``effects`` ("auto" or a list) and
+    the lowest basal pore-pressure ratio lambda of its flow.
+
+    Listed, or with ``effects: auto`` wherever lambda < 1 somewhere: at lambda = 1
+    everywhere K = k (1 - lam) + lam = 1 whatever k is, and the term is the
+    hydrostatic one.  The study's bounds check asks it with the lowest lambda any
+    sample can have.
+    """
+    if effects == "auto":
+        return lam_min < 1.0
+    return "earth_pressure" in effects
+
+
+def check_friction_angles(phi_bed_deg, phi_int_deg, key: str = "material.phi_bed_deg"):
+    """Refuse (InputError) a bed friction angle above the internal one, where earth pressure
+    is computed (:func:`earth_pressure_on`): eq. (1c) for k_a, k_p has no real value there.
+
+    ``phi_bed_deg`` and ``phi_int_deg`` (deg) are a scene's two angles, or a study's two
+    ``[low, high]`` ranges (a fixed angle as ``[value, value]``), whose every phi_bed must
+    be at most every phi_int: the high end of the one at most the low end of the other.
+    ``key`` names the phi_bed the message is about.
+    """
+    if not isinstance(phi_bed_deg, (list, tuple)):  # a scene's two angles
+        if phi_bed_deg > phi_int_deg:
+            raise InputError(key, phi_bed_deg, f"at most material.phi_int_deg = "
+                             f"{phi_int_deg:g} deg", "eq. (1c) for k_a/k_p has no real value "
+                             "when phi_bed > phi_int; turn earth_pressure off to run without it")
+        return
+    if phi_bed_deg[1] > phi_int_deg[0]:
+        raise InputError(
+            key, phi_bed_deg,
+            f"a range whose high end is at most the low end of material.phi_int_deg "
+            f"({phi_int_deg[0]:g} deg)",
+            f"the ranges overlap: some samples would have phi_bed > phi_int, where eq. (1c) "
+            f"has no earth-pressure coefficient (phi_int range {phi_int_deg} deg)")
 
 
 def consolidation(scene, sc, on, reasons):

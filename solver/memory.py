@@ -2,7 +2,8 @@
 
 Kept apart from :mod:`solver.simulate` so that loading a scene (the study's config check
 loads one per corner of its parameter box, in Snakemake's own process) does not import
-numba and the kernels (0.3 s, issue 9).
+numba and the kernels.  It reads only the validated scene (:class:`solver.schema.SceneSpec`,
+whose grid layout says how many cells the run has); :mod:`solver.scene` calls it.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ import os
 
 from solver.errors import InputError
 from solver.kernels import layout as T
-from solver.scene import grid_cells
 from solver.schema import SceneSpec
 
 #: the most memory one run's arrays may take (bytes): 4 GiB, or half the
@@ -38,10 +38,11 @@ def run_bytes(spec: SceneSpec) -> dict:
     pore-pressure ratio built from them, with their temporaries, about 8 x
     times x cells floats; ``work``: the state, the work array and the grid,
     (NWORK + 16) x (cells + 4) floats, with the cells the grid really has
-    (:func:`solver.scene.grid_layout`: a long release adds cells).  Computed in floats, so absurd inputs
-    give a large number rather than an overflow.
+    (:meth:`SceneSpec.grid_layout <solver.schema.SceneSpec.grid_layout>`: a long
+    release adds cells).  Computed in floats, so absurd inputs give a large number
+    rather than an overflow.
     """
-    n = float(grid_cells(spec))
+    n = float(spec.grid_cells)
     nt = float(len(spec.output.times))
     ng = float(len(spec.gauges))
     nh = float(spec.hydrograph_samples)
@@ -75,6 +76,6 @@ def check_memory(spec: SceneSpec, limit=None):
     else:
         key = "numerics.cells"
         value = num.cells
-        what = f"{grid_cells(spec)} cells (numerics.cells and the release's length set them)"
+        what = f"{spec.grid_cells} cells (numerics.cells and the release's length set them)"
     raise InputError(key, value, f"a run whose arrays fit in {limit / GIB:.3g} GiB",
                      f"this one needs {need / GIB:.3g} GiB, for {what}")

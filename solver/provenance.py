@@ -1,6 +1,6 @@
 """Where a stored number came from: software versions, a hash of the solver source, and
 CF-style ``Conventions`` / ``history`` / ``source`` attributes for every store we write
-(the run dataset, ``study.zarr``, ``sobol.zarr``; issue 10).
+(the run dataset, ``study.zarr``, ``sobol.zarr``), so that each says how to make it again.
 
 The CF conventions (https://cfconventions.org, section 2.6.2) ask for ``history``: one
 line per program that made or changed the file, newest last, with its time and command.

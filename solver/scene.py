@@ -22,17 +22,12 @@ import yaml
 
 from solver import effects as fx
 from solver.errors import InputError
-from solver.schema import (MAX_DOMAIN_LENGTH, MAX_RELEASE_HEIGHT, SceneSpec,
-                           check_friction_angles, typed, validate)
+from solver.memory import check_memory
+from solver.schema import MAX_DOMAIN_LENGTH, MAX_RELEASE_HEIGHT, SceneSpec, typed, validate
 
 #: the named scenes: package data (``solver/data/scenes``, which ``config/scenes`` of a
 #: checkout links to), so a plain install finds them from any folder
 SCENES_DIR = Path(str(resources.files("solver") / "data" / "scenes"))
-
-
-def scenes_dir() -> Path:
-    """The folder of named scenes (package data; ``config/scenes`` in a checkout)."""
-    return SCENES_DIR
 
 
 #: the largest scene file read (bytes): a scene is a few hundred bytes; reading
@@ -246,9 +241,9 @@ def read_yaml_file(path, key: str = "SCENE"):
 
 
 def list_scenes():
-    """[(name, description)] for the scenes in :func:`scenes_dir`."""
+    """[(name, description)] for the scenes in :data:`SCENES_DIR`."""
     out = []
-    for p in sorted(scenes_dir().glob("*.yaml")):
+    for p in sorted(SCENES_DIR.glob("*.yaml")):
         try:
             d = read_yaml_file(p) or {}
         except InputError:
@@ -265,16 +260,11 @@ def resolve_scene_path(scene: str) -> Path:
                              f"`debrisflow scenes` ({', '.join(n for n, _ in list_scenes())})",
                              "no such file")
         return p
-    cand = scenes_dir() / f"{scene}.yaml"
+    cand = SCENES_DIR / f"{scene}.yaml"
     if not cand.exists():
         raise InputError("SCENE", scene, "a YAML file or one of: "
                          + ", ".join(n for n, _ in list_scenes()), "no such scene")
     return cand
-
-
-def parse_yaml(text: str, what: str, prefix: str = ""):
-    """Parse YAML from a user (kept for callers; :func:`load_yaml_text` does the work)."""
-    return load_yaml_text(text, what, prefix)
 
 
 def apply_overrides(data: dict, overrides) -> dict:
@@ -324,7 +314,7 @@ def set_dotted(data: dict, key: str, value):
     node[parts[-1]] = value
 
 
-def load_scene(scene, overrides=()) -> "Scene":
+def load_scene(scene, overrides=()) -> Scene:
     """Load a scene by file path or name (or from a dict), apply overrides, validate.
 
     Parameters
@@ -383,7 +373,8 @@ class Scene:
         self.release_length, self.release_height = s.release.size()
         self._check_extent()
         self.effects, self.reasons, self.term_scales = fx.choose(self)
-        check_friction_angles(s.material, "earth_pressure" in self.effects)
+        if "earth_pressure" in self.effects:
+            fx.check_friction_angles(s.material.phi_bed_deg, s.material.phi_int_deg)
         x0, x1 = -self.release_length, self.bed_end
         for i, gx in enumerate(s.gauges):
             if not (x0 <= gx <= x1):
@@ -421,8 +412,6 @@ class Scene:
             raise InputError(key, value, f"a bed at most "
                              f"{MAX_DOMAIN_LENGTH:g} m long downslope of the gate",
                              f"this one is {end:.3g} m long")
-        from solver.memory import check_memory  # noqa: PLC0415  (memory imports scene)
-
         check_memory(self.spec)
         grid = self.grid()
         deepest = float(np.max(self.initial_depth(grid)))
@@ -462,13 +451,13 @@ class Scene:
     def grid(self) -> Grid:
         """The grid, laid from the gate with a cell size that the aspect ratio does not set.
 
-        See :func:`grid_layout`: a face at the gate (x = 0) and at the bed's
-        end, ``dx`` fixed by the bed, the release volume, width and shape and
-        ``numerics.cells``, and as many cells behind the gate as the release
-        needs, so the cells, the gate and the gauges stay where they are while
-        a study moves ``release.aspect_ratio``.
+        See :meth:`SceneSpec.grid_layout <solver.schema.SceneSpec.grid_layout>`: a face
+        at the gate (x = 0) and at the bed's end, ``dx`` fixed by the bed, the release
+        volume, width and shape and ``numerics.cells``, and as many cells behind the gate
+        as the release needs, so the cells, the gate and the gauges stay where they are
+        while a study moves ``release.aspect_ratio``.
         """
-        n_r, n_b, dx = grid_layout(self.spec, self.release_length, self.bed_end)
+        n_r, n_b, dx = self.spec.grid_layout()
         x_max = self.bed_end
         if n_r is None:  # laid from the wall at the release's back
             n, x_min = n_b, -self.release_length
@@ -505,61 +494,3 @@ class Scene:
             return 0.5 * L * H * (u - u ** 3 / 3.0 + 2.0 / 3.0)
 
         return (prim(xr) - prim(xl)) / grid.dx
-
-
-#: the aspect ratio of the release that sets the cell size (the flume heap's
-#: eps ~ 0.3, Iverson 1997): the grid of a scene at this ratio is the grid of
-#: numerics.cells cells over release and bed that the project always used
-REF_ASPECT = 0.3
-#: the smallest aspect ratio whose wedge the fixed domain behind
-#: the gate covers (the default study's lowest, config/config.yaml): between
-#: it and any larger ratio the grid, its back wall included, does not change
-COVER_ASPECT = 0.1
-
-
-def grid_layout(spec: SceneSpec, release_length: float, bed_end: float):
-    """(cells behind the gate, cells on the bed, dx in m) of a scene's grid.
-
-    Issue 8: a grid laid from the release's back wall moves its faces
-    relative to the gate and the gauges whenever the release changes, and
-    the cell that straddles the gate then holds a sliver of the release
-    beside its full depth (a 1 mm sliver beside 1.26 m at aspect ratio
-    0.17312769712880255 produced a 185 m/s film and a 0.024 s arrival at
-    2 m).  So the grid is anchored at the bed: a face at the gate, ``n_b``
-    cells of ``dx = bed_end / n_b`` on the bed, and ``n_r`` cells behind the
-    gate with the back wall at ``-n_r dx``.  ``n_b`` is ``numerics.cells``
-    less the cells a release of the same volume, width and shape at
-    :data:`REF_ASPECT` would take, so ``dx`` depends on the bed, those and
-    ``numerics.cells``, never on ``release.aspect_ratio``.
-
-    A wedge is 0 deep at its back and, on a slope, drains away from it, so
-    the wall need not touch it: the domain behind the gate is fixed, long enough for the release at
-    :data:`COVER_ASPECT` (or for the release itself if that is longer), and
-    the release is integrated onto its cells wherever its back falls.  (With
-    the wall one cell behind the release's back, the wall moved by a cell
-    where ``ceil(L / dx)`` changed, and the outputs jumped there: the 67 m
-    peak by 0.9 % between aspect ratios 0.1785 and 0.179.)  A rectangle's
-    back is a face of full depth, and a parabolic heap's back edge is held by
-    its wall (with a gap of less than a cell behind it, the static heap's edge
-    moved, measured): for them the grid is still laid from the wall at the
-    release's back, ``numerics.cells`` cells over release and bed, returned
-    as ``(None, cells, dx)``; they are not swept by the default study.
-    """
-    n = int(spec.numerics.cells)
-    rel = spec.release
-    if rel.shape != "wedge":
-        # the wall exactly at the release's back: the n cells over release and bed
-        return None, n, (release_length + bed_end) / n
-    l_ref = rel.size(REF_ASPECT)[0]
-    n_ref = int(round(n * l_ref / (l_ref + bed_end)))
-    n_b = max(1, n - min(max(n_ref, 1), n - 1))
-    dx = bed_end / n_b
-    length = max(release_length, rel.size(COVER_ASPECT)[0])
-    n_r = max(1, int(math.ceil(length / dx * (1.0 - 1e-12))))
-    return n_r, n_b, dx
-
-
-def grid_cells(spec: SceneSpec) -> int:
-    """The number of grid cells a validated scene makes (:func:`grid_layout`)."""
-    n_r, n_b, _ = grid_layout(spec, spec.release.size()[0], spec.bed.end)
-    return n_b if n_r is None else n_r + n_b

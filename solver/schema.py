@@ -377,7 +377,7 @@ class Release:
         """(length L, height H) in m from the volume, width and eps = H / L.
 
         ``aspect_ratio`` replaces the release's own eps (the grid is laid for
-        reference ratios, solver.scene.grid_layout).
+        reference ratios, SceneSpec.grid_layout).
         """
         eps = self.aspect_ratio if aspect_ratio is None else aspect_ratio
         L = math.sqrt(self.volume / self.width / (SHAPE_FACTOR[self.shape] * eps))
@@ -425,6 +425,16 @@ class Output:
                                    lo=1.0e-6, hi=1.0e6))
 
 
+#: the aspect ratio of the release that sets the cell size (the flume heap's
+#: eps ~ 0.3, Iverson 1997): the grid of a scene at this ratio is the grid of
+#: numerics.cells cells over release and bed that the project always used
+REF_ASPECT = 0.3
+#: the smallest aspect ratio whose wedge the fixed domain behind
+#: the gate covers (the default study's lowest, config/config.yaml): between
+#: it and any larger ratio the grid, its back wall included, does not change
+COVER_ASPECT = 0.1
+
+
 @dataclass(frozen=True)
 class SceneSpec:
     """A whole scene, validated: what docs/interface.md calls the scene keys."""
@@ -445,6 +455,56 @@ class SceneSpec:
     def hydrograph_samples(self) -> int:
         """Samples per stored hydrograph: t = 0, hydrograph_dt, ... up to t_end."""
         return math.floor(self.numerics.t_end / self.output.hydrograph_dt + 1e-9) + 1
+
+    def grid_layout(self) -> tuple:
+        """(cells behind the gate, cells on the bed, dx in m) of the scene's grid.
+
+        A grid laid from the release's back wall moves its faces relative to
+        the gate and the gauges whenever the release changes, and the cell
+        that straddles the gate then holds a sliver of the release beside its
+        full depth (a 1 mm sliver beside 1.26 m at aspect ratio
+        0.17312769712880255 produced a 185 m/s film and a 0.024 s arrival at
+        2 m).  So the grid is anchored at the bed: a face at the gate,
+        ``n_b`` cells of ``dx = bed.end / n_b`` on the bed, and ``n_r`` cells
+        behind the gate with the back wall at ``-n_r dx``.  ``n_b`` is
+        ``numerics.cells`` less the cells a release of the same volume, width
+        and shape at :data:`REF_ASPECT` would take, so ``dx`` depends on the
+        bed, those and ``numerics.cells``, never on ``release.aspect_ratio``.
+
+        A wedge is 0 deep at its back and, on a slope, drains away from it, so
+        the wall need not touch it: the domain behind the gate is fixed, long
+        enough for the release at :data:`COVER_ASPECT` (or for the release
+        itself if that is longer), and the release is integrated onto its
+        cells wherever its back falls.  (With the wall one cell behind the
+        release's back, the wall moved by a cell where ``ceil(L / dx)``
+        changed, and the outputs jumped there: the 67 m peak by 0.9 % between
+        aspect ratios 0.1785 and 0.179.)  A rectangle's back is a face of full
+        depth, and a parabolic heap's back edge is held by its wall (with a gap
+        of less than a cell behind it, the static heap's edge moved, measured):
+        for them the grid is still laid from the wall at the release's back,
+        ``numerics.cells`` cells over release and bed, returned as
+        ``(None, cells, dx)``; they are not swept by the default study.
+        """
+        n = int(self.numerics.cells)
+        rel, bed_end = self.release, self.bed.end
+        release_length = rel.size()[0]
+        if rel.shape != "wedge":
+            # the wall exactly at the release's back: the n cells over release and bed
+            return None, n, (release_length + bed_end) / n
+        l_ref = rel.size(REF_ASPECT)[0]
+        n_ref = int(round(n * l_ref / (l_ref + bed_end)))
+        n_b = max(1, n - min(max(n_ref, 1), n - 1))
+        dx = bed_end / n_b
+        length = max(release_length, rel.size(COVER_ASPECT)[0])
+        n_r = max(1, int(math.ceil(length / dx * (1.0 - 1e-12))))
+        return n_r, n_b, dx
+
+    @property
+    def grid_cells(self) -> int:
+        """The number of cells of the scene's grid (:meth:`grid_layout`): ``numerics.cells``,
+        plus, for a wedge, the cells its fixed domain behind the gate adds."""
+        n_r, n_b, _ = self.grid_layout()
+        return n_b if n_r is None else n_r + n_b
 
     def to_dict(self) -> dict:
         """The scene as plain YAML-able data (lists, not tuples), keys in schema order."""
@@ -548,7 +608,7 @@ def check_gate(out: dict):
     """What a gate needs of the rest of a scene dict (validate's), else InputError.
 
     The finite-volume grid has a face at the gate (x = 0) only for a wedge
-    (solver.scene.grid_layout: a rectangle's or parabola's grid is laid from the wall at
+    (SceneSpec.grid_layout: a rectangle's or parabola's grid is laid from the wall at
     its back, and x = 0 then falls inside a cell); the Lagrangian scheme's moving
     elements have no fixed face to close.
     """
@@ -622,10 +682,11 @@ def check_consolidation(out: dict, why: str):
     lam must be a state the mass carries (the flow frame lays a prescribed
     profile over the flow's extent at every step, so there is no lam to
     relax), pore pressure must be on, the diffusivity given, and the
-    hydrostatic lam rho_f / rho at most 1.
+    hydrostatic lam rho_f / rho at most 1.  ``out["effects"]`` is a list: the
+    scene's own, or the one ``effects: auto`` chose (:mod:`solver.effects`).
     """
     eff, pp, mat = out["effects"], out["pore_pressure"], out["material"]
-    if eff != "auto" and "pore_pressure" not in eff:
+    if "pore_pressure" not in eff:
         raise InputError("effects", eff, "a list with pore_pressure when it has consolidation",
                          f"consolidation ({why}) relaxes lam, which pore_pressure carries")
     if pp["frame"] != "material":
@@ -642,12 +703,3 @@ def check_consolidation(out: dict, why: str):
                          "consolidation", f"consolidation ({why}) needs the hydrostatic lam "
                          "rho_f / rho at most 1")
 
-
-def check_friction_angles(material: Material, earth_on: bool):
-    """Eq. (1c) is undefined when phi_bed > phi_int: an error when k is needed."""
-    if earth_on and material.phi_bed_deg > material.phi_int_deg:
-        raise InputError(
-            "material.phi_bed_deg", material.phi_bed_deg,
-            f"at most material.phi_int_deg = {material.phi_int_deg:g} deg",
-            "eq. (1c) for k_a/k_p has no real value when phi_bed > phi_int; "
-            "turn earth_pressure off to run without it")
