@@ -12,9 +12,10 @@ moving at v0, on a bed no steeper than theta_max, no material moves faster than
 and the front, which starts at the gate (x = 0), reaches x > 0 no earlier than
 the t that solves (|v0| + 2 c0) t + g sin(theta_max) t^2 / 2 = x (Ritter's
 dam break, 1892, on an incline; a spurious precursor film, from a grid cell
-straddling the gate, once arrived at 2 m ten times sooner).  K_max = max(1, k_p) where earth pressure is on (k_p is the
-passive coefficient, the largest k), else 1.  These are bounds, not
-predictions: a real surge with friction arrives much later.
+straddling the gate, once arrived at 2 m ten times sooner).  K_max = max(1, k_p)
+where earth pressure is on (k_p is the passive coefficient, the largest k), else
+1.  These are bounds, not predictions: a real surge with friction arrives much
+later.
 """
 
 from __future__ import annotations

@@ -26,6 +26,11 @@ length.  With ``effects: auto`` a term is kept when it matters:
   field-scale scene (H ~ 10 m, T_c ~ 1e5-1e9 s) runs the seed's model.
 
 An effect that is off is not computed: its code is cut out of the kernel.
+
+Two rules that the study's bounds check needs too are written here once:
+:func:`earth_pressure_on` (whether earth pressure is computed) and
+:func:`check_friction_angles` (phi_bed at most phi_int where it is, for a
+scene's angles or a study's ranges of them).
 """
 
 from __future__ import annotations
@@ -81,7 +86,8 @@ def choose(scene) -> tuple:
            f"friction scale {sc['friction']:.3g}",
            "lambda = 1 everywhere or phi_bed = 0: no basal friction")
     decide("earth_pressure", earth_pressure_on("auto", lam_min),
-           f"longitudinal scale eps = {sc['longitudinal']:.3g}", "lambda = 1 everywhere makes K = 1")
+           f"longitudinal scale eps = {sc['longitudinal']:.3g}",
+           "lambda = 1 everywhere makes K = 1")
     ref = max(sc["friction"] if "bed_friction" in on else 0.0, sc["longitudinal"])
     visc_on = m.fluid_viscosity > 0 and sc["viscous"] >= VISCOUS_RATIO * ref
     decide("viscous", visc_on,

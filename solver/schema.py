@@ -181,7 +181,8 @@ FLUID_DENSITY = dict(lo=500.0, hi=3000.0)
 
 
 def key(spec):
-    """A scene key: a dataclass field whose metadata holds its spec (type, range, units, default)."""
+    """A scene key: a dataclass field whose metadata holds its spec (type, range, units,
+    default)."""
     return field(metadata={"spec": spec})
 
 
