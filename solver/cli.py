@@ -61,14 +61,15 @@ def _print_summary(summary, as_json):
 
 
 def cmd_run(args):
-    from solver.simulate import run  # noqa: PLC0415  (numba: see the imports above)
-
     scene = load_scene(args.scene, args.set)
     if args.out is not None:
         # xarray: only a run that writes its dataset imports it
         from solver import dataset  # noqa: PLC0415
 
         dataset.check_out_path(args.out)  # before anything is computed
+    # numba (see the imports above): once the input is known to be good
+    from solver.simulate import run  # noqa: PLC0415
+
     result = run(scene)
     if args.out is not None:
         dataset.write(result, args.out, dataset.provenance(scene, args.set))
