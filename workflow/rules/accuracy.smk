@@ -1,15 +1,17 @@
-# What accuracy costs in time (issue #4; docs/accuracy.md): error against wall time per
+# What accuracy costs in time (docs/accuracy.md): error against wall time per
 # scheme and resolution, for the scenes in ACCURACY_SCENES.
 #
 #   snakemake -j1 accuracy_all                                   both scenes
 #   snakemake -j1 results/accuracy/dambreak/accuracy.csv         one scene
 #
 # Standalone: it needs nothing from the other rule files, so the Snakefile can `include:` it
-# anywhere.  Each job runs one `debrisflow accuracy` and holds every core Snakemake was
-# given (threads: workflow.cores), so no other job of the workflow runs beside it and the
-# wall times it measures are not contention (issue 10: with -j2 beside the study, the dam
-# break's hll2 at 800 cells took 11.5 ms against 3.6 ms alone).  Its progress goes to the
-# console as it runs (tee), not only to the log at the end.
+# anywhere.  Each job runs one `debrisflow accuracy` and takes two threads: with the
+# default `snakemake -j2` that is every core Snakemake has, so no other job of the workflow
+# runs beside it and the wall times it measures are not contention (beside the study, the
+# dam break's hll2 at 800 cells took 11.5 ms against 3.6 ms alone).  Snakemake gives a job
+# at most the cores it was given, so `-j1` runs it on one.  A fixed number, not
+# `workflow.cores`: that made `snakemake --unlock` and `--report` fail without --cores.
+# Its progress goes to the console as it runs (tee), not only to the log at the end.
 from pathlib import Path
 
 from solver.accuracy.settings import WORKFLOW_OUT as ACCURACY_OUT
@@ -42,7 +44,7 @@ rule accuracy:
         out=lambda wc, output: str(Path(output.csv).parent),
     log:
         f"{ACCURACY_OUT}/{{scene}}/accuracy.log",
-    threads: workflow.cores
+    threads: 2
     conda:
         "../envs/debrisflow.yaml"
     shell:
