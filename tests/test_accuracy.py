@@ -1,13 +1,18 @@
 """`debrisflow accuracy`: the error/cost table, its files, bad input, and convergence.
 
 Kept small (coarse grids, two or three resolutions) so the module runs in well
-under a minute; the full study is `snakemake accuracy_all` (docs/accuracy.md).
+under a minute; the kernels it runs are the flume's and the dam break's, which other
+modules compile too.  The workflow's study is `snakemake -j2 accuracy_all`, every scheme
+`debrisflow accuracy SCENE` (docs/accuracy.md).
 """
 
 import csv
 import json
 import math
 import statistics
+import subprocess
+import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -16,9 +21,13 @@ import pytest
 from solver import accuracy as acc
 from solver.cli import main
 from solver.errors import InputError
+from solver.accuracy.settings import (CONVERGENCE_FROM, DEFAULT_OUT, WORKFLOW_CELLS,
+                                      WORKFLOW_OUT, WORKFLOW_SCHEMES)
 from solver.kernels.options import SCHEMES
 from solver.scene import load_scene
 from solver.simulate import run
+from solver.study.report import (accuracy_section, convergence_warnings, resolution_notes,
+                                 resolution_section)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -48,6 +57,8 @@ def test_cli_dambreak_writes_csv_json_png(tmp_path, capsys):
     assert (out / "accuracy.png").read_bytes()[:8] == PNG_MAGIC
     meta = json.loads((out / "accuracy.json").read_text())
     assert meta["mode"] == "exact" and meta["exact"]["t"] == 1.5
+    # the command that makes the same table, for the report's "Reproduce"
+    assert meta["command"] == "debrisflow accuracy dambreak --cells 100,200 --schemes hll1,hll2"
     for r in meta["rows"]:  # wall_time is the median of the repeats it records
         assert len(r["wall_times"]) >= acc.MIN_REPEATS
         assert r["wall_time"] == pytest.approx(statistics.median(r["wall_times"]), rel=1e-12)
@@ -81,6 +92,8 @@ def test_cli_reference_scene_per_gauge_columns(tmp_path, capsys):
         assert float(r["peak_error_max"]) == max(per)
     meta = json.loads((out / "accuracy.json").read_text())
     assert meta["mode"] == "reference" and meta["reference"]["cells"] == 320
+    assert meta["command"] == ("debrisflow accuracy usgs-flume-1995 --cells 20,40 --schemes hll2 "
+                               "--set numerics.t_end=8 --set 'output.times=[1.0, 5.0]'")
     assert meta["reference_check"]["cells"] == 160
     # the time-step check: the finest run at cfl / 8 (dx refined alone shows no dt error)
     tsc = meta["time_step_check"]
@@ -96,11 +109,10 @@ def test_cli_reference_scene_per_gauge_columns(tmp_path, capsys):
     assert (out / "accuracy.png").read_bytes()[:8] == PNG_MAGIC
     assert "reference run" in cap.err and "arr max (s)" in cap.out and "peak max (%)" in cap.out
     # the study report shows it: the plot embedded, a row per scheme and resolution
-    from solver.study.report import accuracy_section
     sec = accuracy_section(out)
     assert sec.count("data:image/png;base64,") == 1 and "src='http" not in sec
     assert sec.count("<tr>") == 1 + len(rows) and "arrival error, max (s)" in sec
-    assert "debrisflow accuracy flume" in sec
+    assert "Reproduce: <code>debrisflow accuracy " in sec
 
 
 @pytest.mark.parametrize("args,words", [
@@ -156,7 +168,7 @@ def test_dambreak_errors_decrease_with_resolution():
     for s, rows in by.items():
         if SCHEMES[s][0]:
             assert rows[-1].errors["l1_error"] < by["hll1"][-1].errors["l1_error"]
-    # and the Lagrangian scheme, in the default schemes (issue 11): first order (measured
+    # and the Lagrangian scheme, in the default schemes: first order (measured
     # 1.0 at 200-400 elements), below hll2's error at each resolution (measured)
     lag = [r for r in st.rows if r.scheme == "lagrangian"]
     e = [r.errors["l1_error"] for r in lag]
@@ -262,7 +274,7 @@ def _synthetic_study(errors, cells=(400, 800, 1600), scheme="hll2", dt_peak=0.00
 
 @pytest.mark.parametrize("errors,falls", [
     ([0.04, 0.02, 0.01], True),
-    ([0.055, 0.009, 0.022], False),           # the flume's hll2 peak at 33 m (issue 8)
+    ([0.055, 0.009, 0.022], False),           # the flume's hll2 peak at 33 m, once
     ([0.02, 0.02, 0.01], False),              # not falling is not converging
     ([0.04, math.inf, 0.01], False),          # a missed arrival at 800 cells
     ([math.nan, math.nan, math.nan], None),   # no gauge reached: nothing to converge
@@ -293,9 +305,7 @@ def test_time_step_limited_names_outputs_above_one_percent():
 
 def test_report_names_outputs_that_do_not_converge(tmp_path):
     """The study's report says which of its outputs does not converge, for its own scene
-    and scheme only (issue 8, item 7)."""
-    from solver.study.report import convergence_warnings, resolution_notes, resolution_section
-
+    and scheme only."""
     st = _synthetic_study([0.055, 0.009, 0.022], dt_peak=0.02)
     out = tmp_path / "flumelike"
     acc.write_outputs(st, out)
@@ -312,11 +322,10 @@ def test_report_names_outputs_that_do_not_converge(tmp_path):
     assert sec.count("<li>") == len(w) and sec.count("at 600 cells") == 1
     other = SimpleNamespace(attrs={"scene": "name: other\nnumerics: {scheme: hll2}\n"})
     assert resolution_notes(other, [out]) == [] and resolution_section(other, [out]) == ""
-    from solver.study.report import accuracy_section
     assert "does not converge monotonically" in accuracy_section(out)
 
 
-def _flume(scheme, cfl, cells=800):
+def _flume(scheme, cfl, cells=400):
     return run(load_scene("usgs-flume-1995", [("numerics.scheme", scheme),
                                                   ("numerics.cells", cells),
                                                   ("numerics.cfl", cfl)]),
@@ -331,25 +340,24 @@ def _largest_difference(a, b):
 
 def test_second_order_schemes_agree_at_a_small_time_step():
     """hll2 and hll2-rk2 share their spatial discretisation: as dt -> 0 both tend to the
-    same semi-discrete solution. At cfl 0.03 on the flume (800 cells) their arrivals and
-    peaks agree within 0.5% (measured 0.1%). (Agreement is consistency, not accuracy.)"""
+    same semi-discrete solution. At cfl 0.03 on the flume (400 cells) their arrivals and
+    peaks agree within 0.5% (measured 0.2%; 0.15% at 800 cells). (Agreement is consistency,
+    not accuracy.)"""
     assert _largest_difference(_flume("hll2", 0.03), _flume("hll2-rk2", 0.03)) < 0.005
 
 
-@pytest.mark.xfail(strict=True, reason="issue 8 item 7, measured with the ramp's implicit "
-                   "step: at cfl 0.45 (800 cells) hll2 and hll2-rk2 differ by 6.4% (the 2 m "
-                   "arrival) and by 9% in the 33/67 m peaks at 6400 cells; with k = 1 or lam "
-                   "uniform they agree: the k jump across the bore (docs/accuracy.md)")
+@pytest.mark.xfail(strict=True, reason="measured with the ramp's implicit step: at cfl 0.45 "
+                   "hll2 and hll2-rk2 differ by 6.6% (the 2 m arrival, 400 cells; 6.4% at 800) "
+                   "and by 9% in the 33/67 m peaks at 6400 cells; with k = 1 or lam uniform "
+                   "they agree: the k jump across the bore (docs/accuracy.md)")
 def test_second_order_schemes_agree_at_the_default_time_step():
     assert _largest_difference(_flume("hll2", 0.45), _flume("hll2-rk2", 0.45)) < 0.01
 
 
 def test_cli_by_hand_leaves_the_workflows_accuracy_files_alone(tmp_path, monkeypatch, capsys):
-    """Issue 10: `debrisflow accuracy SCENE` without --out writes results/accuracy-cli/SCENE/,
-    not the workflow's results/accuracy/SCENE/ (the report's inputs: rewriting them made
-    the next `snakemake -n` redo the report)."""
-    from solver.accuracy.settings import DEFAULT_OUT, WORKFLOW_OUT
-
+    """`debrisflow accuracy SCENE` without --out writes results/accuracy-cli/SCENE/, not the
+    workflow's results/accuracy/SCENE/ (the report's inputs: rewriting them would make the
+    next `snakemake -n` redo the report)."""
     monkeypatch.chdir(tmp_path)
     theirs = tmp_path / WORKFLOW_OUT / "dambreak"
     theirs.mkdir(parents=True)
@@ -374,11 +382,10 @@ def test_cli_by_hand_leaves_the_workflows_accuracy_files_alone(tmp_path, monkeyp
 @pytest.mark.timeout(300)
 def test_the_workflow_gives_its_own_accuracy_folder(tmp_path):
     """The accuracy rule passes --out results/accuracy/SCENE explicitly (a dry run's
-    commands), so its files do not depend on the command's default."""
-    import subprocess
-    import sys
-    from pathlib import Path
-
+    commands), so its files do not depend on the command's default, and its own cells and
+    schemes (settings.WORKFLOW_CELLS, WORKFLOW_SCHEMES), at least two of them from
+    CONVERGENCE_FROM on so that every output's verdict is decided."""
+    assert sum(c >= CONVERGENCE_FROM for c in WORKFLOW_CELLS) >= 2
     root = Path(__file__).resolve().parents[1]
     (tmp_path / "config").symlink_to(root / "config")
     r = subprocess.run([str(Path(sys.executable).parent / "snakemake"), "accuracy_all", "-n",
@@ -386,6 +393,8 @@ def test_the_workflow_gives_its_own_accuracy_folder(tmp_path):
                         str(tmp_path)], capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stderr[-3000:]
     out = r.stdout + r.stderr
+    cells, schemes = ",".join(map(str, WORKFLOW_CELLS)), ",".join(WORKFLOW_SCHEMES)
     for scene in ("dambreak", "usgs-flume-1995"):
-        assert (f"python -m solver accuracy {scene} --out results/accuracy/{scene} 2>&1 | "
-                f"tee results/accuracy/{scene}/accuracy.log") in out, out[-3000:]
+        assert (f"python -m solver accuracy {scene} --cells {cells} --schemes {schemes} --out "
+                f"results/accuracy/{scene} 2>&1 | tee results/accuracy/{scene}/accuracy.log"
+                ) in out, out[-3000:]

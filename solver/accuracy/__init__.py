@@ -1,6 +1,6 @@
 """What accuracy costs in time: error against wall time per scheme and resolution.
 
-``debrisflow accuracy SCENE`` (docs/interface.md, issue #4) runs one scene with every
+``debrisflow accuracy SCENE`` (docs/interface.md) runs one scene with every
 scheme at every resolution and measures two things per run:
 
 * the **wall time**: the median of 5-9 repeats of the solver's own
@@ -25,7 +25,7 @@ i.e. its error falls at every refinement from :data:`CONVERGENCE_FROM` cells
 on, is :func:`convergence`; the table names every output that does not, and a
 study's report repeats it beside that output's indices.  Results go to ``accuracy.csv`` (one row
 per scheme and resolution), ``accuracy.json`` (units, the reference and its
-own estimated error, the settings) and ``accuracy.png`` (a log-log
+own estimated error, the settings and the command that repeats the study) and ``accuracy.png`` (a log-log
 work-precision plot: error against wall time, one line per scheme, points
 labelled by cell count, observed orders in the legend).
 
@@ -44,9 +44,11 @@ from solver.accuracy.convergence import (convergence, describe_column, format_er
 from solver.accuracy.outputs import format_table, plot, write_csv, write_outputs
 from solver.accuracy.settings import (CONVERGENCE_FROM, DEFAULT_CELLS, MAX_CELLS, MAX_REPEATS,
                                       MIN_CELLS, MIN_REPEATS, REFERENCE_FACTOR, TIME_BUDGET,
-                                      TIME_STEP_FACTOR, TIME_STEP_WARN)
+                                      TIME_STEP_FACTOR, TIME_STEP_WARN, WORKFLOW_CELLS,
+                                      WORKFLOW_SCHEMES)
 from solver.accuracy.solutions import ExactSolution, exact_solution_for, l1_error
-from solver.accuracy.study import AccuracyStudy, Row, accuracy_study, same_result
+from solver.accuracy.study import (AccuracyStudy, Row, accuracy_study, reproduce_command,
+                                   same_result)
 
 __all__ = [
     "AccuracyStudy", "CONVERGENCE_FROM", "DEFAULT_CELLS", "ExactSolution", "MAX_CELLS",
@@ -54,5 +56,6 @@ __all__ = [
     "TIME_STEP_FACTOR", "TIME_STEP_WARN", "accuracy_cli", "accuracy_study", "convergence",
     "describe_column", "exact_solution_for", "format_errors", "format_table", "gauge_errors",
     "gauge_label", "l1_error", "nanmax", "not_converging", "observed_orders", "parse_cells",
-    "parse_schemes", "plot", "same_result", "time_step_limited", "write_csv", "write_outputs",
+    "parse_schemes", "plot", "reproduce_command", "same_result", "time_step_limited",
+    "WORKFLOW_CELLS", "WORKFLOW_SCHEMES", "write_csv", "write_outputs",
 ]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -138,6 +139,9 @@ def plot(study: AccuracyStudy, path) -> None:
     and peak depth, relative); each point is labelled by its cell count and
     the legend gives the observed orders between successive resolutions.
     """
+    # matplotlib here, not at import: Snakemake's own process imports this package for
+    # workflow/rules/accuracy.smk's settings, and pyplot added 2.9 s to every snakemake
+    # command (measured under load)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -167,7 +171,6 @@ def plot(study: AccuracyStudy, path) -> None:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8, title="scheme (observed order per refinement)",
                   title_fontsize=8)
-    import textwrap
     # about 13 characters of 9 pt text per inch: the title wraps inside the figure
     # (a fixed 110 characters ran past both edges of the one-panel dam-break plot)
     fig.suptitle(f"{study.scene}: error against wall time\n"

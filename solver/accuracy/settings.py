@@ -3,7 +3,7 @@
 #: where ``debrisflow accuracy SCENE`` writes without ``--out`` (``<folder>/<scene name>/``,
 #: under the current folder). Not the workflow's ``results/accuracy/`` (workflow/rules/
 #: accuracy.smk): a run by hand must not rewrite the files the workflow made and tracks,
-#: or the next ``snakemake`` would redo them (issue 10).
+#: or the next ``snakemake`` would redo them and the report after them.
 DEFAULT_OUT = "results/accuracy-cli"
 #: where the workflow's accuracy rule writes (its --out), for the study report
 WORKFLOW_OUT = "results/accuracy"
@@ -14,11 +14,18 @@ DEFAULT_CELLS = (100, 200, 400, 800, 1600)
 #: its own error is about 1/8 of the finest run's; the study also runs the
 #: reference scheme at half the reference resolution and reports the
 #: difference, which estimates the reference's error (see ``reference_check``).
+#: Measured on the flume (hll2 at cfl 0.45, against 25,600 cells; python
+#: benchmarks/flume_reference.py): the reference's own error is at most
+#: 0.028 s / 3.3 % (arrival / peak, over the gauges) at 3,200 cells, 0.021 s /
+#: 2.5 % at 6,400 and 0.016 s / 0.8 % at 12,800.  The largest errors of the
+#: table against it are 0.078 s / 8.4 % at 800 cells and 0.044 s / 5.7 % at
+#: 1,600 (against 6,400): 4 x would leave the reference's error half of what
+#: it measures, 8 x a third (at 800 cells) or less.
 REFERENCE_FACTOR = 8
 #: the time-step check (reference mode): the reference scheme at the finest
 #: resolution asked for, rerun with the Courant number divided by this.  The
 #: references above refine dx and dt together, so how much of an output the
-#: time step sets shows only here (issue 8, item 7).  The change is not an
+#: time step sets shows only here.  The change is not an
 #: error against the truth (a smaller step also changes the numerical
 #: dissipation of the spatial scheme); it says the output at that resolution
 #: depends on the time step by that much.
@@ -37,7 +44,20 @@ TIME_BUDGET = 30.0
 #: the largest cell count the schema allows (solver.schema numerics.cells)
 MAX_CELLS = 2_000_000
 MIN_CELLS = 10
-#: errors must fall with resolution from this many cells on (issue 8, item 7):
+#: errors must fall with resolution from this many cells on:
 #: coarser grids under-resolve the release (the flume's 5.6 m wedge gets 19
 #: cells at 400 over its 115 m)
 CONVERGENCE_FROM = 400
+
+#: What the workflow's accuracy jobs run (workflow/rules/accuracy.smk; the study
+#: report shows them): the study's scheme at 100-800 cells.  Each scheme is a
+#: kernel of its own to compile (tens of seconds on a fresh checkout) and the
+#: 1,600-cell row needs a 12,800-cell reference (18 s of CPU, measured under
+#: load, against 4.7 s for 6,400 cells): with these, the flume's job runs a
+#: 6,400-cell reference whose own error is a third or less of the largest
+#: errors it measures (see REFERENCE_FACTOR), the dam break's needs none (its
+#: exact solution), and every output's verdict from CONVERGENCE_FROM on
+#: (400 / 800 cells) is the one the 25,600-cell run gives.  The comparison of
+#: all schemes is ``debrisflow accuracy SCENE`` with its defaults (docs/accuracy.md).
+WORKFLOW_CELLS = (100, 200, 400, 800)
+WORKFLOW_SCHEMES = ("hll2",)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+import shlex
 import statistics
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -59,6 +61,15 @@ def same_result(a, b) -> bool:
             and np.array_equal(a.peak, b.peak))
 
 
+def reproduce_command(scene, name, cells, schemes, overrides) -> str:
+    """The ``debrisflow accuracy`` command line that makes the same study (without --out)."""
+    words = ["debrisflow", "accuracy", str(scene) if isinstance(scene, (str, Path)) else name,
+             "--cells", ",".join(map(str, cells)), "--schemes", ",".join(schemes)]
+    for ov in overrides:
+        words += ["--set", ov if isinstance(ov, str) else f"{ov[0]}={ov[1]}"]
+    return shlex.join(words)
+
+
 def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
                    reference_factor=REFERENCE_FACTOR, min_repeats=MIN_REPEATS,
                    max_repeats=MAX_REPEATS, budget=TIME_BUDGET) -> AccuracyStudy:
@@ -95,7 +106,8 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
         For bad cells, schemes or overrides, before anything is computed.
     """
     # the solver (numba) here, not at import: Snakemake's own process imports this package
-    # for workflow/rules/accuracy.smk's settings (0.5 s of every snakemake command, issue 9)
+    # for workflow/rules/accuracy.smk's settings, and numba with the solver added 1.7 s to
+    # every snakemake command (measured under load)
     from solver.simulate import run
 
     if progress is None:
@@ -128,6 +140,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
     gauges = [float(g) for g in base.gauges]
     labels = [gauge_label(g) for g in gauges]
     meta = {"scene": name, "overrides": overrides, "cells": cells, "schemes": schemes,
+            "command": reproduce_command(scene, name, cells, schemes, overrides),
             "units": {"cells": "-", "dx": "m", "steps": "-", "wall_time": "s",
                       "repeats": "-"}}
     t_start = time.perf_counter()

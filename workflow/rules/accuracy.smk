@@ -1,5 +1,10 @@
 # What accuracy costs in time (docs/accuracy.md): error against wall time per
-# scheme and resolution, for the scenes in ACCURACY_SCENES.
+# resolution of the study's scheme, for the scenes in ACCURACY_SCENES, as the study report
+# shows it (the cells and schemes of solver/accuracy/settings.py, WORKFLOW_CELLS and
+# WORKFLOW_SCHEMES, chosen there by measurement: the two jobs take seconds, not minutes).
+# Their results depend only on the code and the scene: once made, Snakemake reruns them only
+# when their outputs are gone or the scene file, the command or its params change; after an
+# update of the solver itself, `snakemake -j2 --forcerun accuracy` redoes them.
 #
 #   snakemake -j1 accuracy_all                                   both scenes
 #   snakemake -j1 results/accuracy/dambreak/accuracy.csv         one scene
@@ -14,6 +19,7 @@
 # Its progress goes to the console as it runs (tee), not only to the log at the end.
 from pathlib import Path
 
+from solver.accuracy.settings import WORKFLOW_CELLS, WORKFLOW_SCHEMES
 from solver.accuracy.settings import WORKFLOW_OUT as ACCURACY_OUT
 from solver.study import rules as study_rules
 
@@ -42,13 +48,16 @@ rule accuracy:
     params:
         # the folder of the outputs, given explicitly (the command's default is elsewhere)
         out=lambda wc, output: str(Path(output.csv).parent),
+        cells=",".join(map(str, WORKFLOW_CELLS)),
+        schemes=",".join(WORKFLOW_SCHEMES),
     log:
         f"{ACCURACY_OUT}/{{scene}}/accuracy.log",
     threads: 2
     conda:
         "../envs/debrisflow.yaml"
     shell:
-        "python -m solver accuracy {wildcards.scene} --out {params.out:q} 2>&1 | tee {log:q}"
+        "python -m solver accuracy {wildcards.scene} --cells {params.cells} "
+        "--schemes {params.schemes} --out {params.out:q} 2>&1 | tee {log:q}"
 
 
 rule accuracy_all:
