@@ -98,8 +98,9 @@ def main(argv=None):
     print_table("cfl", [(f"{cfl:6.2f}",) + tuple(r) for cfl, *r in sweep], labels)
     ref = sweep[-1]
     print(f"\nerror of each Courant number against cfl {ref[0]:g} at 600 cells: "
-          + "; ".join(f"cfl {cfl:g}: arrival {max(abs(x - y) for x, y in zip(arr, ref[1])):.3f}"
-                      f" s, peak {100 * max(abs(x - y) / y for x, y in zip(pk, ref[2])):.1f} %"
+          + "; ".join(f"cfl {cfl:g}: arrival "
+                      f"{max(abs(x - y) for x, y in zip(arr, ref[1], strict=True)):.3f} s, peak "
+                      f"{100 * max(abs(x - y) / y for x, y in zip(pk, ref[2], strict=True)):.1f} %"
                       f" ({steps} steps against {ref[4]})"
                       for cfl, arr, pk, _, steps in sweep[:-1]))
     if a.plot:

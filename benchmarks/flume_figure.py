@@ -11,7 +11,6 @@ import argparse
 import os
 import sys
 
-
 import matplotlib
 
 matplotlib.use("Agg")

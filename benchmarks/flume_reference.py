@@ -24,10 +24,20 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from solver.scene import load_scene  # noqa: E402
-from solver.simulate import run  # noqa: E402
+from solver.scene import load_scene
+from solver.simulate import run
 
 SCENE = "usgs-flume-1995"
+
+
+def difference(r, o) -> str:
+    """Arrival (s) and peak (% of ``o``'s) differences per gauge of run ``r`` from run ``o``."""
+    if o is None:
+        return "-"
+    da = " ".join(f"{abs(x - y):.4f}" for x, y in zip(r["arrival_s"], o["arrival_s"], strict=True))
+    dp = " ".join(f"{100 * abs(x - y) / y:.2f}"
+                  for x, y in zip(r["peak_m"], o["peak_m"], strict=True))
+    return f"{da} s | {dp} %"
 
 
 def main(argv=None):
@@ -55,15 +65,9 @@ def main(argv=None):
           f"({', '.join(labels)}); arrival in s, peak in % of the finer run's")
     print(f"{'cells':>6s} {'CPU (s)':>8s}  {'to the next finer':^40s}  "
           f"{'to ' + str(fin['cells']) + ' cells':^40s}")
-    for r, nxt in zip(rows, rows[1:] + [None]):
-        def diff(o):
-            if o is None:
-                return "-"
-            da = " ".join(f"{abs(x - y):.4f}" for x, y in zip(r["arrival_s"], o["arrival_s"]))
-            dp = " ".join(f"{100 * abs(x - y) / y:.2f}" for x, y in zip(r["peak_m"], o["peak_m"]))
-            return f"{da} s | {dp} %"
-        print(f"{r['cells']:6d} {r['cpu_s']:8.2f}  {diff(nxt):40s}  "
-              f"{diff(fin) if r is not fin else '-':40s}")
+    for r, nxt in zip(rows, rows[1:] + [None], strict=True):
+        print(f"{r['cells']:6d} {r['cpu_s']:8.2f}  {difference(r, nxt):40s}  "
+              f"{difference(r, fin) if r is not fin else '-':40s}")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump({"scene": SCENE, "gauges_m": gauges, "runs": rows}, fh, indent=1)

@@ -16,6 +16,7 @@ import argparse
 import sys
 
 from hydrographs import panels, print_runs
+
 from solver.scene import load_scene
 from solver.simulate import run
 
@@ -38,7 +39,7 @@ def main(argv=None):
             f"numerics.cells={a.reference}"]), progress=QUIET),
     }
     styles = dict(zip(runs, (dict(color="C1", lw=1.6), dict(color="C0", lw=1.6),
-                             dict(color="0.45", lw=0.9, ls="--"))))
+                             dict(color="0.45", lw=0.9, ls="--")), strict=True))
     panels(runs, styles, "usgs-flume-1995: hydrographs from the Lagrangian scheme and hll2",
            a.out)
     print_runs(runs)

@@ -32,6 +32,7 @@ import argparse
 import sys
 
 from hydrographs import panels, print_runs
+
 from solver.scene import load_scene
 from solver.simulate import run
 

@@ -14,7 +14,7 @@ import os
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
 
 def panels(runs: dict, styles: dict, title: str, out: str, *, t_max: float = 8.0,
@@ -26,7 +26,7 @@ def panels(runs: dict, styles: dict, title: str, out: str, *, t_max: float = 8.0
     """
     gauges = next(iter(runs.values())).gauges
     fig, axes = plt.subplots(len(gauges), 1, figsize=figsize, sharex=True)
-    for k, (ax, g) in enumerate(zip(axes, gauges)):
+    for k, (ax, g) in enumerate(zip(axes, gauges, strict=True)):
         for name, r in runs.items():
             ax.plot(r.gauge_time, r.gauge_depth[k],
                     label=f"{name}: arrival {r.arrival[k]:.{decimals}f} s, "

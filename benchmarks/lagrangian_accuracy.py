@@ -29,12 +29,12 @@ import sys
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from solver.accuracy import accuracy_study  # noqa: E402
-from solver.accuracy.solutions import exact_solution_for, l1_error  # noqa: E402
-from solver.scene import load_scene  # noqa: E402
-from solver.simulate import run  # noqa: E402
+from solver.accuracy import accuracy_study
+from solver.accuracy.solutions import exact_solution_for, l1_error
+from solver.scene import load_scene
+from solver.simulate import run
 
 SCHEMES = ["hll2", "lagrangian"]
 NU_A = [0.0, 0.001, 0.003, 0.01, 0.02, 0.03]
@@ -57,13 +57,13 @@ def plot_work(dam, flume, out):
     panels = [(dam, "l1_error", "dam break: L1 depth error / mass (-)"),
               (flume, "arrival_error_max", "flume: arrival error, max over gauges (s)"),
               (flume, "peak_error_max", "flume: peak-depth error, max (relative)")]
-    for ax, (st, col, label) in zip(axes, panels):
+    for ax, (st, col, label) in zip(axes, panels, strict=True):
         for s in SCHEMES:
             rows = [r for r in st.rows if r.scheme == s]
             w = [1e3 * r.wall_time for r in rows]
             e = [r.errors[col] for r in rows]
             ax.loglog(w, e, "o-", label=s)
-            for r, wi, ei in zip(rows, w, e):
+            for r, wi, ei in zip(rows, w, e, strict=True):
                 ax.annotate(str(r.cells), (wi, ei), textcoords="offset points",
                             xytext=(4, 4), fontsize=7)
         ax.set_xlabel("solver wall time (ms)")
@@ -87,7 +87,7 @@ def print_work(dam, flume):
     for s in SCHEMES:
         d = [r for r in dam.rows if r.scheme == s]
         f = [r for r in flume.rows if r.scheme == s]
-        for a, b in zip(d, f):
+        for a, b in zip(d, f, strict=True):
             print(f"{s:11s} {a.cells:6d} {1e3 * a.wall_time:9.2f} {a.errors['l1_error']:12.5f} "
                   f"{1e3 * b.wall_time:13.2f} {b.errors['arrival_error_max']:10.4f} "
                   f"{100 * b.errors['peak_error_max']:10.2f}")

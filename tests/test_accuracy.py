@@ -19,15 +19,24 @@ import numpy as np
 import pytest
 
 from solver import accuracy as acc
+from solver.accuracy.settings import (
+    CONVERGENCE_FROM,
+    DEFAULT_OUT,
+    WORKFLOW_CELLS,
+    WORKFLOW_OUT,
+    WORKFLOW_SCHEMES,
+)
 from solver.cli import main
 from solver.errors import InputError
-from solver.accuracy.settings import (CONVERGENCE_FROM, DEFAULT_OUT, WORKFLOW_CELLS,
-                                      WORKFLOW_OUT, WORKFLOW_SCHEMES)
 from solver.kernels.options import SCHEMES
 from solver.scene import load_scene
 from solver.simulate import run
-from solver.study.report import (accuracy_section, convergence_warnings, resolution_notes,
-                                 resolution_section)
+from solver.study.report import (
+    accuracy_section,
+    convergence_warnings,
+    resolution_notes,
+    resolution_section,
+)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -174,7 +183,7 @@ def test_dambreak_errors_decrease_with_resolution():
     e = [r.errors["l1_error"] for r in lag]
     assert [r.cells for r in lag] == [100, 200, 400] and e[0] > e[1] > e[2], e
     assert lag[-1].orders["order_l1"] > 0.8, e
-    assert all(a < b for a, b in zip(e, [r.errors["l1_error"] for r in by["hll2"]])), e
+    assert all(a < b for a, b in zip(e, [r.errors["l1_error"] for r in by["hll2"]], strict=True)), e
 
 
 def test_exact_solution_for_dambreak_only():
@@ -253,7 +262,7 @@ def _synthetic_study(errors, cells=(400, 800, 1600), scheme="hll2", dt_peak=0.00
                     errors={"arrival_error_10m": 0.1 / c, "peak_error_10m": e,
                             "arrival_error_max": 0.1 / c, "peak_error_max": e},
                     orders={"order_arrival": math.nan, "order_peak": math.nan})
-            for c, e in zip(cells, errors)]
+            for c, e in zip(cells, errors, strict=True)]
     meta = {"mode": "reference", "reference": {"scheme": scheme, "cells": 8 * cells[-1],
                                                "wall_time": 1.0, "arrival_time": [1.0],
                                                "peak_depth": [0.5]},
@@ -333,8 +342,8 @@ def _flume(scheme, cfl, cells=400):
 
 
 def _largest_difference(a, b):
-    arr = max(abs(x - y) / y for x, y in zip(a.arrival, b.arrival))
-    peak = max(abs(x - y) / y for x, y in zip(a.peak, b.peak))
+    arr = max(abs(x - y) / y for x, y in zip(a.arrival, b.arrival, strict=True))
+    peak = max(abs(x - y) / y for x, y in zip(a.peak, b.peak, strict=True))
     return max(arr, peak)
 
 

@@ -25,9 +25,9 @@ i.e. its error falls at every refinement from :data:`CONVERGENCE_FROM` cells
 on, is :func:`convergence`; the table names every output that does not, and a
 study's report repeats it beside that output's indices.  Results go to ``accuracy.csv`` (one row
 per scheme and resolution), ``accuracy.json`` (units, the reference and its
-own estimated error, the settings and the command that repeats the study) and ``accuracy.png`` (a log-log
-work-precision plot: error against wall time, one line per scheme, points
-labelled by cell count, observed orders in the legend).
+own estimated error, the settings and the command that repeats the study) and
+``accuracy.png`` (a log-log work-precision plot: error against wall time, one line per
+scheme, points labelled by cell count, observed orders in the legend).
 
 
 The package, by concept: :mod:`~solver.accuracy.settings` (resolutions, reference,
@@ -38,17 +38,34 @@ plot, table) and :mod:`~solver.accuracy.cli` (the command).
 """
 
 from solver.accuracy.cli import accuracy_cli, parse_cells, parse_schemes
-from solver.accuracy.convergence import (convergence, describe_column, format_errors,
-                                         gauge_errors, gauge_label, nanmax, not_converging,
-                                         observed_orders, time_step_limited)
+from solver.accuracy.convergence import (
+                                         convergence,
+                                         describe_column,
+                                         format_errors,
+                                         gauge_errors,
+                                         gauge_label,
+                                         nanmax,
+                                         not_converging,
+                                         observed_orders,
+                                         time_step_limited,
+)
 from solver.accuracy.outputs import format_table, plot, write_csv, write_outputs
-from solver.accuracy.settings import (CONVERGENCE_FROM, DEFAULT_CELLS, MAX_CELLS, MAX_REPEATS,
-                                      MIN_CELLS, MIN_REPEATS, REFERENCE_FACTOR, TIME_BUDGET,
-                                      TIME_STEP_FACTOR, TIME_STEP_WARN, WORKFLOW_CELLS,
-                                      WORKFLOW_SCHEMES)
+from solver.accuracy.settings import (
+                                         CONVERGENCE_FROM,
+                                         DEFAULT_CELLS,
+                                         MAX_CELLS,
+                                         MAX_REPEATS,
+                                         MIN_CELLS,
+                                         MIN_REPEATS,
+                                         REFERENCE_FACTOR,
+                                         TIME_BUDGET,
+                                         TIME_STEP_FACTOR,
+                                         TIME_STEP_WARN,
+                                         WORKFLOW_CELLS,
+                                         WORKFLOW_SCHEMES,
+)
 from solver.accuracy.solutions import ExactSolution, exact_solution_for, l1_error
-from solver.accuracy.study import (AccuracyStudy, Row, accuracy_study, reproduce_command,
-                                   same_result)
+from solver.accuracy.study import AccuracyStudy, Row, accuracy_study, reproduce_command, same_result
 
 __all__ = [
     "AccuracyStudy", "CONVERGENCE_FROM", "DEFAULT_CELLS", "ExactSolution", "MAX_CELLS",

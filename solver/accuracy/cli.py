@@ -7,8 +7,13 @@ import sys
 from pathlib import Path
 
 from solver.accuracy.outputs import format_table, write_outputs
-from solver.accuracy.settings import (DEFAULT_CELLS, DEFAULT_OUT, MAX_CELLS, MIN_CELLS,
-                                     REFERENCE_FACTOR)
+from solver.accuracy.settings import (
+    DEFAULT_CELLS,
+    DEFAULT_OUT,
+    MAX_CELLS,
+    MIN_CELLS,
+    REFERENCE_FACTOR,
+)
 from solver.accuracy.solutions import exact_solution_for
 from solver.accuracy.study import accuracy_study
 from solver.errors import InputError

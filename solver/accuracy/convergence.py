@@ -66,7 +66,7 @@ def observed_orders(cells, errors):
     return out
 
 
-def convergence(study: "AccuracyStudy", from_cells: int = CONVERGENCE_FROM) -> dict:
+def convergence(study: AccuracyStudy, from_cells: int = CONVERGENCE_FROM) -> dict:
     """Whether each output's error falls with resolution, per scheme.
 
     An output *converges* here when its error falls at every refinement from
@@ -95,7 +95,8 @@ def convergence(study: "AccuracyStudy", from_cells: int = CONVERGENCE_FROM) -> d
         chk = study.meta["reference_check"]
         tsc = study.meta.get("time_step_check")
         cols, ref_err, dt_err = [], {}, {}
-        for g, (lab, a, p) in enumerate(zip(labels, chk["arrival_error"], chk["peak_error"])):
+        per_gauge = zip(labels, chk["arrival_error"], chk["peak_error"], strict=True)
+        for g, (lab, a, p) in enumerate(per_gauge):
             cols += [f"arrival_error_{lab}", f"peak_error_{lab}"]
             ref_err[f"arrival_error_{lab}"], ref_err[f"peak_error_{lab}"] = a, p
             if tsc:
@@ -113,7 +114,7 @@ def convergence(study: "AccuracyStudy", from_cells: int = CONVERGENCE_FROM) -> d
                 # a NaN error (neither run reaches the gauge) has nothing to converge;
                 # an infinite one (a missed or invented arrival) does not converge
                 falls = (None if len(known) < len(errs) and not any(map(math.isinf, errs))
-                         else all(b < a for a, b in zip(errs, errs[1:])))
+                         else all(b < a for a, b in zip(errs, errs[1:], strict=False)))
             per[c] = {"cells": [r.cells for r in rows], "errors": errs, "falls": falls,
                       "reference_error": ref_err[c]}
             if study.mode != "exact" and s == study.meta["reference"]["scheme"] and dt_err:

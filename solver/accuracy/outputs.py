@@ -10,8 +10,15 @@ from pathlib import Path
 
 import numpy as np
 
-from solver.accuracy.convergence import (convergence, describe_column, fmt_value, format_errors,
-                                         gauge_label, not_converging, time_step_limited)
+from solver.accuracy.convergence import (
+    convergence,
+    describe_column,
+    fmt_value,
+    format_errors,
+    gauge_label,
+    not_converging,
+    time_step_limited,
+)
 from solver.accuracy.settings import CONVERGENCE_FROM, TIME_STEP_FACTOR, TIME_STEP_WARN
 from solver.accuracy.study import AccuracyStudy, Row
 
@@ -93,25 +100,26 @@ def format_table(study: AccuracyStudy) -> str:
                      f"{ref['wall_time']:.2f} s): arrival "
                      + ", ".join(
                          f"{lab} {fmt_value(a if a is not None else math.nan, spec='.4f')} s"
-                         for lab, a in zip(labels, ref["arrival_time"]))
-                     + "; peak " + ", ".join(f"{lab} {p:.4f} m"
-                                             for lab, p in zip(labels, ref["peak_depth"])))
+                         for lab, a in zip(labels, ref["arrival_time"], strict=True))
+                     + "; peak " + ", ".join(
+                         f"{lab} {p:.4f} m"
+                         for lab, p in zip(labels, ref["peak_depth"], strict=True)))
         lines.append(f"  reference's own error, estimated by {chk['cells']} cells against it: "
                      "arrival " + ", ".join(
                          f"{lab} {fmt_value(a if a is not None else math.inf)} s"
-                         for lab, a in zip(labels, chk["arrival_error"]))
+                         for lab, a in zip(labels, chk["arrival_error"], strict=True))
                      + "; peak " + ", ".join(
                          f"{lab} {fmt_value(p if p is not None else math.inf, 100)} %"
-                         for lab, p in zip(labels, chk["peak_error"])))
+                         for lab, p in zip(labels, chk["peak_error"], strict=True)))
         tsc = study.meta.get("time_step_check")
         if tsc:
             lines.append(f"  time-step change of {ref['scheme']} at {tsc['cells']} cells (cfl "
                          f"{tsc['cfl']:g} against {tsc['cfl_fine']:g}): arrival " + ", ".join(
                              f"{lab} {fmt_value(a if a is not None else math.inf)} s"
-                             for lab, a in zip(labels, tsc["arrival_error"]))
+                             for lab, a in zip(labels, tsc["arrival_error"], strict=True))
                          + "; peak " + ", ".join(
                              f"{lab} {fmt_value(p if p is not None else math.inf, 100)} %"
-                             for lab, p in zip(labels, tsc["peak_error"])))
+                             for lab, p in zip(labels, tsc["peak_error"], strict=True)))
     lines.append("  order: observed order of convergence from the previous resolution, "
                  "log(e1/e2)/log(N2/N1)")
     conv = study.meta.get("convergence") or convergence(study)
@@ -142,16 +150,16 @@ def plot(study: AccuracyStudy, path) -> None:
     # matplotlib here, not at import: Snakemake's own process imports this package for
     # workflow/rules/accuracy.smk's settings, and pyplot added 2.9 s to every snakemake
     # command (measured under load)
-    import matplotlib
+    import matplotlib  # noqa: PLC0415
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415
 
     kinds = study.error_kinds
     width = 6.4 * len(kinds)
     fig, axes = plt.subplots(1, len(kinds), figsize=(width, 4.8), squeeze=False,
                              layout="constrained")
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax, (col, ocol, label) in zip(axes[0], kinds):
+    for ax, (col, ocol, label) in zip(axes[0], kinds, strict=True):
         for j, s in enumerate(study.schemes):
             rows = [r for r in study.rows if r.scheme == s]
             pts = [(r.wall_time, r.errors[col], r.cells) for r in rows
@@ -160,7 +168,7 @@ def plot(study: AccuracyStudy, path) -> None:
             otext = ", ".join("-" if math.isnan(p) else f"{p:.2f}" for p in orders)
             if not pts:
                 continue
-            w, e, c = zip(*pts)
+            w, e, c = zip(*pts, strict=True)
             ax.loglog(w, e, "o-", color=colours[j % len(colours)],
                       label=f"{s} (orders {otext})")
             for wi, ei, ci in pts:

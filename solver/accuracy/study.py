@@ -12,11 +12,23 @@ from pathlib import Path
 
 import numpy as np
 
-from solver.accuracy.convergence import (convergence, gauge_errors, gauge_label, nanmax,
-                                         observed_orders)
-from solver.accuracy.settings import (CONVERGENCE_FROM, DEFAULT_CELLS, MAX_CELLS, MAX_REPEATS,
-                                      MIN_REPEATS, REFERENCE_FACTOR, TIME_BUDGET,
-                                      TIME_STEP_FACTOR)
+from solver.accuracy.convergence import (
+    convergence,
+    gauge_errors,
+    gauge_label,
+    nanmax,
+    observed_orders,
+)
+from solver.accuracy.settings import (
+    CONVERGENCE_FROM,
+    DEFAULT_CELLS,
+    MAX_CELLS,
+    MAX_REPEATS,
+    MIN_REPEATS,
+    REFERENCE_FACTOR,
+    TIME_BUDGET,
+    TIME_STEP_FACTOR,
+)
 from solver.accuracy.solutions import exact_solution_for, l1_error
 from solver.errors import InputError
 from solver.kernels.options import ALL_SCHEMES, LAGRANGIAN
@@ -108,7 +120,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
     # the solver (numba) here, not at import: Snakemake's own process imports this package
     # for workflow/rules/accuracy.smk's settings, and numba with the solver added 1.7 s to
     # every snakemake command (measured under load)
-    from solver.simulate import run
+    from solver.simulate import run  # noqa: PLC0415
 
     if progress is None:
         progress = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
@@ -229,7 +241,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
                 msg = f"L1 error / mass {row.errors['l1_error']:.3e} (-)"
             else:
                 ea, ep = gauge_errors(res.arrival, res.peak, ref.arrival, ref.peak)
-                for lab, a, p in zip(labels, ea, ep):
+                for lab, a, p in zip(labels, ea, ep, strict=True):
                     row.errors[f"arrival_error_{lab}"] = float(a)
                     row.errors[f"peak_error_{lab}"] = float(p)
                 row.errors["arrival_error_max"] = nanmax(ea)
@@ -268,7 +280,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
         mine = [r for r in rows if r.scheme == s]
         for col, ocol, _ in kinds:
             for r, p in zip(mine, observed_orders([r.cells for r in mine],
-                                                  [r.errors[col] for r in mine])):
+                                                  [r.errors[col] for r in mine]), strict=True):
                 r.orders[ocol] = p
     meta["timing"] = (f"median of {rounds} runs each (rounds over all schemes and "
                       "resolutions), the solver's summary wall_time, kernels loaded and "
