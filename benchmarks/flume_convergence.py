@@ -1,4 +1,4 @@
-"""Why the flume's outputs do not converge at the default Courant number (issue 8, item 7).
+"""Why the flume's outputs do not converge at the default Courant number.
 
 Runs the flume scene (``usgs-flume-1995``) with ``hll2`` and ``hll2-rk2`` at
 400 ... ``--max-cells`` cells, each at the scene's Courant number (0.45) and at
@@ -32,6 +32,11 @@ import sys
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 
 from solver.scene import load_scene
 from solver.simulate import run
@@ -104,10 +109,6 @@ def main(argv=None):
                       f" ({steps} steps against {ref[4]})"
                       for cfl, arr, pk, _, steps in sweep[:-1]))
     if a.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
         fig, axes = plt.subplots(2, len(gauges), figsize=(4.2 * len(gauges), 7.2))
         for key, rows in series.items():
             style = ":" if "k = 1" in key else ("-" if f"cfl {cfl0:g}" in key else "--")

@@ -12,6 +12,25 @@ run's difference to the finest one (its error, as far as the finest can tell)
 and to the next finer one (the estimate the study itself makes of its
 reference, ``reference_check``).  It also prints each run's solver CPU time,
 which is what a reference costs on an idle machine.
+
+Measured (under load; the differences do not depend on it), each run against
+25,600 cells, the largest over the gauges at 2, 33 and 67 m:
+
+    cells   CPU (s)   arrival (s)   peak (%)
+     3200      1.2       0.028        3.3
+     6400      4.7       0.021        2.5
+    12800     17.7       0.016        0.8
+    25600     82.4         -           -
+
+The errors the study's table shows (hll2 against 6,400 cells) are at most
+0.22 / 0.078 s and 5.5 / 8.4 % at 400 / 800 cells: the 6,400-cell reference of
+the workflow's study (100-800 cells, solver/accuracy/settings.py) has a third
+or less of them as its own error.  At 1,600 cells they are 0.044 s and 5.7 %,
+so that row needs the 12,800-cell reference of the command's defaults.  The
+peak depths approach their limit slowly (about 1 % per doubling up to 12,800
+cells): the study's own estimate of its reference's error (``reference_check``,
+half the reference's cells against it) gives 0.010 s and 1.2 % for 6,400 cells,
+less than the 25,600-cell run shows.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
     python benchmarks/flume_schemes.py [--out docs/figures/flume_schemes.png]
         [--elements 200] [--cells 600] [--reference 12800]
 
-One panel per gauge of the USGS flume run of 24 July 1995 (issue 11): the depth
+One panel per gauge of the USGS flume run of 24 July 1995: the depth
 against time from the Lagrangian scheme (``--elements``) and ``hll2`` at the
 default resolution (``--cells``), with ``hll2`` at ``--reference`` cells as a
 thin grey line (the converged finite-volume answer to judge both by).  Prints

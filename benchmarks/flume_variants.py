@@ -2,7 +2,7 @@
 
     python benchmarks/flume_variants.py [--out docs/figures/flume_variants.png] [--cells 600]
 
-Issue 12, item 5: one panel per gauge of the USGS flume run of 24 July 1995,
+One panel per gauge of the USGS flume run of 24 July 1995,
 the depth against time from
 
 * the seed's model (``usgs-flume-1995``: lam laid over the flow's extent, the

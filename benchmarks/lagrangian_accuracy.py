@@ -4,7 +4,7 @@
         [--out-work docs/figures/work_precision_schemes.png]
         [--out-nu docs/figures/lagrangian_nu_a.png]
 
-Two figures (issue 11), each with a table printed beside it:
+Two figures, each with a table printed beside it:
 
 * work-precision: error against the solver's wall time for ``hll2`` and
   ``lagrangian`` (elements = cells), from :func:`solver.accuracy.accuracy_study`:

@@ -11,7 +11,7 @@ import numpy as np
 
 from solver.accuracy.settings import CONVERGENCE_FROM, TIME_STEP_WARN
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # for the annotations only: the study module imports this one
     from solver.accuracy.study import AccuracyStudy
 
 

@@ -11,16 +11,17 @@ WORKFLOW_OUT = "results/accuracy"
 DEFAULT_CELLS = (100, 200, 400, 800, 1600)
 #: the reference run's resolution, as a multiple of the finest one asked for.
 #: With the first-order convergence a dry front allows (tests/test_exact.py),
-#: its own error is about 1/8 of the finest run's; the study also runs the
+#: its own error would be about 1/8 of the finest run's; the study also runs the
 #: reference scheme at half the reference resolution and reports the
 #: difference, which estimates the reference's error (see ``reference_check``).
-#: Measured on the flume (hll2 at cfl 0.45, against 25,600 cells; python
-#: benchmarks/flume_reference.py): the reference's own error is at most
-#: 0.028 s / 3.3 % (arrival / peak, over the gauges) at 3,200 cells, 0.021 s /
-#: 2.5 % at 6,400 and 0.016 s / 0.8 % at 12,800.  The largest errors of the
-#: table against it are 0.078 s / 8.4 % at 800 cells and 0.044 s / 5.7 % at
-#: 1,600 (against 6,400): 4 x would leave the reference's error half of what
-#: it measures, 8 x a third (at 800 cells) or less.
+#: Measured on the flume (hll2, each against 25,600 cells; python
+#: benchmarks/flume_reference.py), the reference's own error, the largest over
+#: the gauges, is 0.028 s in arrival and 3.3 % in peak depth at 3,200 cells,
+#: 0.021 s and 2.5 % at 6,400 and 0.016 s and 0.8 % at 12,800.  The largest
+#: errors of the table are 0.078 s and 8.4 % at 800 cells (against 6,400) and
+#: 0.044 s and 7.7 % at 1,600 (against 12,800): 8 x leaves the reference a third
+#: of them or less; 4 x would leave it about half at 1,600 cells (0.021 s and
+#: 2.5 % against errors of 0.044 s and 5.7 % measured with it).
 REFERENCE_FACTOR = 8
 #: the time-step check (reference mode): the reference scheme at the finest
 #: resolution asked for, rerun with the Courant number divided by this.  The
@@ -50,14 +51,14 @@ MIN_CELLS = 10
 CONVERGENCE_FROM = 400
 
 #: What the workflow's accuracy jobs run (workflow/rules/accuracy.smk; the study
-#: report shows them): the study's scheme at 100-800 cells.  Each scheme is a
-#: kernel of its own to compile (tens of seconds on a fresh checkout) and the
-#: 1,600-cell row needs a 12,800-cell reference (18 s of CPU, measured under
-#: load, against 4.7 s for 6,400 cells): with these, the flume's job runs a
-#: 6,400-cell reference whose own error is a third or less of the largest
-#: errors it measures (see REFERENCE_FACTOR), the dam break's needs none (its
-#: exact solution), and every output's verdict from CONVERGENCE_FROM on
-#: (400 / 800 cells) is the one the 25,600-cell run gives.  The comparison of
-#: all schemes is ``debrisflow accuracy SCENE`` with its defaults (docs/accuracy.md).
+#: report shows them): the default study's scheme at 100-800 cells.  Each scheme
+#: is a kernel of its own to compile (tens of seconds on a fresh checkout, for
+#: each scene's effects) and a 1,600-cell row needs a 12,800-cell reference (18 s
+#: of CPU against 4.7 s for 6,400 cells, measured under load).  With these the
+#: flume's job runs a 6,400-cell reference whose own error is a third or less of
+#: the largest errors it measures (see REFERENCE_FACTOR), the dam break's none
+#: (its exact solution), and each output's verdict from CONVERGENCE_FROM on
+#: (400 / 800 cells) is the one that errors against 25,600 cells give.  Every
+#: scheme, 100-1,600 cells: ``debrisflow accuracy SCENE`` (its defaults).
 WORKFLOW_CELLS = (100, 200, 400, 800)
 WORKFLOW_SCHEMES = ("hll2",)
