@@ -1,4 +1,4 @@
-"""Why the flume's outputs do not converge at the default Courant number (issue 8, item 7).
+"""Why the flume's outputs do not converge at the default Courant number.
 
 Runs the flume scene (``usgs-flume-1995``) with ``hll2`` and ``hll2-rk2`` at
 400 ... ``--max-cells`` cells, each at the scene's Courant number (0.45) and at
@@ -32,6 +32,11 @@ import sys
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 
 from solver.scene import load_scene
 from solver.simulate import run
@@ -98,15 +103,12 @@ def main(argv=None):
     print_table("cfl", [(f"{cfl:6.2f}",) + tuple(r) for cfl, *r in sweep], labels)
     ref = sweep[-1]
     print(f"\nerror of each Courant number against cfl {ref[0]:g} at 600 cells: "
-          + "; ".join(f"cfl {cfl:g}: arrival {max(abs(x - y) for x, y in zip(arr, ref[1])):.3f}"
-                      f" s, peak {100 * max(abs(x - y) / y for x, y in zip(pk, ref[2])):.1f} %"
+          + "; ".join(f"cfl {cfl:g}: arrival "
+                      f"{max(abs(x - y) for x, y in zip(arr, ref[1], strict=True)):.3f} s, peak "
+                      f"{100 * max(abs(x - y) / y for x, y in zip(pk, ref[2], strict=True)):.1f} %"
                       f" ({steps} steps against {ref[4]})"
                       for cfl, arr, pk, _, steps in sweep[:-1]))
     if a.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
         fig, axes = plt.subplots(2, len(gauges), figsize=(4.2 * len(gauges), 7.2))
         for key, rows in series.items():
             style = ":" if "k = 1" in key else ("-" if f"cfl {cfl0:g}" in key else "--")

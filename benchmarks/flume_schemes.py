@@ -3,7 +3,7 @@
     python benchmarks/flume_schemes.py [--out docs/figures/flume_schemes.png]
         [--elements 200] [--cells 600] [--reference 12800]
 
-One panel per gauge of the USGS flume run of 24 July 1995 (issue 11): the depth
+One panel per gauge of the USGS flume run of 24 July 1995: the depth
 against time from the Lagrangian scheme (``--elements``) and ``hll2`` at the
 default resolution (``--cells``), with ``hll2`` at ``--reference`` cells as a
 thin grey line (the converged finite-volume answer to judge both by).  Prints
@@ -16,6 +16,7 @@ import argparse
 import sys
 
 from hydrographs import panels, print_runs
+
 from solver.scene import load_scene
 from solver.simulate import run
 
@@ -38,7 +39,7 @@ def main(argv=None):
             f"numerics.cells={a.reference}"]), progress=QUIET),
     }
     styles = dict(zip(runs, (dict(color="C1", lw=1.6), dict(color="C0", lw=1.6),
-                             dict(color="0.45", lw=0.9, ls="--"))))
+                             dict(color="0.45", lw=0.9, ls="--")), strict=True))
     panels(runs, styles, "usgs-flume-1995: hydrographs from the Lagrangian scheme and hll2",
            a.out)
     print_runs(runs)

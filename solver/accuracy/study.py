@@ -3,18 +3,32 @@
 from __future__ import annotations
 
 import math
+import shlex
 import statistics
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from solver.accuracy.convergence import (convergence, gauge_errors, gauge_label, nanmax,
-                                         observed_orders)
-from solver.accuracy.settings import (CONVERGENCE_FROM, DEFAULT_CELLS, MAX_CELLS, MAX_REPEATS,
-                                      MIN_REPEATS, REFERENCE_FACTOR, TIME_BUDGET,
-                                      TIME_STEP_FACTOR)
+from solver.accuracy.convergence import (
+    convergence,
+    gauge_errors,
+    gauge_label,
+    nanmax,
+    observed_orders,
+)
+from solver.accuracy.settings import (
+    CONVERGENCE_FROM,
+    DEFAULT_CELLS,
+    MAX_CELLS,
+    MAX_REPEATS,
+    MIN_REPEATS,
+    REFERENCE_FACTOR,
+    TIME_BUDGET,
+    TIME_STEP_FACTOR,
+)
 from solver.accuracy.solutions import exact_solution_for, l1_error
 from solver.errors import InputError
 from solver.kernels.options import ALL_SCHEMES, LAGRANGIAN
@@ -59,6 +73,15 @@ def same_result(a, b) -> bool:
             and np.array_equal(a.peak, b.peak))
 
 
+def reproduce_command(scene, name, cells, schemes, overrides) -> str:
+    """The ``debrisflow accuracy`` command line that makes the same study (without --out)."""
+    words = ["debrisflow", "accuracy", str(scene) if isinstance(scene, (str, Path)) else name,
+             "--cells", ",".join(map(str, cells)), "--schemes", ",".join(schemes)]
+    for ov in overrides:
+        words += ["--set", ov if isinstance(ov, str) else f"{ov[0]}={ov[1]}"]
+    return shlex.join(words)
+
+
 def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
                    reference_factor=REFERENCE_FACTOR, min_repeats=MIN_REPEATS,
                    max_repeats=MAX_REPEATS, budget=TIME_BUDGET) -> AccuracyStudy:
@@ -95,8 +118,9 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
         For bad cells, schemes or overrides, before anything is computed.
     """
     # the solver (numba) here, not at import: Snakemake's own process imports this package
-    # for workflow/rules/accuracy.smk's settings (0.5 s of every snakemake command, issue 9)
-    from solver.simulate import run
+    # for workflow/rules/accuracy.smk's settings, and numba with the solver added 1.7 s to
+    # every snakemake command (measured under load)
+    from solver.simulate import run  # noqa: PLC0415
 
     if progress is None:
         progress = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
@@ -128,6 +152,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
     gauges = [float(g) for g in base.gauges]
     labels = [gauge_label(g) for g in gauges]
     meta = {"scene": name, "overrides": overrides, "cells": cells, "schemes": schemes,
+            "command": reproduce_command(scene, name, cells, schemes, overrides),
             "units": {"cells": "-", "dx": "m", "steps": "-", "wall_time": "s",
                       "repeats": "-"}}
     t_start = time.perf_counter()
@@ -216,7 +241,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
                 msg = f"L1 error / mass {row.errors['l1_error']:.3e} (-)"
             else:
                 ea, ep = gauge_errors(res.arrival, res.peak, ref.arrival, ref.peak)
-                for lab, a, p in zip(labels, ea, ep):
+                for lab, a, p in zip(labels, ea, ep, strict=True):
                     row.errors[f"arrival_error_{lab}"] = float(a)
                     row.errors[f"peak_error_{lab}"] = float(p)
                 row.errors["arrival_error_max"] = nanmax(ea)
@@ -255,7 +280,7 @@ def accuracy_study(scene, cells=None, schemes=None, overrides=(), progress=None,
         mine = [r for r in rows if r.scheme == s]
         for col, ocol, _ in kinds:
             for r, p in zip(mine, observed_orders([r.cells for r in mine],
-                                                  [r.errors[col] for r in mine])):
+                                                  [r.errors[col] for r in mine]), strict=True):
                 r.orders[ocol] = p
     meta["timing"] = (f"median of {rounds} runs each (rounds over all schemes and "
                       "resolutions), the solver's summary wall_time, kernels loaded and "

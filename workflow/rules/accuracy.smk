@@ -1,17 +1,25 @@
-# What accuracy costs in time (issue #4; docs/accuracy.md): error against wall time per
-# scheme and resolution, for the scenes in ACCURACY_SCENES.
+# What accuracy costs in time (docs/accuracy.md): error against wall time per
+# resolution of the study's scheme, for the scenes in ACCURACY_SCENES, as the study report
+# shows it (the cells and schemes of solver/accuracy/settings.py, WORKFLOW_CELLS and
+# WORKFLOW_SCHEMES, chosen there by measurement: the two jobs take seconds, not minutes).
+# Their results depend only on the code and the scene: once made, Snakemake reruns them only
+# when their outputs are gone or the scene file, the command or its params change; after an
+# update of the solver itself, `snakemake -j2 --forcerun accuracy` redoes them.
 #
 #   snakemake -j1 accuracy_all                                   both scenes
 #   snakemake -j1 results/accuracy/dambreak/accuracy.csv         one scene
 #
 # Standalone: it needs nothing from the other rule files, so the Snakefile can `include:` it
-# anywhere.  Each job runs one `debrisflow accuracy` and holds every core Snakemake was
-# given (threads: workflow.cores), so no other job of the workflow runs beside it and the
-# wall times it measures are not contention (issue 10: with -j2 beside the study, the dam
-# break's hll2 at 800 cells took 11.5 ms against 3.6 ms alone).  Its progress goes to the
-# console as it runs (tee), not only to the log at the end.
+# anywhere.  Each job runs one `debrisflow accuracy` and takes two threads: with the
+# default `snakemake -j2` that is every core Snakemake has, so no other job of the workflow
+# runs beside it and the wall times it measures are not contention (beside the study, the
+# dam break's hll2 at 800 cells took 11.5 ms against 3.6 ms alone).  Snakemake gives a job
+# at most the cores it was given, so `-j1` runs it on one.  A fixed number, not
+# `workflow.cores`: that made `snakemake --unlock` and `--report` fail without --cores.
+# Its progress goes to the console as it runs (tee), not only to the log at the end.
 from pathlib import Path
 
+from solver.accuracy.settings import WORKFLOW_CELLS, WORKFLOW_SCHEMES
 from solver.accuracy.settings import WORKFLOW_OUT as ACCURACY_OUT
 from solver.study import rules as study_rules
 
@@ -40,13 +48,16 @@ rule accuracy:
     params:
         # the folder of the outputs, given explicitly (the command's default is elsewhere)
         out=lambda wc, output: str(Path(output.csv).parent),
+        cells=",".join(map(str, WORKFLOW_CELLS)),
+        schemes=",".join(WORKFLOW_SCHEMES),
     log:
         f"{ACCURACY_OUT}/{{scene}}/accuracy.log",
-    threads: workflow.cores
+    threads: 2
     conda:
         "../envs/debrisflow.yaml"
     shell:
-        "python -m solver accuracy {wildcards.scene} --out {params.out:q} 2>&1 | tee {log:q}"
+        "python -m solver accuracy {wildcards.scene} --cells {params.cells} "
+        "--schemes {params.schemes} --out {params.out:q} 2>&1 | tee {log:q}"
 
 
 rule accuracy_all:
