@@ -413,7 +413,9 @@ def merge(base: dict, over: dict) -> dict:
     return out
 
 
-def _schema_spec(key: str):
+def scene_key_spec(key: str):
+    """The spec of a dotted scene key in :data:`solver.schema.SCHEMA` (a mapping for a
+    section), or None if the scene has no such key."""
     from solver.schema import SCHEMA
 
     node = SCHEMA
@@ -776,7 +778,7 @@ def check_study(cfg: dict):
     given = st["parameters"]
     for key, value in given.items():
         where = f"config study.parameters.{key}"
-        spec = _schema_spec(key)
+        spec = scene_key_spec(key)
         if spec is None or isinstance(spec, dict):
             raise InputError(where, value, "a dotted scene key naming a number, e.g. "
                              "material.phi_bed_deg", "not a scene key")

@@ -8,6 +8,10 @@ named by its dotted scene key, ``(sample)``; ``arrival_time``,
 gauge_time)``.  Attributes hold the scene (YAML), the SALib problem (JSON),
 N, the seed, second_order and the software versions.
 
+Everything is written with xarray's own ``to_zarr``: the skeleton with
+``compute=False`` (the outputs of pending samples are lazy fill values, never
+written), each finished chunk with a region write.
+
 What makes it trustworthy after a kill, a full disk or a damaged file:
 
 * **Atomic creation.**  The full-shape skeleton (every sample ``pending``,
@@ -15,15 +19,15 @@ What makes it trustworthy after a kill, a full disk or a damaged file:
   so a store either does not exist or is complete; an interrupted creation
   leaves only a ``*.creating-<pid>`` folder that the next run deletes.
 * **Data first, status last.**  Each finished chunk is written into its own
-  chunk-aligned region (asserted: zarr does not refuse a misaligned numpy
-  region write, it races), ``status`` last, so a chunk whose status is not
-  ``pending`` is complete.  zarr writes every chunk file atomically (a
+  chunk-aligned region (checked here: zarr does not refuse a misaligned region
+  write of a numpy array, it races), ``status`` last, so a chunk whose status
+  is not ``pending`` is complete.  zarr writes every chunk file atomically (a
   temporary file renamed over the old one), so a chunk is either the old
   or the new one, never half of each.
 * **Checksums.**  Every chunk of every array carries a CRC32C (zarr 3's
-  ``crc32c`` codec, after zstd) and every chunk is written even where it
-  holds only the fill value, so a missing chunk file is damage, never a
-  silent NaN or ``''``.  The attributes that define the study carry a
+  ``crc32c`` codec, after zstd) and every chunk of a finished sample is written
+  even where it holds only the fill value, so a missing chunk file is damage,
+  never a silent NaN or ``''``.  The attributes that define the study carry a
   SHA-256 (``attrs_sha256``).  :func:`verify` reads everything back and
   names what is damaged; :func:`open_verified` is what ``analyze``,
   ``report`` and ``rerun`` read through (a damaged store is
@@ -32,7 +36,6 @@ What makes it trustworthy after a kill, a full disk or a damaged file:
 * **One writer.**  :class:`StoreLock` is an exclusive ``flock`` held by the
   runner for its lifetime; a second runner names the holder and waits.
   The kernel drops a flock when its process dies, so a lock is never stale.
-
 * **Consolidated once finished.**  The work store's metadata is never
   consolidated (``consolidated=False`` / ``use_consolidated=False`` in every
   write and read of it), so region writes cannot leave it stale; the published
@@ -42,7 +45,6 @@ What makes it trustworthy after a kill, a full disk or a damaged file:
 
 from __future__ import annotations
 
-import base64
 import errno
 import fcntl
 import hashlib
@@ -54,24 +56,25 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+import dask.array as da
 import numpy as np
+import xarray as xr
+import zarr
+from zarr.codecs import Crc32cCodec, ZstdCodec
 
 from solver.errors import InputError
 # versions and the source hash are solver.provenance's (every store records them)
 from solver.provenance import cf_attrs, code_hash
-from solver.zarrio import zarr_module
-
-if TYPE_CHECKING:
-    import xarray as xr
+from solver.study.config import scene_key_spec
+from solver.zarrio import consolidate, open_dataset
 
 PENDING = "pending"
 OK = "ok"
 FAILED_PREFIX = "failed: "
-#: attributes that define what the store holds: covered by ``attrs_sha256``
 #: samples per chunk of the parameter and ``sample`` arrays (a multiple of ``chunk``)
 PARAM_CHUNK_SAMPLES = 65536
+#: attributes that define what the store holds: covered by ``attrs_sha256``
 DEFINING_ATTRS = ("model", "scene", "problem", "N", "seed", "second_order", "outputs", "t_end",
                   "chunk", "runs", "fingerprint")
 SAMPLE_VARS = ("arrival_time", "peak_depth", "reached", "gauge_depth", "wall_time", "steps",
@@ -80,6 +83,26 @@ SAMPLE_VARS = ("arrival_time", "peak_depth", "reached", "gauge_depth", "wall_tim
 #: whose attributes, hash and fingerprint are what they were before the emulator):
 #: ``method`` (emulator), ``design`` (sobol or lhs), ``design_runs`` (the training runs)
 METHOD_ATTRS = ("method", "design", "design_runs")
+#: each output of a sample not run yet: dims (after ``sample``), dtype, value, attributes
+OUTPUT_VARS = {
+    "arrival_time": (("gauge",), np.float64, np.nan, {
+        "units": "s", "long_name": "first time the gauge depth exceeds "
+        "output.depth_threshold; t_end where never reached (censored)"}),
+    "peak_depth": (("gauge",), np.float64, np.nan,
+                   {"units": "m", "long_name": "largest depth at the gauge"}),
+    "reached": (("gauge",), bool, False,
+                {"units": "1", "long_name": "the flow reached the gauge before t_end"}),
+    "gauge_depth": (("gauge", "gauge_time"), np.float32, np.nan, {
+        "units": "m", "long_name": "flow depth at the gauge (hydrograph, float32)"}),
+    "wall_time": ((), np.float64, np.nan,
+                  {"units": "s", "long_name": "the solver's wall time for the sample"}),
+    # -1 is not the zarr fill value of an integer array (0): these chunks are written
+    "steps": ((), np.int64, -1, {"units": "1", "long_name": "time steps of the run (-1: not "
+                                 "run)"}),
+    "runout": ((), np.float64, np.nan, {"units": "m", "long_name": "farthest point deeper "
+                                        "than the threshold at the end (NaN: none)"}),
+}
+STATUS_ATTRS = {"units": "1", "long_name": "ok, pending, or 'failed: <error>'"}
 
 
 def fingerprint(model, scene_yaml, problem, N, seed, second_order, chunk, X,
@@ -107,37 +130,8 @@ def create(path, *, X, problem, N, seed, second_order, scene_yaml, gauges, gauge
     study's fingerprint.
     """
     n, D = X.shape
-    ng, nh = len(gauges), len(gauge_time)
     names = problem["names"]
     assert D == len(names)
-    data = {}
-    for j, name in enumerate(names):
-        lo, hi = problem["bounds"][j]
-        data[name] = (("sample",), np.asarray(X[:, j], dtype=np.float64),
-                      {"long_name": f"study parameter {name} (scene key)",
-                       "units": _units(name), "bounds": [lo, hi]})
-    data.update({
-        "arrival_time": (("sample", "gauge"), np.full((n, ng), np.nan),
-                         {"units": "s", "long_name": "first time the gauge depth exceeds "
-                          "output.depth_threshold; t_end where never reached (censored)"}),
-        "peak_depth": (("sample", "gauge"), np.full((n, ng), np.nan),
-                       {"units": "m", "long_name": "largest depth at the gauge"}),
-        "reached": (("sample", "gauge"), np.zeros((n, ng), dtype=bool),
-                    {"units": "1", "long_name": "the flow reached the gauge before t_end"}),
-        "gauge_depth": (("sample", "gauge", "gauge_time"),
-                        np.full((n, ng, nh), np.nan, dtype=np.float32),
-                        {"units": "m", "long_name": "flow depth at the gauge (hydrograph, "
-                         "float32)"}),
-        "status": (("sample",), np.array([PENDING] * n, dtype=object),
-                   {"units": "1", "long_name": "ok, pending, or 'failed: <error>'"}),
-        "wall_time": (("sample",), np.full(n, np.nan),
-                      {"units": "s", "long_name": "the solver's wall time for the sample"}),
-        "steps": (("sample",), np.full(n, -1, dtype=np.int64),
-                  {"units": "1", "long_name": "time steps of the run (-1: not run)"}),
-        "runout": (("sample",), np.full(n, np.nan),
-                   {"units": "m", "long_name": "farthest point deeper than the threshold at "
-                    "the end (NaN: none)"}),
-    })
     coords = {
         "sample": ("sample", np.arange(n), {"long_name": "sample number (row of the Sobol "
                                              "matrix)", "units": "1"}),
@@ -146,6 +140,31 @@ def create(path, *, X, problem, N, seed, second_order, scene_yaml, gauges, gauge
         "gauge_time": ("gauge_time", np.asarray(gauge_time, dtype=float),
                        {"units": "s", "long_name": "hydrograph sample time"}),
     }
+    ds = xr.Dataset(coords=coords)
+    # the outputs are chunked by `chunk` samples (the unit of writing and resuming); the
+    # parameters and coordinates, written once, in few large chunks (fewer files)
+    big = chunk * max(1, PARAM_CHUNK_SAMPLES // chunk)
+    enc = {k: {"chunks": (max(ds.sizes[k], 1),)} for k in ("gauge", "gauge_time")}
+    enc["sample"] = {"chunks": (min(big, n),)}
+    for j, name in enumerate(names):
+        lo, hi = problem["bounds"][j]
+        ds[name] = ("sample", np.asarray(X[:, j], dtype=np.float64),
+                    {"long_name": f"study parameter {name} (scene key)",
+                     "units": units(name), "bounds": [lo, hi]})
+        enc[name] = {"chunks": (min(big, n),)}
+    for name, (dims, dtype, value, attrs) in OUTPUT_VARS.items():
+        shape = (n,) + tuple(ds.sizes[d] for d in dims)
+        enc[name] = {"chunks": (min(chunk, n),) + shape[1:]}
+        # lazy where the value is the fill value: to_zarr(compute=False) writes no chunk
+        # of it; steps' -1 is written (numpy)
+        data = np.full(shape, value, dtype=dtype) if name == "steps" else \
+            da.full(shape, value, dtype=dtype, chunks=enc[name]["chunks"])
+        ds[name] = (("sample",) + dims, data, attrs)
+    ds["status"] = ("sample", np.array([PENDING] * n, dtype=object), STATUS_ATTRS)
+    enc["status"] = {"chunks": (min(chunk, n),)}
+    for v in enc.values():
+        v["compressors"] = _compressors()
+
     fp = fingerprint(model, scene_yaml, problem, N, seed, second_order, chunk, X, method)
     # Conventions, title, source, history (this command), versions, code_hash
     attrs = cf_attrs(f"debrisflow Sobol study {study_name}")
@@ -169,98 +188,36 @@ def create(path, *, X, problem, N, seed, second_order, scene_yaml, gauges, gauge
         attrs.update(method=str(method), design=str(design), design_runs=int(n))
     attrs.update(extra_attrs or {})
     attrs["attrs_sha256"] = attrs_hash(attrs)
-    # the outputs are chunked by `chunk` samples (the unit of writing and resuming); the
-    # parameters and coordinates, written once, in few large chunks (fewer files)
-    big = chunk * max(1, PARAM_CHUNK_SAMPLES // chunk)
-    chunks = {}
-    variables = {k: ((d,) if isinstance(d, str) else tuple(d), a, at)
-                 for k, (d, a, at) in {**data, **coords}.items()}
-    for v, (dims, arr, _) in variables.items():
-        shape = np.shape(arr)
-        if v in SAMPLE_VARS or v == "status":
-            c = (min(chunk, n),)
-        elif dims[0] == "sample":
-            c = (min(big, n),)
-        else:
-            c = (max(shape[0], 1),)
-        chunks[v] = c + tuple(shape[1:])
+    ds.attrs = attrs
+
     path = Path(path)
     tmp = path.with_name(f"{path.name}.creating-{os.getpid()}")
     if tmp.exists():
         shutil.rmtree(tmp)
-    # chunks of pending outputs are all fill (NaN) and not written; every other chunk is
-    write_skeleton(tmp, variables, attrs, chunks)
+    # the metadata and the numpy variables are written; the lazy outputs are not (the
+    # delayed write returned is dropped: their chunks read as the fill value)
+    ds.to_zarr(tmp, mode="w-", compute=False, consolidated=False, zarr_format=3,
+               encoding=enc, write_empty_chunks=False)
     if path.exists():
         shutil.rmtree(path)
     os.rename(tmp, path)
     return fp
 
 
-#: xarray's ``_FillValue`` attribute of a float array written to zarr 3 with a NaN fill
-#: value: the float64 NaN's bytes in base64 (for float32 arrays too)
-_NAN_FILL_ATTR = base64.standard_b64encode(np.float64(np.nan).tobytes()).decode("ascii")
-
-
-def write_skeleton(path, variables: dict, attrs: dict, chunks: dict) -> None:
-    """Write a new zarr 3 store at ``path`` as ``xarray.Dataset(...).to_zarr(path,
-    consolidated=False, write_empty_chunks=False)`` writes it, with zarr alone.
-
-    ``variables``: {name: (dims tuple, array, attrs)}, data variables and dimension
-    coordinates alike; ``chunks``: {name: chunk shape}.  Every array gets :func:`_compressors`, the
-    fill value xarray gives its dtype (NaN, with xarray's ``_FillValue`` attribute, for
-    floats; False; 0; '' for strings) and its dimension names; a chunk that holds only
-    the fill value is not written.  The store is the one xarray writes, file for file and
-    byte for byte (tested), so xarray reads it back as it always did; but building it
-    needs neither xarray (0.4 s to import) nor the dask.array that xarray's first Dataset
-    imports (0.4 s more): the runner builds its store while its cluster starts (issue 9).
-    """
-    zarr = zarr_module()
-
-    g = zarr.open_group(str(path), mode="w-", zarr_format=3, use_consolidated=False)
-    for name, (dims, arr, a) in variables.items():
-        arr = np.asarray(arr)
-        a = dict(a)
-        if arr.dtype.kind == "f":
-            fill, a["_FillValue"] = np.nan, _NAN_FILL_ATTR
-        elif arr.dtype.kind == "b":
-            fill = False
-        elif arr.dtype.kind in "OUT":
-            fill, arr = "", arr.astype(object)
-        else:
-            fill = 0
-        z = g.create_array(name, shape=arr.shape, chunks=chunks[name],
-                           dtype=str if arr.dtype.kind == "O" else arr.dtype, fill_value=fill,
-                           compressors=_compressors(), attributes=a,
-                           dimension_names=list(dims), config={"write_empty_chunks": False})
-        # an array of the fill value alone has no chunk to write: not writing it saves
-        # zarr's ~0.5 ms per chunk (the results of a new study: 0.2 s, issue 9)
-        if not _only_fill(arr, fill):
-            z[...] = arr
-    g.update_attributes(attrs)  # one write (attrs.update writes once per key)
-
-
-def _only_fill(arr: np.ndarray, fill) -> bool:
-    """Whether every element of ``arr`` is ``fill`` (NaN matching NaN)."""
-    if arr.size == 0:
-        return True
-    if isinstance(fill, float) and fill != fill:
-        return bool(np.isnan(arr).all())
-    return bool(np.all(arr == fill))
+def _group(path, mode="r"):
+    """The zarr group of the (unconsolidated) store at ``path``."""
+    return zarr.open_group(str(path), mode=mode, use_consolidated=False)
 
 
 def read_attrs(path) -> dict:
-    """The root attributes of the (unconsolidated) store at ``path``, with zarr alone."""
-    zarr = zarr_module()
-
-    return dict(zarr.open_group(str(path), mode="r", use_consolidated=False).attrs)
+    """The root attributes of the (unconsolidated) store at ``path``."""
+    return dict(_group(path).attrs)
 
 
 def read_status(path) -> np.ndarray:
-    """``status`` of the store at ``path`` as :func:`status_array` gives it, with zarr
-    alone (each chunk checked against its CRC32C as it is read)."""
-    zarr = zarr_module()
-
-    return _strings(zarr.open_group(str(path), mode="r", use_consolidated=False)["status"][...])
+    """``status`` of the store at ``path`` as :func:`status_array` gives it (each chunk
+    checked against its CRC32C as it is read)."""
+    return _strings(_group(path)["status"][...])
 
 
 def _strings(values) -> np.ndarray:
@@ -269,8 +226,6 @@ def _strings(values) -> np.ndarray:
 
 
 def _compressors():
-    from zarr.codecs import Crc32cCodec, ZstdCodec
-
     # zstd, then a CRC32C of the compressed bytes: a flipped bit is an error on read
     return (ZstdCodec(), Crc32cCodec())
 
@@ -282,24 +237,21 @@ def attrs_hash(attrs: dict) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-def _units(name):
+def units(name) -> str:
+    """The units of a study parameter (a dotted scene key), ``1`` where it has none."""
     if name.endswith("_deg"):
         return "deg"
-    from solver.study.config import _schema_spec
-
-    spec = _schema_spec(name)
-    u = getattr(spec, "units", "1")
+    u = getattr(scene_key_spec(name), "units", "1")
     return "1" if u in ("-", "") else u
+
+
+_units = units  # the name the noise step and the figures call it by
 
 
 def open_zarr(path, consolidated=None) -> xr.Dataset:
     """Open a zarr store lazily; ``consolidated`` as :func:`solver.zarrio.open_dataset`
     (None: as the store was written; a work store is opened with False)."""
-    from solver.zarrio import open_dataset
-
     return open_dataset(path, consolidated)
-
-
 
 
 def chunk_bounds(n: int, chunk: int):
@@ -319,39 +271,39 @@ def is_done(status) -> np.ndarray:
 
 def pending_chunks(path):
     """Indices of the chunks that are not finished (some sample not done)."""
-    zarr = zarr_module()
-
-    g = zarr.open_group(str(path), mode="r", use_consolidated=False)  # opened once for both
+    g = _group(path)  # opened once for both
     status, chunk = _strings(g["status"][...]), int(g.attrs["chunk"])
     done = is_done(status)
     return [i for i, (a, b) in enumerate(chunk_bounds(status.size, chunk))
             if not np.all(done[a:b])]
 
 
-class Writer:
-    """Writes finished chunks into their regions of an open store (one process only).
+def _write_region(path, variables: dict, start: int, stop: int) -> None:
+    """``variables`` ({name: (dims, values)}) into samples [start, stop) of the store at
+    ``path``: an xarray region write, every chunk written even where it holds only the fill
+    value (a missing chunk file is then always damage, see :func:`verify`).  An OSError
+    (read-only folder, full disk) is :class:`StoreWriteError`."""
+    try:
+        xr.Dataset(variables).to_zarr(path, mode="r+", region={"sample": slice(start, stop)},
+                                      consolidated=False, write_empty_chunks=True)
+    except OSError as e:
+        raise StoreWriteError(path, e) from None
 
-    Region writes go straight to the zarr arrays (an xarray region write re-reads
-    the metadata each time: 3x slower); each region is asserted chunk-aligned.
-    """
+
+class Writer:
+    """Writes finished chunks into their regions of a store (one process only)."""
 
     def __init__(self, path):
-        zarr = zarr_module()
-
         self.path = Path(path)
-        self.group = zarr.open_group(str(path), mode="r+", use_consolidated=False)
-        # every chunk written even where it equals the fill value (zarr would delete it):
-        # a missing chunk file is then always damage (see verify)
-        self.arrays = {k: self._array(k) for k in SAMPLE_VARS + ("status",)}
-        self.n = int(self.arrays["status"].shape[0])
-        self.chunk = int(self.arrays["status"].chunks[0])
-        for k, a in self.arrays.items():
-            if a.chunks[0] != self.chunk:
-                raise AssertionError(f"{k}: chunks of {a.chunks[0]} samples, status has "
-                                     f"{self.chunk}")
-
-    def _array(self, name):
-        return self.group[name].with_config({"write_empty_chunks": True})
+        with open_zarr(path, consolidated=False) as ds:
+            self.dims = {k: ds[k].dims for k in SAMPLE_VARS + ("status",)}
+            self.shapes = {k: ds[k].shape[1:] for k in SAMPLE_VARS}
+            self.n = int(ds.sizes["sample"])
+            chunks = {k: ds[k].encoding["chunks"][0] for k in self.dims}
+        self.chunk = int(chunks["status"])
+        for k, c in chunks.items():
+            if c != self.chunk:
+                raise AssertionError(f"{k}: chunks of {c} samples, status has {self.chunk}")
 
     def write(self, start: int, stop: int, result: dict):
         """Write one finished chunk: data first, ``status`` last.
@@ -363,49 +315,34 @@ class Writer:
         st = np.array([str(x) for x in result["status"]], dtype=object)
         if st.size != stop - start or not np.all(is_done(st.astype(str))):
             raise AssertionError("a finished chunk must give every sample a status")
-        try:
-            for k in SAMPLE_VARS:
-                v = np.asarray(result[k])
-                if v.shape != (stop - start,) + self.arrays[k].shape[1:]:
-                    raise AssertionError(f"{k}: shape {v.shape} for region [{start}, {stop})")
-                self.arrays[k][start:stop] = v
-            self.arrays["status"][start:stop] = st
-        except OSError as e:
-            raise StoreWriteError(self.path, e) from None
+        data = {}
+        for k in SAMPLE_VARS:
+            v = np.asarray(result[k])
+            if v.shape != (stop - start,) + self.shapes[k]:
+                raise AssertionError(f"{k}: shape {v.shape} for region [{start}, {stop})")
+            data[k] = (self.dims[k], v)
+        _write_region(self.path, data, start, stop)
+        _write_region(self.path, {"status": (self.dims["status"], st)}, start, stop)
 
     def reset(self, start: int, stop: int):
         """Make a chunk pending again: status first, then its outputs the fill values."""
         check_aligned(start, stop, self.chunk, self.n)
         m = stop - start
-        try:
-            self.arrays["status"][start:stop] = np.array([PENDING] * m, dtype=object)
-            for k, a in self.arrays.items():
-                if k == "status":
-                    continue
-                shape = (m,) + a.shape[1:]
-                if a.dtype == bool:
-                    a[start:stop] = np.zeros(shape, dtype=bool)
-                elif a.dtype.kind in "iu":
-                    a[start:stop] = np.full(shape, -1, dtype=a.dtype)
-                else:
-                    a[start:stop] = np.full(shape, np.nan, dtype=a.dtype)
-        except OSError as e:
-            raise StoreWriteError(self.path, e) from None
+        _write_region(self.path, {"status": (self.dims["status"],
+                                             np.array([PENDING] * m, dtype=object))},
+                      start, stop)
+        _write_region(self.path, {k: (self.dims[k], np.full((m,) + self.shapes[k], value,
+                                                            dtype=dtype))
+                                  for k, (_, dtype, value, _) in OUTPUT_VARS.items()}, start, stop)
 
 
 def rewrite_inputs(path, names, X):
     """Rewrite the parameter arrays and the ``sample`` coordinate (they are a function
     of the sample matrix ``X``, which the store's fingerprint fixes)."""
-    zarr = zarr_module()
-
-    try:
-        g = zarr.open_group(str(path), mode="r+", use_consolidated=False)
-        for j, k in enumerate(names):
-            g[k].with_config({"write_empty_chunks": True})[:] = np.asarray(X[:, j],
-                                                                            dtype=np.float64)
-        g["sample"].with_config({"write_empty_chunks": True})[:] = np.arange(X.shape[0])
-    except OSError as e:
-        raise StoreWriteError(path, e) from None
+    n = X.shape[0]
+    _write_region(path, {"sample": ("sample", np.arange(n)),
+                         **{k: ("sample", np.asarray(X[:, j], dtype=np.float64))
+                            for j, k in enumerate(names)}}, 0, n)
 
 
 def check_aligned(start, stop, chunk, n):
@@ -415,27 +352,14 @@ def check_aligned(start, stop, chunk, n):
                              f"samples (of {n}): zarr would race on a shared chunk")
 
 
-def write_chunk(path, start: int, stop: int, result: dict, chunk: int, n: int):
-    """Write one finished chunk into its region (see :class:`Writer`)."""
-    w = Writer(path)
-    if (w.chunk, w.n) != (chunk, n):
-        raise AssertionError(f"the store has chunks of {w.chunk} of {w.n} samples, not "
-                             f"{chunk} of {n}")
-    w.write(start, stop, result)
-
-
 def set_attrs(path, **attrs):
     """Update attributes (none of :data:`DEFINING_ATTRS`, whose hash would go stale)."""
-    zarr = zarr_module()
-
     if set(attrs) & set(DEFINING_ATTRS):
         raise AssertionError(f"{sorted(set(attrs) & set(DEFINING_ATTRS))} define the store")
     try:
-        # unconsolidated: an attribute written this way drops any consolidated metadata
-        g = zarr.open_group(str(path), mode="r+", use_consolidated=False)
         # in one write of zarr.json (attrs.update writes it once per key: a stop between
         # two left a store marked complete without its count of failed samples)
-        g.update_attributes(attrs)
+        _group(path, "r+").update_attributes(attrs)
     except OSError as e:
         raise StoreWriteError(path, e) from None
 
@@ -540,11 +464,8 @@ def verify(path, samples=None) -> list:
 
 
 def _verify(root: Path, samples, loaded=None) -> list:
-    zarr = zarr_module()
-
     try:
-        # the metadata files themselves, not a consolidated copy of them
-        g = zarr.open_group(str(root), mode="r", use_consolidated=False)
+        g = _group(root)  # the metadata files themselves, not a consolidated copy of them
         attrs = dict(g.attrs)
     except Exception as e:  # noqa: BLE001  (unreadable metadata, not a group, ...)
         return [Damage("zarr.json", None, None, None, f"unreadable: {type(e).__name__}: {e}")]
@@ -640,8 +561,7 @@ def open_verified(path, samples=None, command=None) -> xr.Dataset:
 
 def load_verified(path, command=None) -> xr.Dataset:
     """The whole store in memory, verified as :func:`open_verified` verifies it, in one
-    read of its chunks instead of two (issue 9: the verification read every chunk, then
-    ``.load()`` read them all again).
+    read of its chunks instead of two (a verification, then ``.load()``).
 
     Every chunk is read once, through xarray, and zarr's codec checks each against its
     CRC32C as it decodes it; the rest of :func:`verify` -- the attributes' SHA-256, every
@@ -758,8 +678,6 @@ def publish(work, out):
     copy is built in ``<out>.linking-<pid>``, its metadata consolidated (the work
     store's never is), and renamed into place.
     """
-    from solver.zarrio import consolidate
-
     work, out = Path(work), Path(out)
     tmp = out.with_name(f"{out.name}.linking-{os.getpid()}")
     if tmp.exists():
@@ -775,8 +693,8 @@ def publish(work, out):
         return dst
 
     try:
-        # (.snakemake_timestamp: what a Snakemake of before issue 10 left in a
-        # directory output, adopted as the work store; not a zarr node)
+        # (.snakemake_timestamp: what an older Snakemake rule with a directory output
+        # left in it, adopted as the work store; not a zarr node)
         shutil.copytree(work, tmp, copy_function=link,
                         ignore=shutil.ignore_patterns("*.partial", ".snakemake_timestamp"))
         consolidate(tmp)
