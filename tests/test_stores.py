@@ -1,5 +1,6 @@
-"""Finished stores are consolidated and open without warnings; the work store never is
-consolidated; Snakemake's markers sit beside the stores, not in them (issue 10).
+"""The study store: its skeleton and its chunks written with xarray's own to_zarr; finished
+stores are consolidated and open without warnings; the work store never is consolidated;
+Snakemake's markers sit beside the stores, not in them.
 
 The same through a real `snakemake -j2` run: tests/test_study_snakemake.py
 (test_stores_open_without_warnings)."""
@@ -92,8 +93,8 @@ def test_published_study_is_consolidated_and_the_work_store_is_not(tmp_path, ish
     assert np.array_equal(ds["peak_depth"].values, ref["peak_depth"], equal_nan=True)
 
     # a published study without its work store is adopted as the work store: its attributes
-    # are written unconsolidated there, and published consolidated again; a Snakemake
-    # marker a store of before issue 10 held is not carried along
+    # are written unconsolidated there, and published consolidated again; the marker an
+    # older Snakemake rule (a directory output) left in the store is not carried along
     import shutil
 
     shutil.rmtree(work)
@@ -162,44 +163,110 @@ def test_a_marker_names_its_store_as_written(tmp_path):
     assert markers.drop_orphan_summaries(tmp_path / "no-such-folder") == []
 
 
-def _files(root):
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
-            if p.is_file()}
+def _chunk_files(store, name):
+    """The chunk files of one array of a zarr 3 store."""
+    return sorted(p for p in (store / name / "c").rglob("*") if p.is_file())
+
+
+def _create(path, X, spec, model, chunk):
+    from solver.study.evaluate import gauge_layout
+
+    g, gt, te = gauge_layout(spec["scene_yaml"]) if model == "debrisflow" else (
+        np.array([0.0]), np.array([0.0]), float("nan"))
+    return S.create(path, X=X, problem=spec["problem"], N=spec["N"], seed=spec["seed"],
+                    second_order=True, scene_yaml=spec["scene_yaml"], gauges=g,
+                    gauge_time=gt, t_end=te, chunk=chunk,
+                    outputs=["arrival_time", "peak_depth"], model=model)
 
 
 @pytest.mark.parametrize("model", ["debrisflow", "ishigami"])
-def test_the_study_skeleton_is_the_store_xarray_writes(tmp_path, monkeypatch, model):
-    """store.create writes its skeleton with zarr alone (no xarray, no dask.array in the
-    runner while its cluster starts); it is what xarray's to_zarr writes of the same
-    variables, file for file and byte for byte, and xarray reads it back the same."""
-    from solver.study.evaluate import gauge_layout
-
-    seen = {}
-    real = S.write_skeleton
-
-    def record(path, variables, attrs, chunks):
-        seen.update(variables=variables, attrs=attrs, chunks=chunks)
-        real(path, variables, attrs, chunks)
-
-    monkeypatch.setattr(S, "write_skeleton", record)
+def test_a_new_study_store_is_every_sample_pending(tmp_path, model):
+    """store.create writes its skeleton with xarray's to_zarr(compute=False): every sample
+    pending, its outputs the fill values (NaN; False for reached; -1 for steps) with no
+    chunk file written for them (but for steps' -1, which is not zarr's fill value 0), the
+    parameters and coordinates written, units on every variable, and the outputs in chunks
+    of `chunk` samples, the unit the runner writes and resumes by."""
     spec, X = prepared(tiny_config(N=8, chunk=8))
-    g, gt, te = gauge_layout(spec["scene_yaml"]) if model == "debrisflow" else (
-        np.array([0.0]), np.array([0.0]), float("nan"))
-    S.create(tmp_path / "direct.zarr", X=X, problem=spec["problem"], N=8, seed=7,
-             second_order=True, scene_yaml=spec["scene_yaml"], gauges=g, gauge_time=gt,
-             t_end=te, chunk=8, outputs=["arrival_time", "peak_depth"], model=model)
-    v = seen["variables"]
-    dims = {k: d for k, (d, _, _) in v.items() if d == (k,)}
-    ds = xr.Dataset({k: t for k, t in v.items() if k not in dims},
-                    coords={k: v[k] for k in dims}, attrs=seen["attrs"])
-    enc = {k: {"chunks": seen["chunks"][k], "compressors": S._compressors()} for k in v}
-    ds.to_zarr(tmp_path / "xarray.zarr", mode="w-", consolidated=False, encoding=enc,
-               write_empty_chunks=False)
-    direct, ref = _files(tmp_path / "direct.zarr"), _files(tmp_path / "xarray.zarr")
-    assert sorted(direct) == sorted(ref)
-    assert [f for f in ref if direct[f] != ref[f]] == []
-    a = xr.open_zarr(tmp_path / "direct.zarr", consolidated=False, chunks=None).load()
-    b = xr.open_zarr(tmp_path / "xarray.zarr", consolidated=False, chunks=None).load()
-    xr.testing.assert_identical(a, b)
-    assert S.pending_chunks(tmp_path / "direct.zarr") == list(range(X.shape[0] // 8))
-    assert S.read_status(tmp_path / "direct.zarr").tolist() == [S.PENDING] * X.shape[0]
+    spec = dict(spec, scene_yaml="") if model == "ishigami" else spec
+    path, n = tmp_path / "study.zarr", X.shape[0]
+    fp = _create(path, X, spec, model, chunk=8)
+    assert not is_consolidated(path)
+    attrs = S.read_attrs(path)
+    assert attrs["fingerprint"] == fp and attrs["runs"] == n and attrs["complete"] == 0
+    assert attrs["attrs_sha256"] == S.attrs_hash(attrs)
+    ds = S.open_zarr(path).load()
+    assert S.status_array(ds).tolist() == [S.PENDING] * n == S.read_status(path).tolist()
+    for k in ("arrival_time", "peak_depth", "gauge_depth", "wall_time", "runout"):
+        assert np.all(np.isnan(ds[k].values)), k
+        assert _chunk_files(path, k) == [], k
+    assert not ds["reached"].values.any() and _chunk_files(path, "reached") == []
+    assert np.all(ds["steps"].values == -1) and len(_chunk_files(path, "steps")) == n // 8
+    assert ds["gauge_depth"].dtype == np.float32 and ds["steps"].dtype == np.int64
+    assert ds["arrival_time"].dims == ("sample", "gauge")
+    assert ds["gauge_depth"].dims == ("sample", "gauge", "gauge_time")
+    for j, name in enumerate(spec["problem"]["names"]):
+        assert np.array_equal(ds[name].values, X[:, j]), name
+        assert ds[name].attrs["bounds"] == spec["problem"]["bounds"][j]
+        assert ds[name].encoding["chunks"] == (n,)  # one chunk of up to 65536 samples
+    assert ds["material.phi_bed_deg"].attrs["units"] == "deg"
+    assert ds["release.aspect_ratio"].attrs["units"] == "1"
+    assert all("units" in ds[k].attrs for k in ds.variables)
+    assert np.array_equal(ds["sample"].values, np.arange(n))
+    for k in S.SAMPLE_VARS + ("status",):
+        assert ds[k].encoding["chunks"] == (8,) + ds[k].shape[1:], k
+    assert S.pending_chunks(path) == list(range(n // 8))
+    assert S.verify(path) == []
+    # created again over itself: replaced atomically, no temporary folder left
+    _create(path, X, spec, model, chunk=8)
+    assert [p.name for p in tmp_path.iterdir()] == ["study.zarr"]
+
+
+def test_finished_chunks_are_region_writes_aligned_to_the_chunks(tmp_path, ish):
+    """The runner's path (Writer.write, chunk by chunk): a region that is not aligned to the
+    store's chunks is refused (zarr would race on the shared chunk); every chunk of a
+    finished sample is written, even one that holds only the fill value; the attributes
+    stay; a chunk made pending again (Writer.reset) reads as never run."""
+    spec, X, ref = ish
+    path, n = tmp_path / "study.zarr", X.shape[0]
+    fp = _create(path, X, spec, "ishigami", chunk=16)
+    w = S.Writer(path)
+    assert (w.chunk, w.n) == (16, n)
+
+    def rows(a, b):
+        return {k: v[a:b] for k, v in ref.items()}
+
+    for a, b in ((10, 42), (0, 8), (16, 40)):
+        with pytest.raises(AssertionError, match="aligned"):
+            w.write(a, b, rows(a, b))
+    with pytest.raises(AssertionError, match="every sample a status"):
+        w.write(0, 16, dict(rows(0, 16), status=[S.PENDING] * 16))
+    assert S.pending_chunks(path) == list(range(n // 16))  # nothing was written
+    res = {k: np.array(v) for k, v in ref.items()}
+    res["reached"][:16] = False  # a chunk of the fill value alone: written all the same
+    res["status"] = np.array([str(x) for x in res["status"]], dtype=object)
+    res["status"][3] = "failed: a test"
+    for a, b in S.chunk_bounds(n, 16):
+        w.write(a, b, {k: v[a:b] for k, v in res.items()})
+    ds = S.open_zarr(path).load()
+    for k in S.SAMPLE_VARS:
+        assert np.array_equal(ds[k].values, res[k], equal_nan=True), k
+        assert len(_chunk_files(path, k)) == n // 16, k
+    assert S.failed_samples(ds) == [(3, "failed: a test")]
+    assert S.pending_chunks(path) == [] and S.verify(path) == []
+    attrs = S.read_attrs(path)
+    assert attrs["fingerprint"] == fp and attrs["attrs_sha256"] == S.attrs_hash(attrs)
+
+    w.reset(16, 32)
+    ds = S.open_zarr(path).load()
+    assert S.pending_chunks(path) == [1] and S.verify(path) == []
+    assert set(S.status_array(ds)[16:32]) == {S.PENDING}
+    assert np.all(np.isnan(ds["peak_depth"].values[16:32]))
+    assert not ds["reached"].values[16:32].any() and np.all(ds["steps"].values[16:32] == -1)
+    assert np.array_equal(ds["peak_depth"].values[32:], res["peak_depth"][32:])
+
+    # the parameters, damaged, are rewritten from the sample matrix
+    (path / spec["problem"]["names"][0] / "c" / "0").write_bytes(b"damaged")
+    assert [d.array for d in S.verify(path)] == [spec["problem"]["names"][0]]
+    S.rewrite_inputs(path, spec["problem"]["names"], X)
+    assert S.verify(path) == []
+    assert np.array_equal(S.open_zarr(path)[spec["problem"]["names"][0]].values, X[:, 0])

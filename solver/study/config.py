@@ -30,17 +30,23 @@ differs from the scene a study stored.
 
 from __future__ import annotations
 
+import asyncio
 import copy
 import hashlib
+import importlib.util
 import itertools
+import math
 import re
 import socket
 from importlib import resources
 from pathlib import Path
 
+import jsonschema
 import yaml
 
-from solver.errors import InputError
+from solver.errors import InputError, short_repr
+from solver.scene import load_scene, read_yaml_file, resolve_scene_path
+from solver.schema import SCHEMA, Num
 
 #: the schema and the default study: package data (``solver/data``), which a
 #: checkout's ``workflow/schemas/config.schema.yaml`` and ``config/config.yaml`` link to
@@ -63,7 +69,7 @@ MAX_RUNS = 2**20
 MAX_HYDROGRAPH_BYTES = 4 * 2**30
 #: scheduler address schemes dask's distributed connects to over TCP
 ADDRESS_SCHEMES = ("tcp", "tls", "ws", "wss")
-#: seconds to wait for a TCP connection to the scheduler before any job
+#: seconds to wait for the scheduler to answer, before any job
 CONNECT_TIMEOUT = 2.5
 #: config values longer than this are shortened in messages
 SHOW_CHARS = 60
@@ -111,16 +117,12 @@ class _Shown:
 def shown(value) -> _Shown:
     """``value`` for a message of our own: its repr, shortened if long and never built in
     full (:func:`solver.errors.short_repr`; an InputError shortens its value itself)."""
-    from solver.errors import short_repr
-
     return _Shown(short_repr(value, SHOW_CHARS))
 
 
 def _strict_validator():
     """Draft 2020-12, except that ``type: integer`` refuses floats such as 8.0 (jsonschema
     counts a float with an integral value as an integer) and booleans."""
-    import jsonschema
-
     base = jsonschema.Draft202012Validator
     checker = base.TYPE_CHECKER.redefine(
         "integer", lambda _c, inst: isinstance(inst, int) and not isinstance(inst, bool))
@@ -325,8 +327,6 @@ def check_distribution(key: str, value) -> None:
     1.6's ``triang`` takes the peak as a fraction c = (mode - low) / (high - low) of the
     width with 0 <= c < 1, and refuses an upper bound below 0).
     """
-    import math
-
     if not isinstance(value, dict):  # [low, high], uniform: today's form and message
         lo, hi = value
         if not lo < hi:
@@ -416,8 +416,6 @@ def merge(base: dict, over: dict) -> dict:
 def scene_key_spec(key: str):
     """The spec of a dotted scene key in :data:`solver.schema.SCHEMA` (a mapping for a
     section), or None if the scene has no such key."""
-    from solver.schema import SCHEMA
-
     node = SCHEMA
     for part in key.split("."):
         if not isinstance(node, dict) or part not in node:
@@ -428,8 +426,6 @@ def scene_key_spec(key: str):
 
 def scene_file(scene: str) -> Path:
     """The file of a study's ``study.scene`` (a scene name or a YAML file), absolute."""
-    from solver.scene import resolve_scene_path
-
     try:
         return resolve_scene_path(str(scene)).resolve()
     except InputError as e:
@@ -440,8 +436,6 @@ def read_yaml(path, key):
     """A YAML file from a user, every failure an InputError naming ``key`` and the file:
     :func:`solver.scene.read_yaml_file` (strict UTF-8, no duplicate keys, limited alias
     expansion, at most 1 MiB)."""
-    from solver.scene import read_yaml_file
-
     path = Path(path)
     try:
         return read_yaml_file(path, key)
@@ -468,8 +462,6 @@ def read_scene_file(path, key="config study.scene"):
 
 def _resolve(scene, overrides=()):
     """(Scene, its file) of a scene name or file with overrides (validated)."""
-    from solver.scene import load_scene
-
     path = scene_file(scene)
     return load_scene(read_scene_file(path), list(overrides)), path
 
@@ -635,44 +627,11 @@ def parse_scheduler_address(addr):
     return scheme, host.strip("[]"), int(port)
 
 
-def _dask_header(sock, timeout: float) -> str | None:
-    """None if the peer starts like a dask TCP comm, else why not.
-
-    A dask listener writes its handshake as soon as a connection is accepted: a uint64
-    (little-endian) byte count of the message, then a uint64 frame count and the frame
-    sizes (distributed.comm.tcp), e.g. 58 and 1 for the scheduler's handshake."""
-    import struct
-    import time
-
-    data = b""
-    end = time.monotonic() + timeout
-    while len(data) < 16:
-        left = end - time.monotonic()
-        if left <= 0:
-            return f"something listens there, but sent no dask handshake within {timeout:g} s"
-        sock.settimeout(left)
-        try:
-            got = sock.recv(16 - len(data))
-        except (socket.timeout, TimeoutError):
-            continue
-        except OSError as e:
-            return f"the connection failed: {e.strerror or e}"
-        if not got:
-            return "something listens there, but closed the connection without a dask handshake"
-        data += got
-    total, frames = struct.unpack("<QQ", data)
-    if not (1 <= frames <= 64 and 8 + 8 * frames <= total <= 2**20):
-        return f"something listens there, but it is not a dask scheduler (it sent {data[:12]!r})"
-    return None
-
-
 DASHBOARD_ALLOWED = "null, or HOST:PORT or :PORT (e.g. ':8787'; ':0' picks a free port)"
 
 
 def check_dashboard(addr) -> None:
     """``dask.dashboard`` is null, or [HOST]:PORT with bokeh installed; else InputError."""
-    import importlib.util
-
     if addr is None:
         return
     host, sep, port = str(addr).rpartition(":")
@@ -686,24 +645,65 @@ def check_dashboard(addr) -> None:
 
 
 def check_scheduler_reachable(addr, timeout: float = CONNECT_TIMEOUT) -> None:
-    """A TCP connection to the scheduler within ``timeout`` s (for ``tcp://``, also the
-    start of a dask handshake within ``timeout``), or InputError saying why not."""
-    scheme, host, port = parse_scheduler_address(addr)
-    why = None
+    """A dask scheduler answers at ``addr``, or InputError saying why not.
+
+    dask's own connection (``distributed.comm.connect``: it retries for ``timeout`` s, with
+    the dask config's TLS settings, as the runner's client connects), then the server's
+    ``identity``, which must be a scheduler's.  dask waits for a peer's handshake without a
+    limit, so the whole is given ``2 * timeout`` s.  Not ``distributed.Client(addr,
+    timeout=1)``: against a port that accepts but never speaks it waited past a minute
+    (measured), and this runs while Snakemake reads the workflow, before any job."""
+    _, host, _ = parse_scheduler_address(addr)
     try:
-        with socket.create_connection((host, port), timeout=timeout) as sock:
-            if scheme == "tcp":  # tls, ws, wss: the server waits for the client to speak
-                why = _dask_header(sock, timeout)
-    except ConnectionRefusedError:
-        why = "nothing listens there: connection refused"
-    except socket.gaierror as e:
-        why = f"host {host!r} is not known: {e.strerror or e}"
-    except (socket.timeout, TimeoutError):
-        why = f"no answer within {timeout:g} s"
-    except OSError as e:
-        why = f"cannot connect: {e.strerror or e}"
-    if why:
-        raise InputError("config dask.scheduler_address", addr, ADDRESS_ALLOWED, why)
+        reply = asyncio.run(asyncio.wait_for(_identity(addr.strip(), timeout), 2 * timeout))
+    except Exception as e:  # noqa: BLE001  (each said in words by _unreachable)
+        raise InputError("config dask.scheduler_address", addr, ADDRESS_ALLOWED,
+                         _unreachable(e, host, timeout)) from None
+    kind = reply.get("type") if isinstance(reply, dict) else None
+    if kind != "Scheduler":
+        raise InputError("config dask.scheduler_address", addr, ADDRESS_ALLOWED,
+                         f"a dask {kind or 'peer'} answers there, not a scheduler")
+
+
+async def _identity(addr: str, timeout: float):
+    """The ``identity`` the dask server at ``addr`` replies."""
+    # distributed takes 3 s to import (measured under load), paid only where a scheduler
+    # address is given: the Snakefile imports this module whenever it is read
+    from distributed.comm import connect
+    from distributed.security import Security
+
+    comm = await connect(addr, timeout=timeout, **Security().get_connection_args("client"))
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        return await comm.read()
+    finally:
+        comm.abort()
+
+
+def _unreachable(e: Exception, host: str, timeout: float) -> str:
+    """Why dask could not talk to a scheduler, in words (dask's error and its causes)."""
+    chain = [e]
+    while (chain[-1].__cause__ or chain[-1].__context__) is not None and len(chain) < 16:
+        chain.append(chain[-1].__cause__ or chain[-1].__context__)
+
+    def has(*types):
+        return any(isinstance(x, types) for x in chain)
+
+    if isinstance(e, OSError) and str(e).startswith("Timed out trying to connect"):
+        why = f"no dask scheduler answered within {timeout:g} s"
+        if has(ConnectionRefusedError):
+            return f"{why}: nothing listens there, connection refused"
+        if has(socket.gaierror):
+            return f"{why}: the host {host!r} is not known"
+        return why
+    if has(ConnectionResetError, BrokenPipeError):
+        return "something listens there, but closed the connection without a dask handshake"
+    if isinstance(e, TimeoutError):
+        return f"something listens there, but sent no dask handshake within {2 * timeout:g} s"
+    if isinstance(e, TypeError) and "ssl" in str(e).lower():
+        return ("a tls:// scheduler needs dask's TLS settings (distributed.comm.tls in the "
+                "dask config), which are not set")
+    return "something listens there, but it is not a dask scheduler (it sent no dask message)"
 
 
 def _check_scene_for_study(scene, cfg: dict) -> None:
@@ -762,9 +762,6 @@ def check_study(cfg: dict):
 
     Nothing is run: every check is a scene load (validation only).
     """
-    from solver.schema import Num
-    from solver.scene import load_scene
-
     st = cfg["study"]
     if st.get("method", "saltelli") == "emulator":
         check_emulator(st.get("emulator") or {}, len(st["parameters"]),

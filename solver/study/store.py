@@ -64,6 +64,7 @@ import zarr
 from zarr.codecs import Crc32cCodec, ZstdCodec
 
 from solver.errors import InputError
+
 # versions and the source hash are solver.provenance's (every store records them)
 from solver.provenance import cf_attrs, code_hash
 from solver.study.config import scene_key_spec
@@ -495,20 +496,18 @@ def _verify(root: Path, samples, loaded=None) -> list:
         arr = g[k]
         by_sample = bool(arr.metadata.dimension_names) and \
             arr.metadata.dimension_names[0] == "sample"
-        c0 = arr.chunks[0]
-        nblocks = arr.cdata_shape[0]
+        c0, n0 = arr.chunks[0], arr.shape[0]
         if sel is None or not by_sample:
-            blocks = list(range(nblocks))
+            blocks = list(range(arr.cdata_shape[0]))
         else:
-            blocks = sorted({i // c0 for i in sel if 0 <= i < arr.shape[0]})
-
-        def span(b):
-            return (b * c0, min((b + 1) * c0, arr.shape[0])) if by_sample else (None, None)
-
+            blocks = sorted({i // c0 for i in sel if 0 <= i < n0})
+        # samples [start, stop) of each block, for the messages
+        span = {b: (b * c0, min((b + 1) * c0, n0)) if by_sample else (None, None)
+                for b in blocks}
         rest = (0,) * (arr.ndim - 1)
         must = blocks if k not in SAMPLE_VARS else [b for b in blocks if done_blocks.get(b)]
         missing = {b for b in must if not _chunk_file(root, arr, (b,) + rest).exists()}
-        out += [Damage(k, b, *span(b), "chunk file missing") for b in sorted(missing)]
+        out += [Damage(k, b, *span[b], "chunk file missing") for b in sorted(missing)]
         readable = [b for b in blocks if b not in missing]
         values = []
         if loaded is not None and sel is None and k in loaded.variables:
@@ -529,7 +528,7 @@ def _verify(root: Path, samples, loaded=None) -> list:
                     try:
                         values.append((b, arr.get_block_selection((b,) + rest)))
                     except Exception as e:  # noqa: BLE001
-                        out.append(Damage(k, b, *span(b), f"unreadable ({type(e).__name__}: "
+                        out.append(Damage(k, b, *span[b], f"unreadable ({type(e).__name__}: "
                                           f"{str(e)[:120]})"))
         if k == "status":
             done_blocks = {b: False for b in missing}
@@ -539,7 +538,7 @@ def _verify(root: Path, samples, loaded=None) -> list:
                     sb = st[(b - b0) * c0:(b - b0 + 1) * c0]
                     bad = ~(is_done(sb) | (sb == PENDING))
                     if np.any(bad):
-                        out.append(Damage(k, b, *span(b), f"{int(bad.sum())} invalid status "
+                        out.append(Damage(k, b, *span[b], f"{int(bad.sum())} invalid status "
                                           f"values (e.g. {sb[bad][0]!r})"))
                     done_blocks[b] = bool(np.all(is_done(sb)))
     return out
