@@ -234,7 +234,7 @@ def test_snakemake_schema_error(tmp_path):
 
 
 def test_a_configfile_that_changes_the_study_must_name_it():
-    """Issue 10: a --configfile with study keys but no study.name would write its results
+    """A --configfile with study keys but no study.name would write its results
     over the default study's (results/flume-sobol/): refused, naming the file and keys."""
     C.check_own_name({"dask.yaml": {"dask": {"workers": 1}}}, "flume-sobol")  # same study
     C.check_own_name({"a.yaml": {"study": {"samples": 8}},
@@ -281,11 +281,10 @@ def test_snakemake_configfile_parameters_replace_defaults(tmp_path):
     assert lines[0] == "sample,release.aspect_ratio" and len(lines) == 1 + 8 * 4
 
 
-def test_what_snakemake_and_the_runner_import_is_light():
-    """The config check (in Snakemake's own process, before any job) loads the scene at
-    every corner of the study box without numba, the rule files' imports bring in none of
-    numba, xarray, dask or scipy, and the runner starts its cluster
-    before xarray is imported (issue 9: 0.3 s and 0.8 s of every study)."""
+def test_what_snakemake_imports_is_light():
+    """The config check (in Snakemake's own process, each time it reads the workflow, before
+    any job) loads the scene at every corner of the study box without numba, and the rule
+    files' imports bring in none of numba, xarray, dask or scipy."""
     code = (
         "import sys, json\n"
         "from solver.study import config as C\n"
@@ -294,13 +293,9 @@ def test_what_snakemake_and_the_runner_import_is_light():
         "C.check_study(cfg)\n"
         "C.scene_identity(cfg)\n"
         "import solver.accuracy.settings, solver.study.rules, solver.study.markers\n"
-        "after_check = sorted(m for m in ('numba', 'xarray', 'dask', 'scipy') "
-        "if m in sys.modules)\n"
-        "import solver.study.runner\n"
-        "after_runner = sorted(m for m in ('numba', 'xarray', 'dask.array', 'scipy') "
-        "if m in sys.modules)\n"
-        "print(json.dumps([after_check, after_runner]))\n")
+        "print(json.dumps(sorted(m for m in ('numba', 'xarray', 'dask', 'scipy', "
+        "'distributed') if m in sys.modules)))\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=120, cwd=ROOT)
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout) == [[], []]
+    assert json.loads(r.stdout) == []

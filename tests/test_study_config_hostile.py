@@ -1,4 +1,4 @@
-"""Hostile study configs (issue 7, sections 5 and 6).
+"""Hostile study configs.
 
 Each bad config stops with one line that leads with the config key, the value given
 (shortened) and what is allowed, before any job (through Python and through a real
@@ -6,11 +6,15 @@ Each bad config stops with one line that leads with the config key, the value gi
 :func:`solver.study.config.scene_file_drift` tells a rerun that the scene file moved on.
 """
 
+import contextlib
 import json
+import logging
 import shutil
 import socket
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -126,9 +130,6 @@ def test_scheduler_address_malformed(addr, why):
 def _serve_once(reply):
     """A listener on 127.0.0.1 that accepts one connection, sends ``reply`` (None: closes at
     once) and ends; returns (address, thread)."""
-    import contextlib
-    import threading
-
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen()
@@ -147,36 +148,50 @@ def _serve_once(reply):
     return f"tcp://127.0.0.1:{srv.getsockname()[1]}", t
 
 
-#: how a dask scheduler's handshake starts: 58 bytes in 1 frame of 42 (distributed.comm.tcp)
-DASK_HANDSHAKE = (58).to_bytes(8, "little") + (1).to_bytes(8, "little") \
-    + (42).to_bytes(8, "little") + b"\x83\xabcompression\xc0"
+@pytest.fixture(scope="module")
+def scheduler():
+    """A real dask scheduler (and one worker) on 127.0.0.1, in this process."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp://",
+                      host="127.0.0.1", dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster:
+        yield cluster
 
 
-def test_scheduler_reachable(refused_address):
+def test_scheduler_reachable(refused_address, scheduler):
+    """dask's own connection to the address, then the server's identity: a real scheduler
+    passes (with or without tcp://); anything else is one line naming the key, the value,
+    what is allowed and why, before any job."""
     def why(addr, timeout=C.CONNECT_TIMEOUT):
         with pytest.raises(InputError) as e:
             C.check_scheduler_reachable(addr, timeout)
         msg = str(e.value)
         assert msg.startswith(f"config dask.scheduler_address: got '{addr}'; allowed: ")
+        assert "SCHEME://HOST:PORT" in msg and "\n" not in msg
         return msg
 
-    assert why(refused_address).endswith("(nothing listens there: connection refused)")
+    C.check_scheduler_reachable(scheduler.scheduler_address)
+    C.check_scheduler_reachable(scheduler.scheduler_address.removeprefix("tcp://"))
+    worker = next(iter(scheduler.workers.values())).address
+    assert why(worker).endswith("(a dask Worker answers there, not a scheduler)")
+    # a closed port: dask retries for the timeout, then says so (and why, as it saw it)
+    t0 = time.monotonic()
+    assert "(no dask scheduler answered within 0.5 s" in why(refused_address, 0.5)
+    assert time.monotonic() - t0 < 5
     with socket.socket() as silent:  # listens (the kernel accepts), never speaks
         silent.bind(("127.0.0.1", 0))
         silent.listen()
         addr = f"tcp://127.0.0.1:{silent.getsockname()[1]}"
         assert why(addr, 0.2).endswith("(something listens there, but sent no dask "
-                                       "handshake within 0.2 s)")
-        # tls: the server waits for the client's hello, so only the connection is checked
-        C.check_scheduler_reachable(addr.replace("tcp://", "tls://"), 0.2)
+                                       "handshake within 0.4 s)")
+        # tls without the dask config's TLS settings: dask cannot even try
+        assert "needs dask's TLS settings" in why(addr.replace("tcp://", "tls://"), 0.2)
     for reply, text in [(b"SSH-2.0-OpenSSH_9.2\r\n", "it is not a dask scheduler"),
                         (None, "closed the connection without a dask handshake")]:
         addr, t = _serve_once(reply)
         assert text in why(addr)
         t.join()
-    addr, t = _serve_once(DASK_HANDSHAKE)
-    C.check_scheduler_reachable(addr)
-    t.join()
 
 
 # -- schema errors: one line, the key, the value, what the schema allows -----------------
@@ -290,8 +305,8 @@ def _snakemake(tmp_path, cfg, *args, timeout=300):
 
 @pytest.mark.slow
 def test_snakemake_stops_before_any_job(tmp_path, refused_address):
-    """A real ``snakemake -j1`` for each config of issue 7.5: every one used to run jobs or
-    end in a traceback; now each stops at once with the key, the value, what is allowed."""
+    """A real ``snakemake -j1`` for each hostile config (each used to run jobs or end in a
+    traceback): each stops at once with the key, the value, what is allowed."""
     latin = latin1_scene(tmp_path)
     cases = [
         (("study", "samples"), 8.0, "config study.samples: got 8.0; allowed: an integer"),
@@ -325,8 +340,9 @@ def test_snakemake_stops_before_any_job(tmp_path, refused_address):
         lines = [ln for ln in err.splitlines() if ln.strip()]
         assert lines[0].startswith("WorkflowError in file"), err
         assert lines[1].startswith(first), err
-        if "refused" in first or refused_address in first:
-            assert lines[1].endswith("(nothing listens there: connection refused)"), err
+        if refused_address in first:
+            # (and, as dask saw it, almost always: "nothing listens there, connection refused")
+            assert f"(no dask scheduler answered within {C.CONNECT_TIMEOUT:g} s" in lines[1], err
         assert "nothing was run" in lines[2] and len(lines) <= 4, err
         assert "Traceback" not in err and "Building DAG" not in err, err
         assert not (work / "results").exists(), err
@@ -390,7 +406,7 @@ def test_study_follows_its_scene(tmp_path):
 
     with xr.open_zarr(tmp_path / "results/tiny/study.zarr", consolidated=False) as ds:
         assert yaml.safe_load(ds.attrs["scene"])["material"]["density"] == 2100.0
-    # the simulate job made the noise store too (issue 9): only analyze is left
+    # the simulate job made the noise store too: only analyze is left
     assert _jobs(_snakemake(tmp_path, cfg, "-n", target).stdout) == {"analyze"}
     spec = json.loads((tmp_path / "results/tiny/study.json").read_text())
     assert spec["scene_file"] == str(scene.resolve())

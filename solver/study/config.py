@@ -20,10 +20,10 @@ makes SALib's ``dists`` of them.
 Every refusal is an :class:`~solver.errors.InputError` whose message leads
 with the dotted config key, the value given (shortened) and what is allowed
 (for schema errors: from the schema, the single source of truth), so that
-Snakemake stops with one line before any job (issue 7, section 5).  The
+Snakemake stops with one line before any job.  The
 study's scene is read with strict UTF-8 and identified by the hash of its
 resolved content (:func:`scene_sha256`), which the ``sample`` rule carries as
-a param: editing the scene reruns every step (issue 7, section 6);
+a param: editing the scene reruns every step;
 :func:`scene_file_drift` tells ``debrisflow rerun`` when the scene file now
 differs from the scene a study stored.
 """
@@ -733,7 +733,7 @@ def _check_scene_for_study(scene, cfg: dict) -> None:
 
 
 def check_own_name(configfiles: dict, name: str):
-    """A ``--configfile`` that changes the study must name it (issue 10).
+    """A ``--configfile`` that changes the study must name it.
 
     ``configfiles``: each ``--configfile`` path -> its parsed mapping, in the
     order given; ``name``: the merged study name.  Without a ``study.name`` of its
