@@ -466,11 +466,6 @@ def _resolve(scene, overrides=()):
     return load_scene(read_scene_file(path), list(overrides)), path
 
 
-def base_scene(cfg: dict):
-    """The study's scene with ``study.scene_overrides`` applied (validated)."""
-    return resolved_scene(cfg)[0]
-
-
 def resolved_scene(cfg: dict):
     """(the study's scene with ``study.scene_overrides`` applied, the scene file)."""
     st = cfg["study"]
@@ -520,13 +515,13 @@ def check_samples(N, D: int, second_order: bool) -> None:
     """``study.samples``: an integer power of two with at most MAX_RUNS runs."""
     key = "config study.samples"
     runs_word = "N (2D + 2)" if second_order else "N (D + 2)"
-    per = (2 * D + 2) if second_order else (D + 2)
+    per = n_runs(1, D, second_order)  # runs per base sample
     n_max = 1 << max(0, (MAX_RUNS // per).bit_length() - 1)
     allowed = (f"an integer power of two from 2 to {n_max:,} (runs = {runs_word} = {per} N "
                f"here, at most {MAX_RUNS:,})")
     if isinstance(N, bool) or not isinstance(N, int):
         raise InputError(key, N, allowed, f"a {type(N).__name__}, not an integer")
-    if N < 2 or N & (N - 1):
+    if N < 2 or not _power_of_two(N):
         raise InputError(key, N, allowed,
                          "Sobol sequences keep their balance properties only at powers of two")
     if N * per > MAX_RUNS:
@@ -574,7 +569,7 @@ def check_emulator(em: dict, D: int, second_order: bool) -> None:
                          f"cross-validation fold, study.emulator.folds = {em.get('folds', 5)})",
                          "too few runs to fit one length scale per input and validate it")
     mc = em.get("mc_samples", 256)
-    per = (2 * D + 2) if second_order else (D + 2)
+    per = n_runs(1, D, second_order)  # runs per base sample
     if not _power_of_two(mc):
         raise InputError("config study.emulator.mc_samples", mc,
                          "a power of two from 16 to 4096 (the base size of the Saltelli design "
@@ -769,7 +764,7 @@ def check_study(cfg: dict):
     else:
         check_samples(st["samples"], len(st["parameters"]), st.get("second_order", True))
     check_dask(cfg)
-    scene = base_scene(cfg)
+    scene = resolved_scene(cfg)[0]
     _check_scene_for_study(scene, cfg)
     data = scene.to_dict()
     given = st["parameters"]
