@@ -8,9 +8,10 @@ named by its dotted scene key, ``(sample)``; ``arrival_time``,
 gauge_time)``.  Attributes hold the scene (YAML), the SALib problem (JSON),
 N, the seed, second_order and the software versions.
 
-Everything is written with xarray's own ``to_zarr``: the skeleton with
-``compute=False`` (the outputs of pending samples are lazy fill values, never
-written), each finished chunk with a region write.
+The skeleton is written by xarray's own ``to_zarr(compute=False)``: its encoding
+(fill values, ``_FillValue``, dimension names) is xarray's, and the outputs of pending
+samples are lazy fill values, never written (nor allocated).  Each finished chunk is
+then written into the zarr arrays xarray made (:class:`Writer`).
 
 What makes it trustworthy after a kill, a full disk or a damaged file:
 
@@ -279,32 +280,29 @@ def pending_chunks(path):
             if not np.all(done[a:b])]
 
 
-def _write_region(path, variables: dict, start: int, stop: int) -> None:
-    """``variables`` ({name: (dims, values)}) into samples [start, stop) of the store at
-    ``path``: an xarray region write, every chunk written even where it holds only the fill
-    value (a missing chunk file is then always damage, see :func:`verify`).  An OSError
-    (read-only folder, full disk) is :class:`StoreWriteError`."""
-    try:
-        xr.Dataset(variables).to_zarr(path, mode="r+", region={"sample": slice(start, stop)},
-                                      consolidated=False, write_empty_chunks=True)
-    except OSError as e:
-        raise StoreWriteError(path, e) from None
-
-
 class Writer:
-    """Writes finished chunks into their regions of a store (one process only)."""
+    """Writes finished chunks into their regions of a store (one process only).
+
+    Straight into the store's zarr arrays, opened once, each region checked to be aligned
+    to the chunks.  Not xarray's ``to_zarr(region=...)``: it lists the group's members and
+    opens every array again at each call, which made the writes of a 3072-run Ishigami
+    study take 16-35 s against 8-10 s this way (measured under load, same window); the
+    bytes written are the same (xarray writes through the same zarr arrays).
+    """
 
     def __init__(self, path):
         self.path = Path(path)
-        with open_zarr(path, consolidated=False) as ds:
-            self.dims = {k: ds[k].dims for k in SAMPLE_VARS + ("status",)}
-            self.shapes = {k: ds[k].shape[1:] for k in SAMPLE_VARS}
-            self.n = int(ds.sizes["sample"])
-            chunks = {k: ds[k].encoding["chunks"][0] for k in self.dims}
-        self.chunk = int(chunks["status"])
-        for k, c in chunks.items():
-            if c != self.chunk:
-                raise AssertionError(f"{k}: chunks of {c} samples, status has {self.chunk}")
+        g = _group(path, "r+")
+        # every chunk written even where it equals the fill value (zarr would delete it):
+        # a missing chunk file is then always damage (see verify)
+        self.arrays = {k: g[k].with_config({"write_empty_chunks": True})
+                       for k in SAMPLE_VARS + ("status",)}
+        self.n = int(self.arrays["status"].shape[0])
+        self.chunk = int(self.arrays["status"].chunks[0])
+        for k, a in self.arrays.items():
+            if a.chunks[0] != self.chunk:
+                raise AssertionError(f"{k}: chunks of {a.chunks[0]} samples, status has "
+                                     f"{self.chunk}")
 
     def write(self, start: int, stop: int, result: dict):
         """Write one finished chunk: data first, ``status`` last.
@@ -316,34 +314,39 @@ class Writer:
         st = np.array([str(x) for x in result["status"]], dtype=object)
         if st.size != stop - start or not np.all(is_done(st.astype(str))):
             raise AssertionError("a finished chunk must give every sample a status")
-        data = {}
-        for k in SAMPLE_VARS:
-            v = np.asarray(result[k])
-            if v.shape != (stop - start,) + self.shapes[k]:
+        data = {k: np.asarray(result[k]) for k in SAMPLE_VARS}
+        for k, v in data.items():
+            if v.shape != (stop - start,) + self.arrays[k].shape[1:]:
                 raise AssertionError(f"{k}: shape {v.shape} for region [{start}, {stop})")
-            data[k] = (self.dims[k], v)
-        _write_region(self.path, data, start, stop)
-        _write_region(self.path, {"status": (self.dims["status"], st)}, start, stop)
+        self._write(start, stop, {**data, "status": st})
 
     def reset(self, start: int, stop: int):
         """Make a chunk pending again: status first, then its outputs the fill values."""
         check_aligned(start, stop, self.chunk, self.n)
         m = stop - start
-        _write_region(self.path, {"status": (self.dims["status"],
-                                             np.array([PENDING] * m, dtype=object))},
-                      start, stop)
-        _write_region(self.path, {k: (self.dims[k], np.full((m,) + self.shapes[k], value,
-                                                            dtype=dtype))
-                                  for k, (_, dtype, value, _) in OUTPUT_VARS.items()}, start, stop)
+        self._write(start, stop, {"status": np.array([PENDING] * m, dtype=object)})
+        self._write(start, stop, {k: np.full((m,) + self.arrays[k].shape[1:], value, dtype)
+                                  for k, (_, dtype, value, _) in OUTPUT_VARS.items()})
+
+    def _write(self, start, stop, values: dict):
+        """``values`` into samples [start, stop), in their order."""
+        try:
+            for k, v in values.items():
+                self.arrays[k][start:stop] = v
+        except OSError as e:
+            raise StoreWriteError(self.path, e) from None
 
 
 def rewrite_inputs(path, names, X):
     """Rewrite the parameter arrays and the ``sample`` coordinate (they are a function
     of the sample matrix ``X``, which the store's fingerprint fixes)."""
-    n = X.shape[0]
-    _write_region(path, {"sample": ("sample", np.arange(n)),
-                         **{k: ("sample", np.asarray(X[:, j], dtype=np.float64))
-                            for j, k in enumerate(names)}}, 0, n)
+    try:
+        g = _group(path, "r+")
+        for k, v in [("sample", np.arange(X.shape[0]))] + [
+                (k, np.asarray(X[:, j], dtype=np.float64)) for j, k in enumerate(names)]:
+            g[k].with_config({"write_empty_chunks": True})[:] = v
+    except OSError as e:
+        raise StoreWriteError(path, e) from None
 
 
 def check_aligned(start, stop, chunk, n):
