@@ -1,6 +1,6 @@
-"""The study store: its skeleton and its chunks written with xarray's own to_zarr; finished
-stores are consolidated and open without warnings; the work store never is consolidated;
-Snakemake's markers sit beside the stores, not in them.
+"""The study store: its skeleton written by xarray's own to_zarr, its chunks region by
+region; finished stores are consolidated and open without warnings; the work store never
+is consolidated; Snakemake's markers sit beside the stores, not in them.
 
 The same through a real `snakemake -j2` run: tests/test_study_snakemake.py
 (test_stores_open_without_warnings)."""
