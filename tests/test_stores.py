@@ -114,7 +114,8 @@ def test_noise_and_sobol_stores_are_written_consolidated_and_whole(tmp_path):
     from solver.study.noise import write_store
 
     ds = xr.Dataset({"S1": (("output", "parameter"), np.ones((2, 3)))},
-                    coords={"output": np.array(["arrival_time", "peak_depth"], dtype=object)}, attrs={"N": 8})
+                    coords={"output": np.array(["arrival_time", "peak_depth"], dtype=object)},
+                    attrs={"N": 8})
     for write, name in ((write_finished, "sobol.zarr"), (write_store, "noise.zarr")):
         p = tmp_path / name
         p.mkdir()

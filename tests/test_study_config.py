@@ -159,7 +159,7 @@ def _snakemake_dry(tmp_path, cfg):
     return subprocess.run(
         [str(Path(sys.executable).parent / "snakemake"), "-n", "-j2", "--snakefile",
          str(ROOT / "Snakefile"), "--directory", str(tmp_path), "--configfile", str(cf)],
-        capture_output=True, text=True, timeout=120)
+        check=False, capture_output=True, text=True, timeout=120)
 
 
 @pytest.mark.parametrize("addr", ["8787", "host", ":99999", "a b:80", ":"])
@@ -272,7 +272,7 @@ def test_snakemake_configfile_parameters_replace_defaults(tmp_path):
     r = subprocess.run(
         [str(Path(sys.executable).parent / "snakemake"), "results/one/samples.csv", "-j1",
          "--snakefile", str(ROOT / "Snakefile"), "--directory", str(tmp_path),
-         "--configfile", str(cf)], capture_output=True, text=True, timeout=120)
+         "--configfile", str(cf)], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     spec = json.loads((tmp_path / "results" / "one" / "study.json").read_text())
     assert spec["problem"]["names"] == ["release.aspect_ratio"]
@@ -295,7 +295,7 @@ def test_what_snakemake_imports_is_light():
         "import solver.accuracy.settings, solver.study.rules, solver.study.markers\n"
         "print(json.dumps(sorted(m for m in ('numba', 'xarray', 'dask', 'scipy', "
         "'distributed') if m in sys.modules)))\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+    r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True,
                        timeout=120, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout) == []

@@ -202,10 +202,10 @@ def test_scheduler_reachable(refused_address, scheduler):
     (lambda c: c.__setitem__("dask", 5), "config dask: got 5; allowed: a mapping with the keys"),
     (lambda c: c["study"].__setitem__("outputs", ["runout_speed"]),
      "config study.outputs[0]: got 'runout_speed'; allowed: one of: arrival_time, peak_depth"),
-    (lambda c: c["study"].__setitem__("typo", 1), "config study.typo: got 1; allowed: the keys "
-     "of study: name, scene,"),
-    (lambda c: c["study"].pop("samples"), "config study.samples: got nothing; allowed: an "
-     "integer >= 2"),
+    (lambda c: c["study"].__setitem__("typo", 1), ("config study.typo: got 1; allowed: the keys "
+     "of study: name, scene,")),
+    (lambda c: c["study"].pop("samples"), ("config study.samples: got nothing; allowed: an "
+     "integer >= 2")),
     (lambda c: c["study"]["parameters"].__setitem__("material.phi_bed_deg", [24.0]),
      "config study.parameters.material.phi_bed_deg: got [24.0]; allowed: null or a list of 2"),
     (lambda c: c["study"].__setitem__("conf_level", 1.5),
@@ -236,12 +236,12 @@ def test_scene_without_gauges():
 
 
 @pytest.mark.parametrize("over,first", [
-    ({"numerics..cells": 1}, "config study.scene_overrides: got 'numerics..cells'; allowed: a "
-     "dotted scene key"),
-    ({"nope.key": 1}, "config study.scene_overrides.nope.key: nope: got {'key': 1}; allowed: "
-     "a known key"),
-    ({"numerics": {"cells": "x"}}, "config study.scene_overrides.numerics: numerics.cells: got "
-     "'x'; allowed: an integer"),
+    ({"numerics..cells": 1}, ("config study.scene_overrides: got 'numerics..cells'; allowed: a "
+     "dotted scene key")),
+    ({"nope.key": 1}, ("config study.scene_overrides.nope.key: nope: got {'key': 1}; allowed: "
+     "a known key")),
+    ({"numerics": {"cells": "x"}}, ("config study.scene_overrides.numerics: numerics.cells: got "
+     "'x'; allowed: an integer")),
     ({"output.hydrograph_dt": 0}, "config study.scene_overrides.output.hydrograph_dt: got 0"),
 ])
 def test_scene_override_named_by_its_config_key(over, first):
@@ -300,7 +300,7 @@ def _snakemake(tmp_path, cfg, *args, timeout=300):
     return subprocess.run(
         [SNAKEMAKE, *args, "-j1", "--snakefile", str(ROOT / "Snakefile"), "--directory",
          str(tmp_path), "--configfile", str(cf)],
-        capture_output=True, text=True, timeout=timeout)
+        check=False, capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.mark.slow
@@ -310,8 +310,8 @@ def test_snakemake_stops_before_any_job(tmp_path, refused_address):
     latin = latin1_scene(tmp_path)
     cases = [
         (("study", "samples"), 8.0, "config study.samples: got 8.0; allowed: an integer"),
-        (("study", "samples"), 2**40, "config study.samples: got 1099511627776; allowed: an "
-         "integer power of two"),
+        (("study", "samples"), 2**40, ("config study.samples: got 1099511627776; allowed: an "
+         "integer power of two")),
         (("dask", "scheduler_address"), refused_address,
          f"config dask.scheduler_address: got '{refused_address}'; allowed: "),
         (("dask", "scheduler_address"), "not-an-address",
@@ -323,8 +323,8 @@ def test_snakemake_stops_before_any_job(tmp_path, refused_address):
         (("study", "scene"), str(latin),
          f"config study.scene: got {short_repr(str(latin))}; allowed: "),
         (("study", "outputs"), ["runout_speed"],
-         "config study.outputs[0]: got 'runout_speed'; allowed: one of: arrival_time, "
-         "peak_depth"),
+         ("config study.outputs[0]: got 'runout_speed'; allowed: one of: arrival_time, "
+         "peak_depth")),
     ]
     for path, value, first in cases:
         cfg = tiny_config(N=2, parameters=ONE_PARAM, workers=1)
@@ -353,7 +353,8 @@ def test_snakemake_stops_before_any_job(tmp_path, refused_address):
     (work / "cfg.yaml").write_text(text.replace("  samples: 2\n", "  samples: 2\n  samples: 4\n"))
     r = subprocess.run(
         [SNAKEMAKE, "-j1", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(work),
-         "--configfile", str(work / "cfg.yaml")], capture_output=True, text=True, timeout=300)
+         "--configfile", str(work / "cfg.yaml")], check=False, capture_output=True, text=True,
+        timeout=300)
     lines = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
     assert r.returncode != 0 and lines[1].startswith(
         f"--configfile ({work / 'cfg.yaml'}): study.samples: got 'samples'; allowed: each key "
