@@ -285,9 +285,11 @@ class Writer:
 
     Straight into the store's zarr arrays, opened once, each region checked to be aligned
     to the chunks.  Not xarray's ``to_zarr(region=...)``: it lists the group's members and
-    opens every array again at each call, which made the writes of a 3072-run Ishigami
-    study take 16-35 s against 8-10 s this way (measured under load, same window); the
-    bytes written are the same (xarray writes through the same zarr arrays).
+    opens every array again at each call, twice per chunk (data, then status), which took
+    2.1 times as long for a 64-run write (117 ms against 55 ms; the default study makes
+    about 100) and made the writes of a 3072-run Ishigami study 16-35 s against 8-10 s
+    (measured under load, same window).  The bytes written are the same: xarray writes
+    through the same zarr arrays.
     """
 
     def __init__(self, path):
