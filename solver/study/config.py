@@ -44,6 +44,7 @@ from pathlib import Path
 import jsonschema
 import yaml
 
+from solver import effects as fx
 from solver.errors import InputError, short_repr
 from solver.scene import load_scene, read_yaml_file, resolve_scene_path
 from solver.schema import SCHEMA, Num
@@ -807,27 +808,17 @@ def check_study(cfg: dict):
 
 
 def _check_friction_ranges(scene, params):
-    """phi_bed's range must lie below phi_int's where earth pressure is computed."""
-    requested = scene.spec.effects
-    if requested != "auto" and "earth_pressure" not in requested:
-        return
-    if requested == "auto":
-        # earth pressure is on unless lambda = 1 everywhere; check with the
-        # lowest head/body lambda any sample can have
-        pp = scene.pore_pressure
-        lam_min = min(min(params.get(f"pore_pressure.{k}", [getattr(pp, k)] * 2))
-                      for k in ("head", "body"))
-        if lam_min >= 1.0:
-            return
-    pb = params.get("material.phi_bed_deg", [scene.material.phi_bed_deg] * 2)
-    pi = params.get("material.phi_int_deg", [scene.material.phi_int_deg] * 2)
-    if pb[1] > pi[0]:
-        raise InputError(
-            "config study.parameters.material.phi_bed_deg", pb,
-            f"a range whose high end is at most the low end of material.phi_int_deg "
-            f"({pi[0]:g} deg)",
-            f"the ranges overlap: some samples would have phi_bed > phi_int, where eq. (1c) "
-            f"has no earth-pressure coefficient (phi_int range {pi} deg)")
+    """phi_bed's range must lie below phi_int's wherever a sample computes earth pressure
+    (:func:`solver.effects.earth_pressure_on` with the lowest head or body lambda any
+    sample can have; :func:`solver.effects.check_friction_angles`)."""
+    pp = scene.pore_pressure
+    lam_min = min(min(params.get(f"pore_pressure.{k}", [getattr(pp, k)] * 2))
+                  for k in ("head", "body"))
+    if fx.earth_pressure_on(scene.spec.effects, lam_min):
+        fx.check_friction_angles(
+            params.get("material.phi_bed_deg", [scene.material.phi_bed_deg] * 2),
+            params.get("material.phi_int_deg", [scene.material.phi_int_deg] * 2),
+            key="config study.parameters.material.phi_bed_deg")
 
 
 def problem(cfg: dict) -> dict:

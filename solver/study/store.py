@@ -64,7 +64,7 @@ import xarray as xr
 import zarr
 from zarr.codecs import Crc32cCodec, ZstdCodec
 
-from solver.errors import InputError
+from solver.errors import DebrisflowError
 
 # versions and the source hash are solver.provenance's (every store records them)
 from solver.provenance import cf_attrs, code_hash
@@ -410,8 +410,10 @@ class Damage:
         return f"{self.array} {where}: {self.reason}".replace("  ", " ")
 
 
-class StoreDamaged(InputError):
+class StoreDamaged(DebrisflowError):
     """A study store failed verification (exit 2): names what and how to recompute."""
+
+    exit_code = 2
 
     def __init__(self, path, damage, command):
         self.path, self.damage, self.command = Path(path), list(damage), command
@@ -422,11 +424,8 @@ class StoreDamaged(InputError):
             what = "the store's layout or attributes are damaged: it cannot be trusted"
         else:
             what = f"samples {format_ranges(samples)} ({len(samples)} samples) are damaged"
-        super().__init__(str(path), "damaged", "a study store whose every chunk passes its "
-                         "checksum", f"{what}: {first}{more}. Recompute them with: {command}")
-
-    def __str__(self):
-        return (f"{self.path}: damaged store: {self.why}")
+        super().__init__(f"{self.path}: damaged store: {what}: {first}{more}. "
+                         f"Recompute them with: {command}")
 
 
 def damaged_samples(damage):
