@@ -7,7 +7,7 @@ Reads each study's ``sobol.zarr`` (the ``analyze`` step's output) and prints, fo
 every output, gauge and parameter, S1 and ST with their bootstrap half-widths in
 both studies and the change of ST; a parameter that only one study varies shows as
 "-" in the other.  With ``--plot``, one panel per output and gauge: ST of each
-parameter in both studies, with the intervals as error bars.  Issue 12, item 6:
+parameter in both studies, with the intervals as error bars.  For example,
 the study over the hydraulic diffusivity (config/examples/diffusivity.yaml)
 against its baseline without drainage (config/examples/diffusivity-none.yaml).
 """

@@ -1,4 +1,4 @@
-"""The emulator against the full Saltelli study on the same model (issue 13).
+"""The emulator against the full Saltelli study on the same model.
 
 Runs the default study's box (config/config.yaml: scene, five parameters, seed) twice
 through the study's own runner (a local dask cluster, ``study.zarr``) and analysis:

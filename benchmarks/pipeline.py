@@ -16,9 +16,9 @@ and as medians:
   DAG, starting jobs);
 * the fan-out: from the first task submitted to the last chunk written, as the runner logs
   it (``simulate: 768 runs in 11.9 s wall``), and the same for the noise runs;
-* fixed cost = total - study fan-out (what the issue asks to be under 10 s), and the same
+* fixed cost = total - study fan-out, and the same
   less the noise runs' fan-out too (what is left that is not the solver running);
-* the fixed cost as issue 9 lists it: Snakemake itself + sample + the cluster's start +
+* the fixed cost: Snakemake itself + sample + the cluster's start +
   analyze + report (the rest of the simulate job -- its store, the workers' warm-up, the
   noise runs, the cluster's close -- not counted; a checkout whose simulate job samples
   and whose report job computes the indices has no sample or analyze job: what they did
@@ -208,7 +208,7 @@ def run_once(source: Path, folder: Path, cfgfile: Path, study: str, targets=(),
         res["fixed_less_noise"] = res["fixed"] - (res["noise_fan_out"] or 0.0)
     rr = res["rules"]
     if "report" in rr and res["cluster_start"]:
-        # the fixed cost as issue 9 lists it: Snakemake, sample, the cluster's start,
+        # the fixed cost: Snakemake, sample, the cluster's start,
         # analyze and report (not the rest of the simulate job: its store, warm-up, noise);
         # a checkout whose simulate job samples, or whose report job computes the indices,
         # has no sample or analyze job (0 s: its time is in that job's)
@@ -235,7 +235,7 @@ def show(label: str, r: dict, rules) -> None:
                  else ""))
         print(f"    fixed cost (total - study fan-out): {r['fixed']:.2f} s; less the noise "
               f"runs' fan-out too: {r['fixed_less_noise']:.2f} s"
-              + (f"; as issue 9 lists it (Snakemake, sample, cluster start, analyze, "
+              + (f"; fixed cost (Snakemake, sample, cluster start, analyze, "
                  f"report): {r['listed']:.2f} s" if r.get("listed") is not None else ""))
 
 
@@ -276,7 +276,7 @@ def report_medians(label, runs) -> dict:
               f"{_s(med['noise_fan_out']).strip()}; FIXED COST (total - study fan-out) "
               f"{med['fixed']:.2f} s (target < 10 s); less the noise runs too "
               f"{med['fixed_less_noise']:.2f} s"
-              + (f"; as issue 9 lists it (Snakemake, sample, cluster start, analyze, "
+              + (f"; fixed cost (Snakemake, sample, cluster start, analyze, "
                  f"report) {med['listed']:.2f} s" if med.get("listed") is not None else ""))
     return med
 

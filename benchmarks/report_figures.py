@@ -13,7 +13,7 @@ timed (the envelope is drawn without it): it is the solver's time, not the figur
 ``--against CHECKOUT`` times another checkout's figures (say an export of main) in a
 child process per round, alternating with this one's, so both see the same load; it
 prints both and the ratio of the sums (this / against).  The figures' CPU is what the
-report job spends beyond its imports, shared over its two processes (issue 9).
+report job spends beyond its imports.
 """
 
 from __future__ import annotations

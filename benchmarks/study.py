@@ -1,6 +1,6 @@
 """Benchmark of the study's fan-out: parallel efficiency and overhead around the solver.
 
-    /opt/dfenv/bin/python benchmarks/study.py [--N 32] [--chunk 32] [--repeat 2]
+    python benchmarks/study.py [--N 32] [--chunk 32] [--repeat 2]
 
 Runs the default study's scene and parameters (config/config.yaml, full
 resolution) with base size N (N (2D + 2) runs) through the real path --

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from distributed import Client
 
 from solver.study import store as S
 from solver.study.evaluate import run_chunk
@@ -47,6 +48,5 @@ def test_study_on_a_loopback_scheduler_and_workers(tmp_path):
         ds2 = S.open_zarr(tmp_path / "results" / "remote" / "study.zarr").load()
         assert np.array_equal(ds2["peak_depth"].values, ref["peak_depth"])
     # every process the context started is gone
-    from distributed import Client
     with pytest.raises(OSError):
         Client(address, timeout="2s")

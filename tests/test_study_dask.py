@@ -1,5 +1,6 @@
 """The dask fan-out: identical numbers with 1 or 2 workers, resume, a dying worker, rerun."""
 
+import json
 import logging
 import os
 import shutil
@@ -10,7 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import xarray as xr
+import zarr
+from distributed import Client, LocalCluster
 
+import solver.simulate
 from solver.errors import InputError, RerunMismatch, SimulationError
 from solver.study import store as S
 from solver.study.evaluate import SINGLE_THREAD_ENV, run_chunk
@@ -36,8 +41,6 @@ def reference(tiny):
 
 
 def _cluster(n):
-    from distributed import Client, LocalCluster
-
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                            dashboard_address=None, env=dict(SINGLE_THREAD_ENV),
                            silence_logs=logging.ERROR)
@@ -167,8 +170,6 @@ def test_a_worker_that_dies_mid_study_loses_no_finished_sample(tmp_path, tiny, r
 
 
 def test_failed_sample_is_recorded_not_dropped(monkeypatch, tiny):
-    import solver.simulate
-
     spec, X = tiny
     real = solver.simulate.run
 
@@ -209,20 +210,17 @@ def test_rerun_reproduces_a_sample_exactly(finished, tmp_path):
     summary = rerun(finished, 17, out=tmp_path / "s17.zarr", log=lambda m: None)
     ds = S.open_zarr(finished)
     assert [g["peak_depth"] for g in summary["gauges"]] == list(ds["peak_depth"].values[17])
-    import xarray as xr
     run_ds = xr.open_zarr(tmp_path / "s17.zarr", consolidated=False)
     assert {"depth", "velocity", "gauge_depth"} <= set(run_ds.data_vars)
     r = _debrisflow("rerun", finished, 5, "--json")
     assert r.returncode == 0, r.stderr
     assert "reproduces the stored arrival times and peak depths exactly" in r.stderr
-    import json
     assert json.loads(r.stdout)["scene"] == "usgs-flume-1995"
 
 
 def test_rerun_mismatch_and_bad_input(finished, tmp_path):
     bad = tmp_path / "tampered.zarr"
     shutil.copytree(finished, bad)
-    import zarr
     g = zarr.open_group(str(bad), mode="r+")
     g["peak_depth"][4, 1] = g["peak_depth"][4, 1] + 1e-12
     with pytest.raises(RerunMismatch, match="gauge 33 m peak depth"):

@@ -1,4 +1,4 @@
-"""Distributions of study parameters (issue 12, item 6): uniform (the default, today's
+"""Distributions of study parameters: uniform (the default, today's
 samples bit for bit), log-uniform, normal truncated to its bounds, triangular.
 
 The marginals are checked on the points of the scrambled Sobol sequence (the A and B
@@ -18,10 +18,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from SALib.sample import sobol
 from scipy import stats
 
 from solver.errors import InputError
 from solver.study import config as C
+from solver.study import store as S
 from solver.study.analyze import sobol_indices
 from solver.study.noise import perturb, stencil
 from solver.study.report import parameter_table
@@ -62,8 +64,6 @@ def ks_bound(n):
 def test_uniform_default_is_todays_problem_and_matrix():
     """[low, high] and {dist: uniform, low, high} give the problem and the matrix SALib
     gave before distributions existed (its plain `bounds`, no `dists`), bit for bit."""
-    from SALib.sample import sobol
-
     cfg = C.load_config()  # the default study: five uniform parameters
     prob = C.problem(cfg)
     assert set(prob) == {"num_vars", "names", "bounds"}
@@ -104,7 +104,7 @@ def _problem(dist):
 
 def test_log_uniform_marginal():
     # four decades, as a hydraulic diffusivity's range would be (no scene key takes such
-    # a range yet: issue 12's pore-pressure effect will add one), so the problem directly
+    # a range yet: a later pore-pressure effect may add one), so the problem directly
     d = {"dist": "log_uniform", "low": 1e-6, "high": 1e-2}
     prob = {"num_vars": 2, "names": ["a", "b"], "bounds": [[1e-6, 1e-2], [0.0, 1.0]],
             "distributions": [d, {"dist": "uniform", "low": 0.0, "high": 1.0}]}
@@ -425,8 +425,6 @@ def test_a_small_study_with_distributions_end_to_end(tmp_path):
     """`snakemake -j2` of a 4-parameter study (N = 8: 80 runs, 12 noise runs), three of
     them non-uniform: the problem in study.json and study.zarr, the samples within their
     bounds, finite indices, the report's table, and a rerun of a sample reproducing it."""
-    from solver.study import store as S
-
     params = {"material.phi_bed_deg": NORMAL,
               "release.volume": {"dist": "log_uniform", "low": 3.0, "high": 30.0},
               "pore_pressure.body": {"dist": "triangular", "low": 0.5, "mode": 0.9,

@@ -1,24 +1,32 @@
 """study.method: emulator -- Ishigami through the emulator path against its exact
 indices, determinism for a seed, every config error, and the Saltelli study unchanged."""
 
+import hashlib
 import json
-import os
-import subprocess
-import sys
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+import xarray as xr
+import yaml
 
 from solver.errors import InputError
+from solver.study import noise as N
 from solver.study import store as S
-from solver.study.analyze import analyze_dataset, emulator_settings
-from solver.study.config import check_study, validate_config
+from solver.study.analyze import (
+    StudyIncomplete,
+    analyze_dataset,
+    emulator_settings,
+    write_finished,
+)
+from solver.study.config import DEFAULT_CONFIG, check_study, validate_config
 from solver.study.emulator import emulator_indices
 from solver.study.evaluate import ishigami, ishigami_indices
+from solver.study.report import build_report
 from solver.study.runner import simulate
-from solver.study.sample import design, make_matrix, sample, study_spec
-from solver.study.testing import tiny_config
+from solver.study.sample import design, make_matrix, sample, sample_step, study_spec
+from solver.study.testing import local_client, prepared, tiny_config
 
 ISHIGAMI = {"num_vars": 3, "names": ["x1", "x2", "x3"], "bounds": [[-np.pi, np.pi]] * 3}
 #: the stated budget: 256 runs of a scrambled Sobol design (Q2 about 0.95 there; at 64 runs
@@ -33,8 +41,6 @@ def quiet(_msg):
 
 @pytest.fixture(scope="module")
 def client1():
-    from solver.study.testing import local_client
-
     with local_client(1) as client:
         yield client
 
@@ -81,8 +87,6 @@ def test_ishigami_indices_within_their_intervals_at_256_runs(ish_emu):
     assert np.isclose(1 - rmse ** 2 / var, q2, rtol=1e-9)
 @pytest.mark.slow
 def test_sobol_zarr_has_the_saltelli_variables_and_dims(ish_emu, tmp_path):
-    from solver.study.analyze import write_finished
-
     *_, sob = ish_emu
     for k in ("S1", "S1_conf", "ST", "ST_conf"):
         assert sob[k].dims == ("output", "gauge", "parameter")
@@ -204,58 +208,58 @@ def test_a_default_study_is_saltelli_and_its_spec_has_no_emulator_keys():
 
 
 # ------------------------------------------------------------------ saltelli unchanged
+# What the default (Saltelli) method wrote before the emulator method was added, pinned as
+# digests: the default config's samples.csv, its study.json but for the resolved scene
+# (which the solver's scene code makes), the store fingerprint of its inputs, and the
+# sobol.zarr of a small Ishigami study (every variable and attribute but provenance).
+SALTELLI_SAMPLES_SHA256 = "efaae7787d9e1a82473080d14ead3f49a9c2a18b8dab97f3ba990b5d49a64f0d"
+SALTELLI_SPEC_KEYS = ["name", "model", "scene", "scene_overrides", "scene_file", "scene_sha256",
+                      "scene_yaml", "problem", "N", "seed", "second_order", "outputs", "chunk",
+                      "bootstrap", "conf_level", "dask"]
+SALTELLI_SPEC_SHA256 = "830e3e9a2bdbbfb22e8f4ca74d38f7041235326f6584e9c86a7623007d2236ed"
+SALTELLI_FINGERPRINT = "e9436f1b26d9e8f1ae66f3d5"
+SALTELLI_SOBOL_SHA256 = "3293d9e86c31eec361ee5a21326c921a0e470696384bc0e81d1ab6fc4c8e7d65"
 
-MAIN = Path(os.environ.get("DEBRISFLOW_MAIN", "/work/main"))
+
+def dataset_digest(ds, skip_attrs=("history", "versions", "code_hash", "source")):
+    """SHA-256 of every variable of ``ds`` (name, dims, kind, shape, the values' bytes) and
+    its attributes but ``skip_attrs``: equal digests are equal datasets, bit for bit."""
+    h = hashlib.sha256()
+    for k in sorted(map(str, ds.variables)):
+        vals = ds[k].values
+        data = (json.dumps([str(x) for x in vals.ravel()]).encode() if vals.dtype.kind in "OUS"
+                else np.ascontiguousarray(vals).tobytes())
+        h.update(json.dumps([k, list(ds[k].dims), vals.dtype.kind, list(vals.shape)]).encode())
+        h.update(data)
+    attrs = {k: v for k, v in ds.attrs.items() if k not in skip_attrs}
+    h.update(json.dumps(attrs, sort_keys=True, default=str).encode())
+    return h.hexdigest()
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not (MAIN / "solver" / "study" / "sample.py").exists(),
-                    reason="no checkout of main to compare with (DEBRISFLOW_MAIN)")
-def test_saltelli_samples_spec_and_fingerprint_are_mains(tmp_path, monkeypatch):
-    """The default method's sample step writes main's samples.csv byte for byte and its
-    study.json key for key, and its store's fingerprint is main's for the same inputs."""
-    import yaml
-
-    from solver.study.config import DEFAULT_CONFIG
-    from solver.study.sample import sample_step
-
+def test_saltelli_samples_spec_and_fingerprint_are_as_before(tmp_path, monkeypatch):
+    """The default method's sample step writes the samples.csv it always wrote, byte for
+    byte, and the same study.json but for the resolved scene; the store's fingerprint of
+    those inputs is the one it always was (the solver's source hash aside)."""
     cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
-    cfg["study"].pop("method")  # main's schema has no such key
-    code = ("import json, sys, numpy as np; from solver.study.config import validate_config; "
-            "from solver.study.sample import sample_step; from solver.study import store as S; "
-            "S.code_hash = lambda: 'the same solver'; "
-            "cfg = validate_config(json.loads(sys.argv[1])); "
-            "X = sample_step(cfg, sys.argv[2] + '/samples.csv', sys.argv[2] + '/study.json'); "
-            "sp = json.load(open(sys.argv[2] + '/study.json')); "
-            "print(S.fingerprint('debrisflow', sp['scene_yaml'], sp['problem'], sp['N'], "
-            "sp['seed'], sp['second_order'], sp['chunk'], X))")
-    (tmp_path / "main").mkdir()
-    env = dict(os.environ, PYTHONPATH=str(MAIN))
-    got = subprocess.run([sys.executable, "-c", code, json.dumps(cfg), str(tmp_path / "main")],
-                         env=env, capture_output=True, text=True, cwd=MAIN, check=True)
+    cfg["study"].pop("method")  # the key did not exist before the emulator
     monkeypatch.chdir(Path(__file__).resolve().parents[1])  # this checkout's scene file
     X = sample_step(validate_config(cfg), tmp_path / "samples.csv", tmp_path / "study.json")
-    assert (tmp_path / "samples.csv").read_bytes() == (tmp_path / "main/samples.csv").read_bytes()
-    # study.json the same but for the resolved scene, which the solver's scene code makes
-    # (main's physics may have moved on: another engineer's work) and the file's path
-    ours = json.loads((tmp_path / "study.json").read_text())
-    theirs = json.loads((tmp_path / "main/study.json").read_text())
-    scene_keys = ("scene_yaml", "scene_sha256", "scene_file")
-    assert list(ours) == list(theirs)
-    assert {k: v for k, v in ours.items() if k not in scene_keys} == \
-        {k: v for k, v in theirs.items() if k not in scene_keys}
-    # the fingerprint of the same inputs is main's (the solver's source hash aside)
+    got = hashlib.sha256((tmp_path / "samples.csv").read_bytes()).hexdigest()
+    assert got == SALTELLI_SAMPLES_SHA256
+    sp = json.loads((tmp_path / "study.json").read_text())
+    assert list(sp) == SALTELLI_SPEC_KEYS
+    rest = {k: v for k, v in sp.items() if k not in ("scene_yaml", "scene_sha256", "scene_file")}
+    assert hashlib.sha256(json.dumps(rest, sort_keys=True).encode()).hexdigest() == \
+        SALTELLI_SPEC_SHA256
     monkeypatch.setattr(S, "code_hash", lambda: "the same solver")
-    sp = theirs
-    assert S.fingerprint("debrisflow", sp["scene_yaml"], sp["problem"], sp["N"], sp["seed"],
-                         sp["second_order"], sp["chunk"], X) == got.stdout.strip()
+    assert S.fingerprint("debrisflow", "the same scene", sp["problem"], sp["N"], sp["seed"],
+                         sp["second_order"], sp["chunk"], X) == SALTELLI_FINGERPRINT
 
 
 # ------------------------------------------------------------ failed runs, noise, report
 @pytest.mark.slow
 def test_failed_runs_stop_the_emulator_as_they_stop_saltelli(ish_emu):
-    from solver.study.analyze import StudyIncomplete
-
     spec, X, ds, _ = ish_emu
     bad = ds.copy(deep=True)
     status = bad["status"].values.astype(object)
@@ -266,20 +270,13 @@ def test_failed_runs_stop_the_emulator_as_they_stop_saltelli(ish_emu):
 
 
 def test_noise_runs_take_the_designs_first_points():
-    from solver.study import noise as N
-
     assert list(N.noise_rows(32, 5, True, 4, "emulator")) == [0, 1, 2, 3]
     assert list(N.noise_rows(8, 5, True, 100, "emulator")) == list(range(8))  # at most N
     assert list(N.noise_rows(8, 5, True, 4)) == [0, 12, 24, 36]  # Saltelli: the A rows
 @pytest.mark.slow
 def test_report_shows_method_budget_cv_table_and_warns_below_q2_09(ish_emu, tmp_path):
-    from solver.study.analyze import write_finished
-    from solver.study.report import build_report
-
     spec, X, ds, sob = ish_emu
     study = tmp_path / "study.zarr"
-    import shutil
-
     shutil.copytree(ds.attrs["_path"], study)
     low = sob.copy(deep=True)
     q2 = low["Q2"].values.copy()
@@ -296,16 +293,9 @@ def test_report_shows_method_budget_cv_table_and_warns_below_q2_09(ish_emu, tmp_
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not (MAIN / "solver" / "study" / "analyze.py").exists(),
-                    reason="no checkout of main to compare with (DEBRISFLOW_MAIN)")
-def test_saltelli_sobol_zarr_is_mains(tmp_path, client1):
-    """A Saltelli study's store analysed here and by main's code: every variable of
-    sobol.zarr the same, bit for bit, and the same attributes but for provenance."""
-    import xarray as xr
-
-    from solver.study.analyze import write_finished
-    from solver.study.testing import prepared
-
+def test_saltelli_sobol_zarr_is_as_before(tmp_path, client1):
+    """A small Saltelli study's sobol.zarr: every variable the same as before the emulator
+    method, bit for bit, and the same attributes but for provenance."""
     spec, X = prepared(tiny_config(N=16, chunk=16))
     spec = dict(spec, model="ishigami", scene_yaml="")
     X = sample(json.loads(json.dumps(ISHIGAMI)), 16, True, 7)
@@ -313,18 +303,5 @@ def test_saltelli_sobol_zarr_is_mains(tmp_path, client1):
     simulate(spec, X, tmp_path / "study.zarr", client=client1, log=quiet)
     ours = analyze_dataset(S.load_verified(tmp_path / "study.zarr"), num_resamples=50)
     write_finished(ours, tmp_path / "ours.zarr")
-    code = ("import sys; from solver.study.analyze import analyze_store; "
-            "analyze_store(sys.argv[1], sys.argv[2], num_resamples=50)")
-    subprocess.run([sys.executable, "-c", code, str(tmp_path / "study.zarr"),
-                    str(tmp_path / "main.zarr")], env=dict(os.environ, PYTHONPATH=str(MAIN)),
-                   cwd=MAIN, check=True, capture_output=True)
     a = xr.open_zarr(tmp_path / "ours.zarr", consolidated=True).load()
-    b = xr.open_zarr(tmp_path / "main.zarr", consolidated=True).load()
-    assert sorted(a.variables) == sorted(b.variables)
-    for k in a.variables:
-        assert a[k].dims == b[k].dims, k
-        assert np.array_equal(a[k].values, b[k].values,
-                              equal_nan=a[k].dtype.kind == "f"), k
-    skip = {"history", "versions", "code_hash", "source"}
-    assert {k: v for k, v in a.attrs.items() if k not in skip} == \
-        {k: v for k, v in b.attrs.items() if k not in skip}
+    assert dataset_digest(a) == SALTELLI_SOBOL_SHA256

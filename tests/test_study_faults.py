@@ -1,4 +1,4 @@
-"""Faults a study must survive (issue 7): interrupted at any point, killed, run twice at
+"""Faults a study must survive: interrupted at any point, killed, run twice at
 once, its store damaged, its folder read-only or full.  Each test names the guarantee the
 README states ("What is guaranteed")."""
 
@@ -13,14 +13,23 @@ import subprocess
 import sys
 from pathlib import Path
 
+import matplotlib.text
 import numpy as np
+import psutil
 import pytest
+from zarr.storage import LocalStore
 
+from solver.cli import main
+from solver.study import figures as F
 from solver.study import store as S
+from solver.study.analyze import analyze_store
+from solver.study.analyze import main as analyze
+from solver.study.config import resolved_scene, validate_config
 from solver.study.evaluate import run_chunk
+from solver.study.report import main as report
 from solver.study.runner import simulate
 from solver.study.sample import write_csv
-from solver.study.testing import prepared, tiny_config
+from solver.study.testing import local_client, prepared, tiny_config
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
 NUMBERS = ("arrival_time", "peak_depth", "reached", "gauge_depth", "steps", "runout")
@@ -36,8 +45,6 @@ def fail_at(k, exc=None):
 
     Yields a dict whose ``"writes"`` counts the writes seen (k = 0: never fail).
     """
-    from zarr.storage import LocalStore
-
     orig = LocalStore._set
     seen = {"writes": 0}
 
@@ -60,8 +67,6 @@ def quiet(msg):
 
 @pytest.fixture(scope="module")
 def client1():
-    from solver.study.testing import local_client
-
     with local_client(1) as client:
         yield client
 
@@ -244,8 +249,6 @@ def test_a_second_runner_waits_for_the_first(tmp_path, ish):
 
 
 def _descendants(pid):
-    import psutil
-
     try:
         return psutil.Process(pid).children(recursive=True)
     except psutil.NoSuchProcess:
@@ -255,8 +258,6 @@ def _descendants(pid):
 def test_the_runner_ends_itself_and_its_workers_when_its_parent_dies(tmp_path):
     """--watch-pid (what the Snakemake rule passes): kill -9 of the watched process stops
     the runner and its dask workers; the finished chunks are kept and resume."""
-    import psutil
-
     spec, X = prepared(tiny_config(N=32, chunk=8))  # 384 real runs, 48 chunks
     specf, csv = _write_inputs(tmp_path, spec, X)
     out, work = tmp_path / "study.zarr", tmp_path / ".study.zarr.partial"
@@ -338,9 +339,6 @@ def _children():
 @pytest.mark.parametrize("case", list(DAMAGE))
 def test_analyze_and_report_refuse_a_damaged_store_naming_samples_and_command(
         case, finished, tmp_path, capsys):
-    from solver.study.analyze import main as analyze
-    from solver.study.report import main as report
-
     store, _, _ = _copy(finished, tmp_path)
     damage, words, samples = DAMAGE[case]
     damage(store)
@@ -352,47 +350,13 @@ def test_analyze_and_report_refuse_a_damaged_store_naming_samples_and_command(
     assert not (tmp_path / "sobol.zarr").exists()
     assert report(["--study", str(store), "--sobol", str(tmp_path / "x.zarr"), "--out",
                    str(tmp_path / "r.html")]) == 2
-    assert words in capsys.readouterr().err
-    # with 2 processes the base scene's run starts before the store is verified: the
-    # damage is still what the report says, and nothing is left running
-    assert report(["--study", str(store), "--sobol", str(tmp_path / "x.zarr"), "--out",
-                   str(tmp_path / "r.html"), "--processes", "2"]) == 2
     assert words in capsys.readouterr().err and not (tmp_path / "r.html").exists()
-    assert _children() == before
-
-
-def test_report_drawn_by_two_processes_is_the_page_one_draws(finished, tmp_path,
-                                                             monkeypatch):
-    """The base scene's run in a process of its own, started before the stores are read,
-    and the figures drawn in two: the same page, byte for byte."""
-    from solver.study import report as R
-    from solver.study.analyze import analyze_store
-
-    store, _, _ = _copy(finished, tmp_path)
-    before = _children()
-    analyze_store(store, tmp_path / "sobol.zarr", num_resamples=20)
-    one = R.build_report(store, tmp_path / "sobol.zarr", tmp_path / "r1.html",
-                         tmp_path / "fig1", processes=1).read_bytes()
-
-    def not_here(ds):
-        raise AssertionError("the base scene was run again, not taken from the early run")
-
-    monkeypatch.setattr(R, "base_run", not_here)
-    two = R.build_report(store, tmp_path / "sobol.zarr", tmp_path / "r2.html",
-                         tmp_path / "fig2", processes=2).read_bytes()
-    assert one == two
     assert _children() == before
 
 
 def test_every_text_of_every_report_figure_lies_inside_it(finished, tmp_path):
     """Titles, labels and tick labels are not clipped by the figure's edge: the layout
     (tight_layout, then no engine left for savefig to run again) keeps them all in."""
-    import matplotlib.text
-
-    from solver.study import figures as F
-    from solver.study import store as S
-    from solver.study.analyze import analyze_store
-
     store, _, _ = _copy(finished, tmp_path)
     analyze_store(store, tmp_path / "sobol.zarr", num_resamples=20)
     ds, sob = S.load_verified(store), S.open_zarr(tmp_path / "sobol.zarr").load()
@@ -414,8 +378,6 @@ def test_every_text_of_every_report_figure_lies_inside_it(finished, tmp_path):
 
 
 def test_tampered_attributes_are_damage(finished, tmp_path, capsys):
-    from solver.study.analyze import main as analyze
-
     store, _, _ = _copy(finished, tmp_path)
     meta = json.loads((store / "zarr.json").read_text())
     meta["attributes"]["scene"] = meta["attributes"]["scene"].replace("phi_bed_deg: 28",
@@ -427,8 +389,6 @@ def test_tampered_attributes_are_damage(finished, tmp_path, capsys):
 
 @pytest.mark.parametrize("case", ["random bytes in a chunk", "deleted peak_depth chunk"])
 def test_rerun_of_a_damaged_sample_exits_2(case, finished, tmp_path, capsys):
-    from solver.cli import main
-
     store, _, _ = _copy(finished, tmp_path)
     damage, words, _ = DAMAGE[case]
     damage(store)
@@ -526,8 +486,6 @@ def test_study_folder_made_read_only_mid_study(tmp_path):
     folder = tmp_path / "study"
     folder.mkdir()
     out, work = folder / "study.zarr", folder / ".study.zarr.partial"
-    import psutil
-
     p = subprocess.Popen(_runner(specf, csv, out), stderr=subprocess.PIPE, text=True)
     lines = []
     try:
@@ -570,11 +528,7 @@ def test_full_disk_mid_study_then_resume(tmp_path, ish, client1):
 def test_rerun_says_when_the_scene_file_now_differs(tmp_path, client1, capsys):
     """A study follows its scene; a rerun reruns the stored scene exactly, and says when
     the scene file has changed since."""
-    from solver.cli import main
-
     scene = tmp_path / "my-flume.yaml"
-    from solver.study.config import resolved_scene, validate_config
-
     cfg = tiny_config(N=8, chunk=8)
     src, _ = resolved_scene(validate_config(cfg))
     scene.write_text(src.to_yaml())

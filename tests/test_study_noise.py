@@ -1,18 +1,26 @@
-"""The numerical noise of a study (issue 8, item 5): the share estimator, the noise set,
+"""The numerical noise of a study: the share estimator, the noise set,
 failed and censored noise runs, the runs outside physical bounds, and what the report says.
 No dask and no clock here: the end-to-end path is in tests/test_study_snakemake.py."""
 
 import json
+import re
 
 import numpy as np
 import pytest
 
+from solver.bounds import earliest_arrival
 from solver.study import noise as N
 from solver.study import store as S
 from solver.study.analyze import NoiseMismatch, analyze_dataset, analyze_store
-from solver.study.evaluate import gauge_layout, run_chunk
-from solver.study.report import (build_report, dominant_sentences, estimator_note,
-                                 noise_section)
+from solver.study.evaluate import gauge_layout, run_chunk, scene_for
+from solver.study.report import (
+    bounds_section,
+    build_report,
+    dominant_sentences,
+    estimator_note,
+    noise_section,
+)
+from solver.study.sample import sample
 from solver.study.testing import prepared, tiny_config
 
 pytestmark = pytest.mark.slow
@@ -110,7 +118,7 @@ def _debrisflow_store(path, N_=8):
 def test_out_of_bounds_lists_an_impossible_arrival_with_its_rerun_command(tmp_path):
     ds, spec, X = _debrisflow_store(tmp_path / "study.zarr")
     assert N.out_of_bounds(ds, "results/tiny/study.zarr") == []
-    ds["arrival_time"].values[3, 0] = 0.02  # the precursor of issue 8: ~90 m/s to 2 m
+    ds["arrival_time"].values[3, 0] = 0.02  # a precursor: ~90 m/s to 2 m
     ds["peak_depth"].values[5, 1] = np.nan
     ds["gauge_depth"].values[7, 2, 1] = -1e-3
     ds["reached"].values[9, 2] = False
@@ -121,13 +129,8 @@ def test_out_of_bounds_lists_an_impossible_arrival_with_its_rerun_command(tmp_pa
         (7, 67.0, "gauge_depth (hydrograph minimum)")]
     a = v[0]
     assert a["value"] == 0.02 and a["command"] == "debrisflow rerun results/tiny/study.zarr 3"
-    from solver.bounds import earliest_arrival
-    from solver.study.evaluate import scene_for
-
     t_min = earliest_arrival(scene_for(spec["scene_yaml"], spec["problem"]["names"], X[3]), 2.0)
     assert 0.1 < t_min < 1.0 and f"{t_min:.4g}" in a["bound"]
-    from solver.study.report import bounds_section
-
     page = bounds_section(v, "results/tiny/study.zarr")
     assert "debrisflow rerun results/tiny/study.zarr 3" in page and "0.02" in page
     # in pieces (as the report checks it, one per process), the same list in the same order
@@ -201,8 +204,8 @@ def test_noise_of_another_study_is_refused(tmp_path):
 
 
 def test_noise_runs_already_stored_for_the_study_are_not_rerun(tmp_path):
-    """The simulate job runs the noise after the study (issue 9); a noise store of this
-    study with these settings is kept (as a finished chunk is), anything else is redone."""
+    """Rule noise runs after the study; a noise store of this study with these settings
+    is kept (as a finished chunk is), anything else is redone."""
     sds, _, _ = _debrisflow_store(tmp_path / "study.zarr")
     sds.attrs["fingerprint"] = "this-study"
     rows = N.noise_rows(8, 5, True, 4)
@@ -232,8 +235,6 @@ def _ishigami_study(path, N_=16):
     spec, X = prepared(tiny_config(N=N_, chunk=16))
     prob = {"num_vars": 5, "names": spec["problem"]["names"],
             "bounds": [[-np.pi, np.pi]] * 5}
-    from solver.study.sample import sample
-
     X = sample(prob, N_, True, 3)
     S.create(path, X=X, problem=prob, N=N_, seed=3, second_order=True, scene_yaml="",
              gauges=[0.0], gauge_time=[0.0], t_end=float("nan"), chunk=16,
@@ -259,7 +260,7 @@ def test_report_shows_the_share_and_warns_above_one_percent(tmp_path):
     sh = sob["noise_share"].values
     assert sh.shape == (2, 1) and sh[0, 0] > 0.01 and sh[1, 0] == 0.0
     assert sob["noise_share"].attrs["units"] == "1"
-    # sobol.zarr says where it came from (issue 10)
+    # sobol.zarr says where it came from
     assert json.loads(sob.attrs["versions"])["SALib"] and sob.attrs["code_hash"]
     assert sob.attrs["Conventions"].startswith("CF-") and sob.attrs["history"]
     assert "numerical share" in sob["noise_share"].attrs["long_name"]
@@ -280,8 +281,6 @@ def test_one_sentence_per_output_names_the_dominant_inputs(tmp_path):
     sds = _ishigami_study(tmp_path / "study.zarr", N_=64)
     sob = analyze_dataset(sds, num_resamples=50)
     s = dominant_sentences(sob)
-    import re
-
     assert len(s) == 2 and all(t.endswith(".") and not re.search(r"\.\s", t) for t in s)
     # Ishigami: x2 (ST 0.44) and x1 (0.56) dominate, x3 (0.24) too; x4, x5 play no part
     p = list(map(str, sob["parameter"].values))

@@ -1,7 +1,10 @@
 """`snakemake -j2` end to end in a temporary folder: report in a real browser, one
 sample's run dataset, and an interrupted study that resumes to the same numbers."""
 
+import base64
 import contextlib
+import importlib.resources
+import io
 import json
 import os
 import re
@@ -10,15 +13,24 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
+import zipfile
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+import psutil
 import pytest
+import xarray as xr
 import yaml
+import zarr
 
+from solver.study import markers
 from solver.study import store as S
 from solver.study.evaluate import run_chunk
 from solver.study.testing import prepared, tiny_config
+from solver.zarrio import is_consolidated
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,7 +68,8 @@ def e2e(tmp_path_factory):
 def test_study_outputs(e2e):
     out = e2e["out"]
     for f in ("report.html", "study.zarr", "sobol.zarr", "noise.zarr", "samples.csv",
-              "study.json", "figures/indices.png", "logs/simulate.log", "logs/noise.log"):
+              "study.json", "figures/indices.png", "logs/sample.log", "logs/simulate.log",
+              "logs/noise.log", "logs/analyze.log", "logs/report.log"):
         assert (out / f).exists(), f
     ds = S.open_zarr(out / "study.zarr").load()
     assert ds.sizes["sample"] == 96 and ds.sizes["gauge"] == 3
@@ -73,14 +86,15 @@ def test_study_outputs(e2e):
         assert sob[v].dims == ("output", "gauge", "parameter", "parameter_2")
     assert list(sob["output"].values) == ["arrival_time", "peak_depth"]
     assert int(sob["censored"].values[2]) == int((~reached[:, 2]).sum()) > 0
-    # the indices were computed by the report job (rule analyze is for them alone)
-    assert not (out / "logs" / "analyze.log").exists()
-    analyze_log = (out / "logs" / "report.log").read_text()
+    # each step its own rule, with its own log and benchmark
+    for rule in ("sample", "simulate", "noise", "analyze", "report"):
+        assert (out / "benchmarks" / f"{rule}.tsv").is_file(), rule
+    analyze_log = (out / "logs" / "analyze.log").read_text()
     assert "never reached it (arrival censored at t_end = 6 s)" in analyze_log
     sim_log = (out / "logs" / "simulate.log").read_text()
     assert re.search(r"simulate: 96/96 runs \(100%\), [\d.]+ runs/s", sim_log)
-    # the numerical noise (issue 8): 6 samples run twice, its cost in the log, its share
-    # stored beside the indices and shown in the report
+    # the numerical noise: 6 samples run twice, its cost in the log, its share stored
+    # beside the indices and shown in the report
     noise_log = (out / "logs" / "noise.log").read_text()
     assert re.search(r"noise: 12/12 runs \(100%\), [\d.]+ runs/s, elapsed \w+, ETA", noise_log)
     assert re.search(r"noise: 12 runs in [\d.]+ s wall", noise_log)
@@ -97,50 +111,30 @@ def test_study_outputs(e2e):
     assert "Runs outside physical bounds" in page and "is dominated at 2 m by" in page
 
 
-def test_the_two_jobs_write_what_the_single_rules_write(e2e, tmp_path, monkeypatch):
-    """The study's two jobs sample (in simulate) and analyze (in report) themselves: rules
-    sample and analyze, run for their outputs alone, write the same matrix and spec byte for
-    byte, the same indices bit for bit, and the page drawn from their sobol.zarr is the same."""
-    import xarray as xr
-
+def test_the_matrix_and_the_indices_asked_for_together(e2e, tmp_path):
+    """samples.csv and sobol.zarr.done, asked for together (each has one rule that makes
+    it): rule sample forced to run again rewrites the same matrix byte for byte, and the
+    steps after it recompute no run and write the same indices bit for bit."""
     out = e2e["out"]
-    keep = tmp_path / "two-jobs"
+    keep = tmp_path / "before"
     keep.mkdir()
-    for f in ("samples.csv", "study.json", "report.html"):
+    for f in ("samples.csv", "study.json"):
         shutil.copy(out / f, keep / f)
     shutil.copytree(out / "sobol.zarr", keep / "sobol.zarr")
-    try:
-        # one target at a time: with both, the DAG holds simulate and report too, and
-        # Snakemake calls their shared outputs ambiguous; analyze first (after rule sample
-        # rewrote samples.csv, simulate's own output, Snakemake reruns simulate, which then
-        # recomputes nothing: docs/study.md, "Steps")
-        for target, rule in (("sobol.zarr.done", "analyze"), ("samples.csv", "sample")):
-            r = snakemake(e2e["folder"], e2e["cfg"], f"results/tiny/{target}", "--forcerun",
-                          rule)
-            assert r.returncode == 0, r.stderr[-3000:]
-            jobs = re.findall(r"^(?:local)?rule (\w+):", r.stderr + r.stdout, re.M)
-            assert jobs == [rule], jobs
-        for f in ("samples.csv", "study.json"):
-            assert (out / f).read_bytes() == (keep / f).read_bytes(), f
-        a = xr.open_zarr(out / "sobol.zarr", consolidated=True).load()
-        b = xr.open_zarr(keep / "sobol.zarr", consolidated=True).load()
-        assert set(a.data_vars) == set(b.data_vars)
-        # the same attributes, but for the history: when, and the command that wrote it
-        assert {k: v for k, v in a.attrs.items() if k != "history"} == {
-            k: v for k, v in b.attrs.items() if k != "history"}
-        assert "analyze.py" in a.attrs["history"] and "report.py" in b.attrs["history"]
-        for v in a.data_vars:
-            assert np.array_equal(a[v].values, b[v].values, equal_nan=a[v].dtype.kind == "f"), v
-        from solver.study.report import build_report
-
-        monkeypatch.chdir(e2e["folder"])  # the paths the page names, as the job gave them
-        page = build_report("results/tiny/study.zarr", "results/tiny/sobol.zarr",
-                            tmp_path / "r.html", tmp_path / "fig",
-                            noise_path="results/tiny/noise.zarr", processes=2)
-        assert page.read_bytes() == (keep / "report.html").read_bytes()
-    finally:  # the module's other tests see the files as the two jobs left them
-        for f in ("samples.csv", "study.json"):
-            shutil.copy(keep / f, out / f)
+    r = snakemake(e2e["folder"], e2e["cfg"], "results/tiny/samples.csv",
+                  "results/tiny/sobol.zarr.done", "--forcerun", "sample")
+    assert r.returncode == 0, r.stderr[-3000:]
+    jobs = re.findall(r"^(?:local)?rule (\w+):", r.stderr + r.stdout, re.M)
+    assert sorted(jobs) == ["analyze", "noise", "sample", "simulate"], jobs
+    for f in ("samples.csv", "study.json"):
+        assert (out / f).read_bytes() == (keep / f).read_bytes(), f
+    assert "nothing to rerun" in (out / "logs" / "simulate.log").read_text()
+    assert "nothing to rerun" in (out / "logs" / "noise.log").read_text()
+    a = xr.open_zarr(out / "sobol.zarr", consolidated=True).load()
+    b = xr.open_zarr(keep / "sobol.zarr", consolidated=True).load()
+    assert set(a.data_vars) == set(b.data_vars)
+    for v in a.data_vars:
+        assert np.array_equal(a[v].values, b[v].values, equal_nan=a[v].dtype.kind == "f"), v
 
 
 def test_report_is_self_contained(e2e):
@@ -186,14 +180,7 @@ def _page_check(page, tmp_path, width):
 def test_the_page_check_finds_blank_clipped_and_too_wide(tmp_path):
     """The check the report test relies on can fail: a blank figure, a figure wider than
     the window and a table wider than the window are each counted."""
-    import base64
-    import importlib.resources
-    import io
-
-    import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     def uri(fig):
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=50)
@@ -221,7 +208,7 @@ def test_the_page_check_finds_blank_clipped_and_too_wide(tmp_path):
 @pytest.mark.skipif(_chromium() is None,
                     reason="chromium is not installed (apt-get install -y chromium)")
 def test_report_in_a_headless_browser(e2e, tmp_path):
-    """Issue 10: at 1400 and 800 px every figure loads, none is blank, none is cut off by
+    """At 1400 and 800 px every figure loads, none is blank, none is cut off by
     the window's edge, and nothing makes the page wider than the window."""
     page = e2e["out"] / "report.html"
     for width in (1400, 800):
@@ -246,30 +233,10 @@ def test_one_samples_run_dataset_target(e2e):
     np.testing.assert_array_equal(run["peak_depth"].values, ds["peak_depth"].values[3])
 
 
-def test_snakemake_does_not_wait_for_its_schedulers_timer(tmp_path):
-    """Snakemake's scheduler starts a non-daemon timer of its rate limiter's timespan after
-    each round that starts jobs, and its process waits for the last one before exiting.
-    With a ten-minute timespan that wait would outlast the timeout: the Snakefile's
-    onsuccess cancels the timer (solver.study.rules.workflow_ended)."""
-    cf = write_cfg(tmp_path, tiny_config(N=8))
-    try:
-        r = snakemake(tmp_path, cf, "results/tiny/samples.csv", "--max-jobs-per-timespan",
-                      "100/10m", timeout=240)
-    except subprocess.TimeoutExpired:
-        pytest.fail("snakemake waited for its scheduler's timer after the workflow was done")
-    assert r.returncode == 0, r.stderr[-3000:]
-    assert (tmp_path / "results" / "tiny" / "samples.csv").is_file()
-
-
 def open_warning_free(store):
     """Open ``store`` as a user would -- xarray's ``open_zarr`` and zarr's ``open_group``
     with their defaults, and zarr's listing of the files themselves -- with every warning
     an error."""
-    import warnings
-
-    import xarray as xr
-    import zarr
-
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         with xr.open_zarr(store) as ds:  # the default consolidated=None
@@ -283,12 +250,10 @@ def open_warning_free(store):
 
 
 def test_stores_open_without_warnings(e2e, tmp_path):
-    """Issue 10: study.zarr, noise.zarr, sobol.zarr, a sample's run dataset and the run.zarr
+    """study.zarr, noise.zarr, sobol.zarr, a sample's run dataset and the run.zarr
     of `debrisflow run --out` are consolidated, open without a warning, and hold no
     Snakemake .snakemake_timestamp (the rules mark a finished store with <store>.done
     beside it instead of a directory() output)."""
-    from solver.zarrio import is_consolidated
-
     out = e2e["out"]
     r = snakemake(e2e["folder"], e2e["cfg"], "results/tiny/samples/sample_5.json")
     assert r.returncode == 0, r.stderr[-3000:]
@@ -306,8 +271,6 @@ def test_stores_open_without_warnings(e2e, tmp_path):
         members = open_warning_free(store)
         assert {"study": "status", "noise": "base_equal", "sobol": "S1", "sample": "depth",
                 "run": "depth"}[name] in members, name
-    from solver.study import markers
-
     for k in ("study", "noise", "sobol"):  # each marker names its store as written
         assert markers.is_current(out / f"{k}.zarr.done", out / f"{k}.zarr"), k
     # a marker whose store was deleted by hand goes when the workflow is read: the store's
@@ -323,8 +286,6 @@ def test_stores_open_without_warnings(e2e, tmp_path):
 
 def _runner_process(pid):
     """The study runner (a Python process, not the shell that started it) under ``pid``."""
-    import psutil
-
     for q in psutil.Process(pid).children(recursive=True):
         with contextlib.suppress(psutil.Error):
             cmd = q.cmdline()
@@ -414,12 +375,13 @@ def test_killed_study_resumes_to_the_same_numbers(tmp_path):
     assert S.verify(work) == []  # kept beside study.zarr, for the next rerun of the job
 
 
-def test_kill_9_of_snakemake_leaves_no_orphans_and_the_recovery_redoes_nothing(tmp_path):
-    """kill -9 of Snakemake alone: the runner (watching Snakemake's pid), tee and the dask
-    workers end by themselves; the documented recovery (--unlock, then --rerun-incomplete)
-    keeps every finished run, and a forced rerun of the job recomputes nothing."""
-    import psutil
-
+def test_after_kill_9_every_command_a_user_is_told_works_as_typed(tmp_path):
+    """kill -9 of Snakemake alone, mid-study: the runner (watching Snakemake's pid), tee
+    and the dask workers end by themselves. Then the commands a user is told to type, as
+    typed, without -j/--cores: Snakemake's own recovery (`snakemake --unlock`), a dry run,
+    the lint, the rule graph; the rerun keeps every finished run, and once the study is
+    done `snakemake --report study-report.zip` packs its report; a forced rerun of the
+    simulate job recomputes nothing."""
     cfg, cmd, work, p, runner = _start_and_wait_for_chunks(tmp_path, "kill9")
     procs = psutil.Process(p.pid).children(recursive=True)
     assert runner in procs
@@ -436,18 +398,42 @@ def test_kill_9_of_snakemake_leaves_no_orphans_and_the_recovery_redoes_nothing(t
     assert S.verify(work) == []
     first = (tmp_path / "results" / "kill9" / "logs" / "simulate.log").read_text()
     assert "has ended: stopping" in first, first[-2000:]
-    r = subprocess.run(cmd + ["--unlock"], capture_output=True, text=True, timeout=120)
+
+    # as a user types them: in the study's folder, the config given, no -j
+    typed = [SNAKEMAKE, "--snakefile", str(ROOT / "Snakefile"), "--configfile",
+             str(tmp_path / "cfg.yaml")]
+
+    def user(*args, timeout=120):
+        return subprocess.run(typed + list(args), capture_output=True, text=True,
+                              timeout=timeout, cwd=tmp_path)
+
+    r = user("-j2")  # the study again: Snakemake finds its lock and says how to lift it
+    assert r.returncode != 0 and "--unlock" in r.stderr + r.stdout, r.stderr[-2000:]
+    r = user("--unlock")
     assert r.returncode == 0, r.stderr[-2000:]
-    r = subprocess.run(cmd + ["--rerun-incomplete"], capture_output=True, text=True,
-                       timeout=300)
+    r = user("-n")
+    assert r.returncode == 0 and "simulate" in r.stdout, (r.stdout + r.stderr)[-2000:]
+    r = user("--lint")
+    assert r.returncode == 0, (r.stdout + r.stderr)[-2000:]
+    r = user("--rulegraph")
+    assert r.returncode == 0, r.stderr[-2000:]
+    edges = set(re.findall(r"^\s*(\d+) -> (\d+)", r.stdout, re.M))
+    names = dict(re.findall(r'^\s*(\d+)\[label = "(\w+)"', r.stdout, re.M))
+    assert {(names[a], names[b]) for a, b in edges} >= {
+        ("sample", "simulate"), ("simulate", "noise"), ("simulate", "analyze"),
+        ("noise", "analyze"), ("analyze", "report"), ("report", "all")}, r.stdout
+    r = user("-j2", timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     log = (tmp_path / "results" / "kill9" / "logs" / "simulate.log").read_text()
     assert f"resuming: {8 * done_at_kill}/384 runs already done" in log, log
     store = tmp_path / "results" / "kill9" / "study.zarr"
     _same_as_reference(cfg, store)
+    r = user("--report", "study-report.zip", timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    with zipfile.ZipFile(tmp_path / "study-report.zip") as z:
+        assert any(n.endswith("report.html") for n in z.namelist()), z.namelist()
     # the job forced to run again (the runner deletes study.zarr first): nothing recomputed
-    r = subprocess.run(cmd + ["--forcerun", "simulate"], capture_output=True, text=True,
-                       timeout=300)
+    r = user("-j2", "--forcerun", "simulate", timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     log = (tmp_path / "results" / "kill9" / "logs" / "simulate.log").read_text()
     assert "all 384 runs already in" in log and "nothing to rerun" in log, log

@@ -4,8 +4,14 @@ import numpy as np
 import pytest
 
 from solver.study import store as S
-from solver.study.analyze import (StudyIncomplete, analyze_dataset, check_complete,
-                                  convergence_sizes, sobol_indices)
+from solver.study.analyze import (
+    StudyIncomplete,
+    analyze_dataset,
+    check_complete,
+    convergence_sizes,
+    sobol_indices,
+)
+from solver.study.analyze import main as analyze
 from solver.study.config import n_runs
 from solver.study.evaluate import ishigami, ishigami_indices, run_chunk
 from solver.study.sample import prefix, read_csv, sample, write_csv
@@ -88,8 +94,9 @@ def _fake_store(tmp_path, status=None, reached=None, N=16):
            "gauge_depth": np.zeros((n, 2, 1), np.float32), "wall_time": np.full(n, 0.01),
            "steps": np.ones(n, np.int64), "runout": np.zeros(n),
            "status": ["ok"] * n if status is None else status}
+    w = S.Writer(path)
     for a, b in S.chunk_bounds(n, 32):
-        S.write_chunk(path, a, b, {k: v[a:b] for k, v in res.items()}, 32, n)
+        w.write(a, b, {k: v[a:b] for k, v in res.items()})
     return path, X
 
 
@@ -128,28 +135,18 @@ def test_failed_samples_stop_the_analysis_naming_them(tmp_path):
     assert e.value.exit_code == 3
 
 
-@pytest.mark.parametrize("processes", [1, 2])
-def test_failed_samples_stop_the_report_job_that_analyses(tmp_path, capsys, processes):
-    """The study's report job computes the indices (``--analyze``) while its forked
-    processes draw the study's own figures: failed samples stop it as they stop rule
-    analyze (exit 3, the samples and the rerun named), with no page, no indices and no
-    process left behind."""
-    import multiprocessing
-
-    from solver.study.report import main as report
-
+def test_failed_samples_stop_the_analyze_step(tmp_path, capsys):
+    """Rule analyze's command: failed samples stop it (exit 3, the samples and the rerun
+    named, no traceback), with no indices written."""
     n = 16 * 8
     status = ["ok"] * n
     status[5] = "failed: SimulationError: the solution became non-finite at t = 2 s"
     path, _ = _fake_store(tmp_path, status=status)
-    before = {c.pid for c in multiprocessing.active_children()}
-    assert report(["--study", str(path), "--sobol", str(tmp_path / "sobol.zarr"), "--analyze",
-                   "--out", str(tmp_path / "r.html"), "--processes", str(processes)]) == 3
+    assert analyze(["--study", str(path), "--out", str(tmp_path / "sobol.zarr")]) == 3
     err = capsys.readouterr().err
     assert "1 of 128 samples failed" in err and f"debrisflow rerun {path} 5" in err, err
     assert "Traceback" not in err
-    assert not (tmp_path / "r.html").exists() and not (tmp_path / "sobol.zarr").exists()
-    assert {c.pid for c in multiprocessing.active_children()} == before
+    assert not (tmp_path / "sobol.zarr").exists()
 
 
 def test_pending_samples_stop_the_analysis(tmp_path):
@@ -163,9 +160,9 @@ def test_pending_samples_stop_the_analysis(tmp_path):
 
 def test_misaligned_region_write_is_refused(tmp_path):
     path, X = _fake_store(tmp_path)
-    n = X.shape[0]
     res = run_chunk("ishigami", "", ISHIGAMI["names"], X[10:42])
+    w = S.Writer(path)
     with pytest.raises(AssertionError, match="aligned"):
-        S.write_chunk(path, 10, 42, res, 32, n)
+        w.write(10, 42, res)
     with pytest.raises(AssertionError, match="aligned"):
-        S.write_chunk(path, 0, 16, run_chunk("ishigami", "", ISHIGAMI["names"], X[:16]), 32, n)
+        w.write(0, 16, run_chunk("ishigami", "", ISHIGAMI["names"], X[:16]))

@@ -1,10 +1,11 @@
-"""`snakemake --lint` finds nothing in the workflow (issue 10): every rule with a command
+"""`snakemake --lint` finds nothing in the workflow: every rule with a command
 has the conda environment workflow/envs/debrisflow.yaml, no command uses a variable from
 outside its rule, and no rule file defines functions."""
 
 import os
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -45,8 +46,6 @@ def test_snakemake_lint_is_clean(tmp_path):
 def test_every_rule_with_a_command_has_the_environment():
     """The conda: of each rule names workflow/envs/debrisflow.yaml, which exists and lists
     python 3.11 and the dependencies of pyproject.toml that the jobs import."""
-    import tomllib
-
     env = yaml.safe_load((ROOT / "workflow/envs/debrisflow.yaml").read_text())
     deps = [d for d in env["dependencies"] if isinstance(d, str)]
     assert "python=3.11" in deps

@@ -161,7 +161,7 @@ properties:
         additionalProperties: false
         default: {}
         description: >
-          the numerical noise of the study's outputs (the simulate job, solver.study.noise):
+          the numerical noise of the study's outputs (rule noise, solver.study.noise):
           `samples` study samples rerun as stored and with every input moved by a relative
           `relative_step`; var(difference) / 2 over the study's variance is the numerical
           share of each output's variance, shown in the report
@@ -182,7 +182,7 @@ properties:
               pair: each sample run as stored and moved (2 M runs), share = var(Y+ - Y) / 2
               / var(Y); second_difference: moved both ways (3 M runs), share = var(Y+ - 2 Y +
               Y-) / 6 / var(Y), which cancels the smooth change of a larger step (e.g. 0.005,
-              the scale of the grid-alignment noise of issue 8)
+              the scale of the grid-alignment noise)
           relative_step:
             type: number
             exclusiveMinimum: 0

@@ -21,10 +21,10 @@ study:
   chunk: 16                      # runs per zarr chunk; dask tasks take 1-4 chunks (large first)
   bootstrap: 200                 # resamples for the confidence intervals
   conf_level: 0.95
-  noise:                         # numerical noise, measured (simulate job; docs/study.md "Noise")
+  noise:                         # numerical noise, measured (rule noise; docs/study.md "Noise")
     samples: 256                 # M study samples rerun, moved both ways: 3 M runs (12.5% of the study)
     relative_step: 5.0e-3        # each input moved by this fraction of its value (1/200 of a range:
-                                 # the scale at which grid-alignment noise shows, issue 8)
+                                 # the scale at which grid-alignment noise shows)
     method: second_difference    # var(Y+ - 2Y + Y-) / 6 cancels the smooth change; pair: 2 M runs
   accuracy_in_report: true       # the report shows what accuracy costs in time (docs/accuracy.md)
 dask:

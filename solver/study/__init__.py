@@ -1,4 +1,4 @@
-"""The Sobol parameter study of a scene (issue #3; docs/interface.md "Study").
+"""The Sobol parameter study of a scene (docs/interface.md "Study").
 
 The study mirrors SALib's three steps, each a plain function with its inputs
 explicit, so that the Snakemake rules stay thin and every step is unit-tested:
@@ -11,12 +11,16 @@ explicit, so that the Snakemake rules stay thin and every step is unit-tested:
 * :mod:`solver.study.store`    -- ``study.zarr``: written once at full shape, then
   filled in chunk-aligned regions (which is what makes resume work);
 * :mod:`solver.study.runner`   -- the dask fan-out with progress, resume and
-  worker-death tolerance;
+  worker-death tolerance (:mod:`solver.study.cluster`: the dask cluster, and how a step
+  stops; :mod:`solver.study.progress`: the progress lines);
+* :mod:`solver.study.noise`    -- the numerical noise: study samples rerun with their
+  inputs moved, into ``noise.zarr``;
 * :mod:`solver.study.analyze`  -- Sobol S1, ST, S2 with bootstrap intervals
   into ``sobol.zarr``, never on NaN, and their convergence with N;
 * :mod:`solver.study.report`   -- the self-contained ``report.html``;
 * :mod:`solver.study.rerun`    -- ``debrisflow rerun STUDY.zarr SAMPLE``.
 
-``python -m solver.study STEP ...`` runs one step from the command line (the
-Snakemake rules call it).
+Each step is one Snakemake rule (``workflow/rules/study.smk``) whose command is
+``python -m solver.study.<module>``; ``python -m solver.study STEP ...`` runs one from the
+command line.
 """

@@ -28,15 +28,21 @@ import json
 import os
 import shutil
 import sys
-import time
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
+from SALib.analyze import sobol
 
 from solver.errors import DebrisflowError
+from solver.provenance import cf_attrs
+from solver.study import emulator as E
+from solver.study import noise as N
 from solver.study import store as S
-from solver.study.config import OUTPUTS, n_runs
+from solver.study.config import OUTPUTS, load_schema, n_runs
+from solver.study.progress import each_output_at_each_gauge
+from solver.zarrio import write_dataset
 
 
 class StudyIncomplete(DebrisflowError):
@@ -59,8 +65,6 @@ def sobol_indices(problem: dict, Y, *, N: int, second_order: bool, seed: int,
     order).  The ``_conf`` values are the half-widths of the bootstrap
     confidence intervals at ``conf_level``.  Returns also ``constant``.
     """
-    from SALib.analyze import sobol
-
     Y = np.asarray(Y, dtype=float)
     D = problem["num_vars"]
     if Y.shape != (n_runs(N, D, second_order),):
@@ -123,8 +127,6 @@ def check_complete(ds, store_path="results/<study>/study.zarr"):
 
 def emulator_settings(given=None) -> dict:
     """``study.emulator`` with the schema's defaults filled in (``given`` may be None)."""
-    from solver.study.config import load_schema
-
     props = load_schema()["properties"]["study"]["properties"]["emulator"]["properties"]
     out = {k: v["default"] for k, v in props.items()}
     out.update(given or {})
@@ -143,26 +145,6 @@ def index_coords(outputs, units: dict, gauges, names) -> dict:
         "parameter_2": ("parameter_2", np.array(names, dtype=object),
                         {"long_name": "second parameter of S2"}),
     }
-
-
-def each_output_at_each_gauge(ds, outputs, log, describe):
-    """Yield ``(o, out, g, Y)`` for every output and gauge of the study ``ds`` (``Y`` the
-    output at the gauge over the samples), logging before each ``describe(out, gauge)``, a
-    pair (what, detail), as 'analyze: what (k/n)detail' and, from the second on, the time
-    left."""
-    gauges = ds["gauge"].values
-    G, O = gauges.size, len(outputs)
-    t0 = time.perf_counter()
-    for o, out in enumerate(outputs):
-        Yall = ds[out].values
-        for g in range(G):
-            if log:
-                k = o * G + g
-                el = time.perf_counter() - t0
-                eta = f", ETA {el / k * (O * G - k):.0f} s" if k else ""
-                what, detail = describe(out, gauges[g])
-                log(f"analyze: {what} ({k + 1}/{O * G}){detail}{eta}")
-            yield o, out, g, Yall[:, g]
 
 
 def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
@@ -254,9 +236,7 @@ def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
         "n_base": ("n_base", np.array(sizes), {"units": "1", "long_name": "Sobol base sample "
                                                "count N of the prefix"}),
     }
-    from solver.provenance import cf_attrs
-
-    # Conventions, title, source, history, versions, code_hash (issue 10)
+    # Conventions, title, source, history, versions, code_hash
     attrs = cf_attrs(f"debrisflow Sobol indices of study {ds.attrs.get('study', '')}")
     attrs.update({"N": N, "seed": seed, "second_order": int(so), "conf_level": conf_level,
              "num_resamples": num_resamples, "convergence_resamples": convergence_resamples,
@@ -270,8 +250,6 @@ def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
 
 
 def _version(dist: str) -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
     try:
         return version(dist)
     except PackageNotFoundError:
@@ -306,8 +284,6 @@ def emulator_dataset(ds, settings: dict, *, num_resamples=200, conf_level=0.95, 
     Censored arrivals (t_end where the flow never reached the gauge) are fitted as
     stored, as the Saltelli method analyses them, and counted; the cross-validation
     shows what the step they make costs the fit."""
-    from solver.study import emulator as E
-
     prob = S.load_problem(ds)
     outputs = json.loads(ds.attrs["outputs"])
     names = prob["names"]
@@ -367,8 +343,6 @@ def emulator_dataset(ds, settings: dict, *, num_resamples=200, conf_level=0.95, 
                 "first n_train runs (a nested Sobol design; paths / 4, no restarts)"})
         coords["n_train"] = ("n_train", np.array(r["sizes"]), {
             "units": "1", "long_name": "training runs: the first n_train points of the design"})
-    from solver.provenance import cf_attrs
-
     attrs = cf_attrs(f"debrisflow Sobol indices of study {ds.attrs.get('study', '')} "
                      "(Gaussian-process emulator)")
     attrs.update({
@@ -395,8 +369,6 @@ def emulator_dataset(ds, settings: dict, *, num_resamples=200, conf_level=0.95, 
 
 
 def _noise_vars(noise, ds, outputs, num_resamples, conf_level, seed, log):
-    from solver.study import noise as N
-
     if noise.attrs.get("study_fingerprint") != ds.attrs.get("fingerprint"):
         raise NoiseMismatch(
             "analyze: the noise store is of another study (its study_fingerprint "
@@ -447,8 +419,6 @@ def _noise_vars(noise, ds, outputs, num_resamples, conf_level, seed, log):
 def write_finished(ds, path) -> None:
     """Write ``sobol.zarr`` atomically (a temporary sibling, renamed into place), its
     metadata consolidated: a reader never sees half of one."""
-    from solver.zarrio import write_dataset
-
     path = Path(path)
     tmp = path.with_name(f".{path.name}.creating-{os.getpid()}")
     if tmp.exists():
@@ -530,6 +500,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    from solver.teardown import quick_exit
-
-    quick_exit(main())
+    sys.exit(main())

@@ -34,7 +34,20 @@ is what shows the latter; the report warns where Q2 < 0.9.
 
 from __future__ import annotations
 
+import json
+import warnings
+
 import numpy as np
+from scipy.linalg import solve_triangular
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process import kernels as K
+from sklearn.model_selection import KFold
+
+from solver.study import store as S
+from solver.study.config import OUTPUTS
+from solver.study.progress import each_output_at_each_gauge
+from solver.study.sample import sample
 
 #: Q2 below this: the report and the log warn that the emulator does not follow the output
 Q2_WARN = 0.9
@@ -64,8 +77,6 @@ def make_kernel(name: str, D: int):
     Bounds in unit-cube lengths: 0.01 (a feature a hundredth of the range) to 100 (flat
     along that input); the white-noise level relative to the output's variance (the
     process is fitted to the standardised output) from 1e-10 to 0.1."""
-    from sklearn.gaussian_process import kernels as K
-
     cls, kw = KERNELS[name]
     shape = getattr(K, cls)(length_scale=np.full(D, 0.5), length_scale_bounds=(1e-2, 1e2), **kw)
     return (K.ConstantKernel(1.0, (1e-3, 1e3)) * shape
@@ -78,11 +89,6 @@ def fit(Z, y, *, kernel="matern52", restarts=3, seed=1, start=None):
     ``start``: a fitted kernel to start the optimiser from (the cross-validation's folds
     start from the whole fit, then optimise again: each fold's hyperparameters are its
     own, so the CV error includes their estimation)."""
-    import warnings
-
-    from sklearn.exceptions import ConvergenceWarning
-    from sklearn.gaussian_process import GaussianProcessRegressor
-
     gp = GaussianProcessRegressor(kernel=start if start is not None
                                   else make_kernel(kernel, Z.shape[1]),
                                   normalize_y=True, n_restarts_optimizer=int(restarts),
@@ -99,8 +105,6 @@ def latent_posterior(gp, Zs):
     """Mean (M,) and covariance (M, M) of the noise-free latent process at ``Zs``, in the
     output's units: the fitted kernel without its white-noise term (the solver's noise
     is not part of the function whose indices are wanted)."""
-    from scipy.linalg import solve_triangular
-
     k_f = gp.kernel_.k1  # constant x covariance; k2 is the white noise
     Ks = k_f(Zs, gp.X_train_)
     mean = Ks @ gp.alpha_
@@ -199,8 +203,6 @@ def cross_validate(Z, y, gp, *, folds: int, seed: int, restarts: int = 0) -> dic
 
     Each fold is fitted afresh (its hyperparameters optimised from the whole fit's),
     so the error includes their estimation; folds are seeded by ``seed``."""
-    from sklearn.model_selection import KFold
-
     pred = np.empty_like(y, dtype=float)
     for train, test in KFold(n_splits=int(folds), shuffle=True,
                              random_state=int(seed)).split(Z):
@@ -219,8 +221,6 @@ def emulator_indices(problem: dict, X, y, *, second_order: bool, settings: dict,
 
     ``settings``: the config's ``study.emulator``; ``Xmc``: the pick-freeze design (made
     here from ``problem``, ``mc_samples`` and ``seed`` if not given)."""
-    from solver.study.sample import sample
-
     D = problem["num_vars"]
     y = np.asarray(y, dtype=float)
     if not np.all(np.isfinite(y)):
@@ -254,13 +254,6 @@ def analyze_emulator(ds, settings: dict, *, num_resamples=200, conf_level=0.95, 
     With a Sobol design (nested) and ``convergence``, the indices are also computed from
     the design's first n = 16, 32, ... runs (each a balanced design of its own: no extra
     run), with ``paths`` // 4 paths and no restarts (the trend, not the final answer)."""
-    import json
-
-    from solver.study import store as S
-    from solver.study.analyze import each_output_at_each_gauge
-    from solver.study.config import OUTPUTS
-    from solver.study.sample import sample
-
     prob = S.load_problem(ds)
     names = prob["names"]
     D = len(names)

@@ -24,6 +24,12 @@ import time
 import numpy as np
 import yaml
 
+from solver.errors import DebrisflowError
+from solver.provenance import code_hash, versions
+from solver.scene import load_scene
+from solver.schema import typed, validate
+from solver.simulate import run
+
 #: environment for worker processes: one thread per library, nothing oversubscribed
 SINGLE_THREAD_ENV = {k: "1" for k in (
     "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS",
@@ -47,16 +53,11 @@ def _short_run_yaml(scene_data: dict) -> str:
 
 
 def _run_short(text: str) -> None:
-    from solver.scene import load_scene
-    from solver.simulate import run
-
     run(load_scene(yaml.safe_load(text)), progress=lambda m: None)
 
 
 def scene_for(scene_yaml: str, names, row):
     """The Scene of one sample: the base scene with ``names`` set to ``row``."""
-    from solver.scene import load_scene
-
     return load_scene(_parsed(scene_yaml), [(k, float(v)) for k, v in zip(names, row)])
 
 
@@ -64,18 +65,15 @@ def gauge_layout(scene_yaml: str):
     """(gauges in m, hydrograph times in s, t_end in s) of the base scene.
 
     From the scene's validated keys alone (:mod:`solver.schema`): the stored scene was
-    loaded whole when the study was sampled, and building it again here (its grid, its
-    checks against the solver) imported numba into the runner, which runs no solver
-    (0.35 s of the simulate job, issue 9)."""
-    from solver.schema import typed, validate
-
+    loaded whole when the study was sampled, so no grid is built for it again here."""
     spec = typed(validate(copy.deepcopy(_parsed(scene_yaml))))
     dt = spec.output.hydrograph_dt
     return (np.asarray(spec.gauges, dtype=float), dt * np.arange(spec.hydrograph_samples),
             float(spec.numerics.t_end))
 
 
-def _empty(n, ng, nh):
+def empty_result(n, ng, nh):
+    """The result of ``n`` runs not made yet (``ng`` gauges, ``nh`` hydrograph samples)."""
     return {
         "arrival_time": np.full((n, ng), np.nan),
         "peak_depth": np.full((n, ng), np.nan),
@@ -100,12 +98,9 @@ def run_chunk(model: str, scene_yaml: str, names, rows) -> dict:
         return ishigami_chunk(rows)
     if model != "debrisflow":
         raise ValueError(f"model {model!r}: one of {MODELS}")
-    from solver.errors import DebrisflowError
-    from solver.simulate import run
-
     gauges, gtime, t_end = gauge_layout(scene_yaml)
-    out = _empty(len(rows), gauges.size, gtime.size)
-    quiet = lambda msg: None  # noqa: E731  (a worker's runs are short; the runner reports)
+    out = empty_result(len(rows), gauges.size, gtime.size)
+    quiet = lambda msg: None
     for i, row in enumerate(rows):
         t0 = time.perf_counter()
         try:
@@ -154,7 +149,7 @@ def ishigami_indices(a: float = 7.0, b: float = 0.1) -> dict:
 def ishigami_chunk(rows) -> dict:
     t0 = time.perf_counter()
     y = ishigami(rows)
-    out = _empty(len(rows), 1, 1)
+    out = empty_result(len(rows), 1, 1)
     out["arrival_time"][:, 0] = y
     out["peak_depth"][:, 0] = y
     out["reached"][:, 0] = True
@@ -171,11 +166,7 @@ def warm_up(model: str, scene_yaml: str) -> dict:
         os.environ.setdefault(k, v)
     t0 = time.perf_counter()
     if model == "debrisflow":
-        from solver.scene import load_scene
-
         scene = load_scene(_parsed(scene_yaml))
         _run_short(_short_run_yaml(scene.to_dict()))
-    from solver.provenance import code_hash, versions
-
     return {"pid": os.getpid(), "warm_up_s": time.perf_counter() - t0, "code_hash": code_hash(),
             "versions": versions()}

@@ -10,8 +10,13 @@ import base64
 import io
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+import yaml
 
+from solver.scene import load_scene
+from solver.simulate import run
 from solver.study import store as S
 from solver.study.config import OUTPUTS, WARN_SHARE
 
@@ -31,17 +36,12 @@ def pct(x) -> str:
 
 
 def units_of(name):
-    from solver.study.store import _units as u
-
-    return u(name)
+    return S._units(name)
 
 
 def _plt():
-    import matplotlib
-
+    # drawn to files, never to a window (a pyplot with no figure open switches backend)
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     # no automatic layout engine from a user's matplotlibrc: each figure is laid out once
     # (:func:`_tight`)
     plt.rcParams.update({"font.size": 9, "axes.titlesize": 9, "figure.dpi": 100,
@@ -54,7 +54,7 @@ def _tight(fig):
 
     ``tight_layout`` leaves a placeholder engine behind, and ``savefig`` draws a figure
     that has an engine twice (once to lay it out): without it, once (the 15-panel scatter
-    figure saved in 0.73 s instead of 0.98 s, issue 9)."""
+    figure saved in 0.73 s instead of 0.98 s)."""
     fig.tight_layout()
     fig.set_layout_engine(None)
     return fig
@@ -126,7 +126,7 @@ def fig_s2(sob):
     fig = plt.figure(figsize=(cell * D * G + 1.4, cell * D * O + 0.9))
     # the colour bar in a column of its own, so that tight_layout lays the figure out in
     # one pass (constrained layout, which makes room for a bar taken from the axes, cost
-    # 1.0-1.2 s against 0.70-0.77 s, issue 9)
+    # 1.0-1.2 s against 0.70-0.77 s)
     grid = fig.add_gridspec(O, G + 1, width_ratios=[1] * G + [0.06])
     axes = np.array([[fig.add_subplot(grid[o, g]) for g in range(G)] for o in range(O)])
     for o in range(O):
@@ -190,11 +190,6 @@ def fig_scatter(ds, output):
 
 def base_run(ds):
     """The base scene (no study parameter changed) run once: its hydrographs."""
-    import yaml
-
-    from solver.scene import load_scene
-    from solver.simulate import run
-
     return run(load_scene(yaml.safe_load(ds.attrs["scene"])), progress=lambda m: None)
 
 

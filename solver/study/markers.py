@@ -1,4 +1,4 @@
-"""The files that tell Snakemake a store is finished (issue 10).
+"""The files that tell Snakemake a store is finished.
 
 A ``directory()`` output gets Snakemake's ``.snakemake_timestamp`` file inside it, and
 inside a zarr store that file is an object zarr does not know (a ``ZarrUserWarning`` at
@@ -107,6 +107,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from solver.teardown import quick_exit
-
-    quick_exit(main())
+    sys.exit(main())

@@ -1,7 +1,7 @@
 """The study's numerical noise, measured, and its runs checked against physical bounds.
 
-Run by the ``simulate`` job after the study's runs, on its cluster (before
-``analyze``): M samples of the study (the first M 'A' rows of the Saltelli
+Rule ``noise``, after ``simulate`` and before ``analyze``, on a dask cluster of its own
+(:mod:`solver.study.cluster`): M samples of the study (the first M 'A' rows of the Saltelli
 matrix, i.e. the first M points of the scrambled Sobol sequence, spread over
 the whole box; in an emulator study the first M points of its design) are run twice with the
 current solver: once as stored (the *base*) and once with every study input
@@ -39,7 +39,6 @@ import contextlib
 import json
 import os
 import shutil
-import signal
 import sys
 import time
 from pathlib import Path
@@ -47,7 +46,20 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from solver.bounds import earliest_arrival
+from solver.errors import DebrisflowError
 from solver.provenance import cf_attrs
+from solver.study import store as S
+from solver.study.cluster import (
+    Stopped,
+    add_cluster_arguments,
+    connect,
+    each_result,
+    stop_on_signals,
+)
+from solver.study.evaluate import empty_result, scene_for, warm_up
+from solver.study.progress import Progress, stderr
+from solver.zarrio import write_dataset
 
 #: the default noise set and step (config ``study.noise``)
 DEFAULT_SAMPLES = 256
@@ -56,8 +68,7 @@ DEFAULT_RELATIVE_STEP = 1e-9
 METHODS = ("pair", "second_difference")
 
 
-def _stderr(msg):
-    print(msg, file=sys.stderr, flush=True)
+_stderr = stderr
 
 
 # ------------------------------------------------------------------ which samples, how moved
@@ -91,7 +102,9 @@ def perturb(X, bounds, relative_step: float, seed: int):
     X = np.asarray(X, dtype=float)
     lo = np.array([b[0] for b in bounds], dtype=float)
     hi = np.array([b[1] for b in bounds], dtype=float)
-    rng = np.random.default_rng([int(seed), 8])  # issue 8: its own stream of the seed
+    # a stream of its own from the study's seed (the 8 sets it apart; it is part of the
+    # numbers: changing it moves every noise run)
+    rng = np.random.default_rng([int(seed), 8])
     sign = rng.choice([-1.0, 1.0], size=X.shape)
     scale = np.where(X != 0.0, np.abs(X), hi - lo)
     step = relative_step * scale
@@ -216,8 +229,6 @@ def _status(ds, name):
 def plan_rows(study_ds: xr.Dataset, samples: int) -> np.ndarray:
     """The study samples the noise set reruns (:func:`noise_rows`), from the study's
     attributes alone."""
-    from solver.study import store as S
-
     N, so = int(study_ds.attrs["N"]), bool(int(study_ds.attrs["second_order"]))
     return noise_rows(N, len(S.load_problem(study_ds)["names"]), so, samples,
                       study_ds.attrs.get("method", "saltelli"))
@@ -226,8 +237,6 @@ def plan_rows(study_ds: xr.Dataset, samples: int) -> np.ndarray:
 def noise_plan(study_ds: xr.Dataset, samples: int, relative_step: float, seed: int | None = None,
                method: str = "pair"):
     """(sample numbers, X base, X perturbed, X minus or None, signs) of the noise set."""
-    from solver.study import store as S
-
     prob = S.load_problem(study_ds)
     names = prob["names"]
     rows = plan_rows(study_ds, samples)
@@ -249,9 +258,6 @@ def _tasks(n: int, workers: int, size: int = 16):
 
 def run_set(client, model, scene_yaml, names, X, G, log=_stderr, label="noise") -> dict:
     """Run the rows of ``X`` on dask (``run_chunk``), with progress lines; gather them."""
-    from solver.study.evaluate import _empty
-    from solver.study.runner import Progress, each_result
-
     n = X.shape[0]
     parts = {}
     nw = max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
@@ -261,7 +267,7 @@ def run_set(client, model, scene_yaml, names, X, G, log=_stderr, label="noise") 
                                         label)) as results:
         for _, a, b, res in results:
             if isinstance(res, BaseException):  # a lost worker: every run of it recorded
-                parts[a] = _empty(b - a, G, 1)
+                parts[a] = empty_result(b - a, G, 1)
                 parts[a]["status"] = [f"failed: {type(res).__name__}: {res}"] * (b - a)
                 log(f"{label}: runs {a}-{b - 1} did not finish: {type(res).__name__}: {res}")
             else:
@@ -282,8 +288,6 @@ def run_set(client, model, scene_yaml, names, X, G, log=_stderr, label="noise") 
 def noise_dataset(study_ds, rows, Xb, Xp, sign, rb, rp, *, relative_step, seed, wall,
                   workers, Xm=None, rm=None) -> xr.Dataset:
     """``noise.zarr``'s dataset from the two sets of runs (``run_chunk`` results)."""
-    from solver.study import store as S
-
     prob = S.load_problem(study_ds)
     names = prob["names"]
     outputs = json.loads(study_ds.attrs["outputs"])
@@ -323,7 +327,7 @@ def noise_dataset(study_ds, rows, Xb, Xp, sign, rb, rp, *, relative_step, seed, 
                                                             "long_name": "gauge position"}),
               "parameter": ("parameter", np.array(names, dtype=object),
                             {"long_name": "study parameter (dotted scene key)"})}
-    attrs = cf_attrs("debrisflow numerical-noise runs (issue 8)")
+    attrs = cf_attrs("debrisflow numerical-noise runs")
     attrs.update({
              "relative_step": float(relative_step), "seed": int(seed), "M": int(M),
              "runs": int((3 if rm else 2) * M), "wall": float(wall), "workers": int(workers),
@@ -341,14 +345,11 @@ def noise_dataset(study_ds, rows, Xb, Xp, sign, rb, rp, *, relative_step, seed, 
 def write_store(ds: xr.Dataset, path) -> None:
     """Write ``ds`` with zstd + CRC32C on every chunk, atomically (temporary, renamed),
     its metadata consolidated (a finished store)."""
-    from solver.study.store import _compressors
-    from solver.zarrio import write_dataset
-
     path = Path(path)
     tmp = path.with_name(f".{path.name}.creating-{os.getpid()}")
     if tmp.exists():
         shutil.rmtree(tmp)
-    enc = {v: {"compressors": _compressors()} for v in list(ds.data_vars) + list(ds.coords)}
+    enc = {v: {"compressors": S._compressors()} for v in list(ds.data_vars) + list(ds.coords)}
     write_dataset(ds, tmp, mode="w-", encoding=enc)
     if path.exists():
         shutil.rmtree(path)
@@ -358,19 +359,12 @@ def write_store(ds: xr.Dataset, path) -> None:
 def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
               relative_step=DEFAULT_RELATIVE_STEP, seed=None, workers=2, threads_per_worker=1,
               scheduler_address=None, client=None, log=_stderr, method="pair",
-              dashboard=None, after_runs=None) -> xr.Dataset:
-    """The base and perturbed runs of the noise set into ``noise.zarr`` (:func:`noise_step`).
-
-    ``after_runs()``, if given, is called once the runs are gathered, before the store is
-    written (the simulate job begins closing its cluster there)."""
-    from solver.study import store as S
-    from solver.study.evaluate import warm_up
-    from solver.study.runner import make_client
-
+              dashboard=None) -> xr.Dataset:
+    """The base and perturbed runs of the noise set into ``noise.zarr`` (:func:`noise_step`),
+    on ``client``, or on a cluster connected here (:func:`solver.study.cluster.connect`)."""
     t_all = time.perf_counter()
     # the chunks of the samples it reruns, verified (their inputs and stored outputs are
-    # all of the study it reads; the whole store took 0.4 s of the simulate job, issue 9,
-    # and the report verifies it whole)
+    # all of the study it reads; the report verifies the store whole)
     with S.open_zarr(study_path) as lazy:
         rows = plan_rows(lazy, samples)
     sds = S.open_verified(study_path, samples=rows)
@@ -386,32 +380,26 @@ def run_noise(study_path, out_path, *, samples=DEFAULT_SAMPLES,
     how = "" if Xm is None else " either way (second differences)"
     log(f"noise: {M} samples of the study, each run as stored and with every input moved by "
         f"a relative {relative_step:g}{how}: {k * M} runs")
-    own = client is None
-    cluster = None
-    try:
-        if own:
-            client, cluster = make_client(workers, threads_per_worker, scheduler_address,
-                                          log=lambda m: log(m.replace("simulate:", "noise:")),
-                                          dashboard=dashboard)
+    # base and perturbed rows side by side, so the two halves see the same load
+    X = np.empty((k * M, Xb.shape[1]))
+    X[0::k], X[1::k] = Xb, Xp
+    if Xm is not None:
+        X[2::k] = Xm
+
+    def runs(client):
         t_w = time.perf_counter()
         warm = client.run(warm_up, model, scene_yaml)
         log(f"noise: {len(warm)} workers warmed up in {time.perf_counter() - t_w:.2f} s")
         t0 = time.perf_counter()
-        # base and perturbed rows side by side, so the two halves see the same load
-        X = np.empty((k * M, Xb.shape[1]))
-        X[0::k], X[1::k] = Xb, Xp
-        if Xm is not None:
-            X[2::k] = Xm
         r = run_set(client, model, scene_yaml, names, X, sds.sizes["gauge"], log=log)
-        wall = time.perf_counter() - t0
-        nw = len(warm)
-        if after_runs is not None:
-            after_runs()
-    finally:
-        if own and client is not None:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        return r, time.perf_counter() - t0, len(warm)
+
+    if client is not None:
+        r, wall, nw = runs(client)
+    else:
+        with connect(workers, threads_per_worker, scheduler_address, log=log,
+                     dashboard=dashboard, label="noise") as own:
+            r, wall, nw = runs(own)
     rb, rp, rm = ({key: v[i::k] for key, v in r.items()} for i in range(3))
     ds = noise_dataset(sds, rows, Xb, Xp, sign, rb, rp, Xm=Xm, rm=rm if k == 3 else None,
                        relative_step=relative_step,
@@ -439,8 +427,6 @@ def stale_reason(noise_path, study_ds, *, samples, relative_step, method, seed=N
     now for ``study_ds`` (a text), or None where it is: there, read back whole (every chunk
     against its CRC32C), of this study (its fingerprint: the scene, the problem, the
     sample matrix and the solver's code), with the same samples, step, method and seed."""
-    from solver.study import store as S
-
     if not (Path(noise_path) / "zarr.json").is_file():
         return "none yet"
     try:
@@ -463,11 +449,8 @@ def noise_step(study_path, out_path, *, samples=DEFAULT_SAMPLES,
                log=_stderr, **kw):
     """The noise runs of a finished study, unless ``out_path`` already holds them
     (:func:`stale_reason`): then nothing is rerun, as a finished chunk of the study is
-    not (delete ``noise.zarr`` to measure it again).  ``client`` may be a callable that
-    returns the dask client, called only if there are runs to make.  Returns the noise
-    dataset, or None where nothing was rerun."""
-    from solver.study import store as S
-
+    not (delete ``noise.zarr`` to measure it again).  The cluster is connected only if
+    there are runs to make.  Returns the noise dataset, or None where nothing was rerun."""
     sds = S.open_zarr(study_path)
     why = stale_reason(out_path, sds, samples=samples, relative_step=relative_step,
                        method=method, seed=seed)
@@ -477,8 +460,7 @@ def noise_step(study_path, out_path, *, samples=DEFAULT_SAMPLES,
             "step, method and solver code): nothing to rerun")
         return None
     return run_noise(study_path, out_path, samples=samples, relative_step=relative_step,
-                     method=method, seed=seed, log=log,
-                     client=client() if callable(client) else client, **kw)
+                     method=method, seed=seed, log=log, client=client, **kw)
 
 
 # -------------------------------------------------------------------- outside physical bounds
@@ -493,13 +475,8 @@ def out_of_bounds(ds: xr.Dataset, study_path="results/<study>/study.zarr", sampl
     scene; a non-finite arrival or peak depth of a run that succeeded; a negative
     peak depth or hydrograph depth.
     """
-    from solver.study import store as S
-
     if ds.attrs.get("model", "debrisflow") != "debrisflow":
         return []
-    from solver.bounds import earliest_arrival
-    from solver.study.evaluate import scene_for
-
     names = S.load_problem(ds)["names"]
     gauges = ds["gauge"].values.astype(float)
     ok = S.status_array(ds) == S.OK
@@ -547,9 +524,6 @@ def out_of_bounds(ds: xr.Dataset, study_path="results/<study>/study.zarr", sampl
 # ------------------------------------------------------------------------------------- CLI
 
 def main(argv=None):
-    from solver.errors import DebrisflowError
-    from solver.study import runner
-
     p = argparse.ArgumentParser(prog="python -m solver.study.noise",
                                 description="rerun M study samples with their inputs moved "
                                 "by a relative step: the numerical noise, into noise.zarr")
@@ -560,21 +534,19 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=None, help="default: the study's seed")
     p.add_argument("--method", choices=METHODS, default="pair",
                    help="pair: var(Y+ - Y) / 2; second_difference: var(Y+ - 2 Y + Y-) / 6")
-    runner.add_cluster_arguments(p, "stop when this process ends (Snakemake passes itself)")
+    add_cluster_arguments(p)
     a = p.parse_args(argv)
-    signal.signal(signal.SIGTERM, runner._on_sigterm)
-    if a.watch_pid:
-        runner.watch_parent(a.watch_pid, log=lambda m: _stderr(m.replace("simulate:", "noise:")))
+    stop_on_signals(a.watch_pid, label="noise")
     if not Path(a.study).exists():
         _stderr(f"noise: {a.study}: no such study store")
         return 2
     try:
-        run_noise(a.study, a.out, samples=a.samples, relative_step=a.relative_step,
-                  seed=a.seed, method=a.method, workers=a.workers,
-                  threads_per_worker=a.threads_per_worker,
-                  scheduler_address=a.scheduler_address or None,
-                  dashboard=a.dashboard or None)
-    except (KeyboardInterrupt, runner.Stopped) as e:
+        noise_step(a.study, a.out, samples=a.samples, relative_step=a.relative_step,
+                   seed=a.seed, method=a.method, workers=a.workers,
+                   threads_per_worker=a.threads_per_worker,
+                   scheduler_address=a.scheduler_address or None,
+                   dashboard=a.dashboard or None)
+    except (KeyboardInterrupt, Stopped) as e:
         _stderr(f"noise: stopped ({e or 'interrupted'}); nothing was written")
         return 130 if isinstance(e, KeyboardInterrupt) else 143
     except DebrisflowError as e:
@@ -584,6 +556,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    from solver.teardown import quick_exit
-
-    quick_exit(main())
+    sys.exit(main())

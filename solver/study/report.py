@@ -13,22 +13,37 @@ from __future__ import annotations
 
 import argparse
 import base64
+import csv
 import html
 import json
 import math
-import os
 import sys
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import yaml
 
+from solver.accuracy import describe_column, format_errors, time_step_limited
 from solver.errors import DebrisflowError
 from solver.study import store as S
 from solver.study.config import OUTPUTS
-from solver.study.figures import (LABELS, WARN_SHARE, base_run, fig_convergence, fig_envelope,
-                                  fig_indices, fig_runstats, fig_s2, fig_scatter, pct, png,
-                                  units_of)
+from solver.study.figures import (
+    LABELS,
+    WARN_SHARE,
+    base_run,
+    fig_convergence,
+    fig_envelope,
+    fig_indices,
+    fig_runstats,
+    fig_s2,
+    fig_scatter,
+    pct,
+    png,
+    units_of,
+)
+from solver.study.noise import out_of_bounds
+
 
 def run_stats(ds) -> dict:
     status = S.status_array(ds)
@@ -103,8 +118,6 @@ def parameter_table(prob: dict) -> str:
 
 def accuracy_section(acc_dir) -> str:
     """HTML for one ``debrisflow accuracy`` result folder: its plot (embedded) and table."""
-    import csv
-
     acc_dir = Path(acc_dir)
     rows = list(csv.DictReader(open(acc_dir / "accuracy.csv")))
     png = (acc_dir / "accuracy.png").read_bytes()
@@ -132,8 +145,6 @@ def _accuracy_doc(acc_dir):
 def convergence_warnings(acc_dir, scheme=None) -> list:
     """One sentence per output (of ``scheme``, or of every scheme) whose error does
     not fall at every refinement in a ``debrisflow accuracy`` result."""
-    from solver.accuracy import describe_column, format_errors, time_step_limited
-
     doc = _accuracy_doc(acc_dir)
     conv, out = doc.get("convergence") or {}, []
     tsc = doc.get("time_step_check")
@@ -179,15 +190,13 @@ def resolution_section(ds, accuracy_dirs) -> str:
 
 def yaml_scene(ds) -> dict:
     """The study's resolved scene (its attribute), {} where there is none (another model)."""
-    import yaml
-
     scene = yaml.safe_load(ds.attrs.get("scene") or "{}")
     return scene if isinstance(scene, dict) else {}
 
 
 def resolution_notes(ds, accuracy_dirs) -> list:
     """Sentences for the study's outputs that the accuracy study of its own scene and
-    scheme shows not converging with resolution (issue 8, item 7)."""
+    scheme shows not converging with resolution."""
     if not accuracy_dirs:
         return []
     scene = yaml_scene(ds)
@@ -418,164 +427,22 @@ def emulator_section(sob) -> str:
     return txt + tab
 
 
-#: the work of one page that takes time, by key, while :class:`_Work` runs it
-_WORK: dict = {}
-
-
-def _do(key):
-    return _WORK[key]()
-
-
 #: the figures drawn from the indices alone (``sobol.zarr``), by key
 SOBOL_FIGURES = {"indices": fig_indices, "s2": fig_s2, "convergence": fig_convergence}
 
 
-def _sobol_figure(key, sob, path):
-    """One figure of :data:`SOBOL_FIGURES` (module level: the indices travel by pickle to
-    processes forked before they existed)."""
-    return png(SOBOL_FIGURES[key](sob), path)
-
-
-class _Work:
-    """The page's slow pieces in up to ``processes`` forked processes, as they are ready.
-
-    :meth:`start` runs ``work`` (``{key: callable}``, the longest first): the forked
-    children inherit its callables, the data and the imported modules, so nothing is
-    pickled but the results.  :meth:`submit` adds a call of a module-level function whose
-    arguments travel by pickle (the indices, computed after the children started: issue
-    9, the study's own figures are drawn while SALib runs).  :meth:`results` waits for
-    all.  Serial (each piece run where it is given) with 1 process, or where processes
-    cannot be forked: the page is the same."""
-
-    def __init__(self, processes: int = 1):
-        import multiprocessing
-
-        self.serial = processes <= 1 or "fork" not in multiprocessing.get_all_start_methods()
-        self.processes, self.pool, self.futures, self.done = processes, None, {}, {}
-
-    def start(self, work: dict):
-        global _WORK
-        if self.serial:
-            self.done.update({k: f() for k, f in work.items()})
-            return
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        _WORK = work  # what the children are forked with (each forks at a submit)
-        self.pool = ProcessPoolExecutor(max_workers=self.processes,
-                                        mp_context=multiprocessing.get_context("fork"),
-                                        initializer=os.nice, initargs=(10,))
-        self.futures.update({k: self.pool.submit(_do, k) for k in work})
-
-    def submit(self, key, fn, *args):
-        if self.pool is None:
-            self.done[key] = fn(*args)
-        else:
-            self.futures[key] = self.pool.submit(fn, *args)
-
-    def results(self) -> dict:
-        return self.done | {k: f.result() for k, f in self.futures.items()}
-
-    def close(self):
-        global _WORK
-        _WORK = {}
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-            self.pool = None
-
-
-class _BaseRun:
-    """The base scene's run in a forked process, started before the stores are read.
-
-    The scene comes from the study store's root attributes as they are on disk, before
-    the store is verified; :meth:`result` returns the run only if that scene is the one
-    the verified store holds (else None: the caller runs it), so a damaged store never
-    shows a run of another scene."""
-
-    def __init__(self, scene_yaml):
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        self.scene_yaml = scene_yaml
-        self.pool = ProcessPoolExecutor(max_workers=1,
-                                        mp_context=multiprocessing.get_context("fork"))
-        self.future = self.pool.submit(_base_hydrographs, scene_yaml)
-
-    def result(self, verified_scene_yaml):
-        if verified_scene_yaml != self.scene_yaml:
-            return None
-        try:
-            return self.future.result()
-        except Exception:  # noqa: BLE001  (the caller runs it again: its error is raised there)
-            return None
-
-    def close(self):
-        self.future.cancel()
-        self.pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _base_hydrographs(scene_yaml):
-    """The base scene's gauge hydrographs (what the envelope figure draws of it)."""
-    import types
-
-    import yaml
-
-    from solver.scene import load_scene
-    from solver.simulate import run
-
-    r = run(load_scene(yaml.safe_load(scene_yaml)), progress=lambda m: None)
-    return types.SimpleNamespace(gauge_time=r.gauge_time, gauge_depth=r.gauge_depth)
-
-
-def start_base_run(study_path):
-    """A :class:`_BaseRun` of the study's base scene, or None where it cannot start early
-    (no fork, another model, attributes unreadable: the report then runs it in turn)."""
-    import multiprocessing
-
-    if "fork" not in multiprocessing.get_all_start_methods():
-        return None
-    try:
-        attrs = json.loads((Path(study_path) / "zarr.json").read_text())["attributes"]
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    if attrs.get("model", "debrisflow") != "debrisflow" or not isinstance(attrs.get("scene"),
-                                                                          str):
-        return None
-    return _BaseRun(attrs["scene"])
-
-
 def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, log=None,
-                 accuracy_dirs=(), noise_path=None, processes=1, analysis=None):
-    """Rule ``report``: write the page (and its figures into ``figures_dir``).
+                 accuracy_dirs=(), noise_path=None):
+    """Rule ``report``: write the page (and its figures into ``figures_dir``) from the
+    study, its indices (rule ``analyze``'s ``sobol.zarr``) and its noise runs.
 
     ``accuracy_dirs``: folders written by ``debrisflow accuracy`` (what accuracy
-    costs in time), shown at the end of the page.  ``processes``: how many processes
-    draw the figures and check the physical bounds (:class:`_Work`).  ``analysis``:
-    None where ``sobol_path`` holds the indices (rule ``analyze`` wrote it), else the
-    analysis's settings (``num_resamples``, ``conf_level``, ``emulator``:
-    :func:`solver.study.analyze.analyze_loaded`), and the indices are computed here into
-    ``sobol_path`` from the stores this reads once, while the figures of the study alone
-    are drawn (issue 9: the workflow's rule ``report`` does this, one process less).
+    costs in time), shown at the end of the page.  ``base``: run the base scene once, to
+    draw it in the hydrograph envelope.
     """
-    # the base scene's run (numba and the kernel loaded, ~1 s of CPU) starts first, in a
-    # process of its own, so that it runs on the second core while this one reads the
-    # stores and imports matplotlib (issue 9)
-    base_job = start_base_run(study_path) if base and processes > 1 else None
-    try:
-        ds = S.load_verified(study_path)  # every chunk against its checksum, read once
-        # the indices of rule analyze: a damaged sobol.zarr is named before any drawing
-        given = S.open_zarr(sobol_path).load() if analysis is None else None
-        noise = S.open_zarr(noise_path).load() if noise_path else None
-        from solver.study.figures import _plt
-        from solver.study.noise import out_of_bounds
-
-        _plt()  # matplotlib, imported once here for every process that draws
-        with_base = base and ds.attrs.get("model", "debrisflow") == "debrisflow"
-        # the scene it ran is the one the verified store holds (else it is run again here)
-        early = base_job.result(ds.attrs["scene"]) if base_job is not None else None
-    finally:
-        if base_job is not None:
-            base_job.close()
+    ds = S.load_verified(study_path)  # every chunk against its checksum, read once
+    sob = S.open_zarr(sobol_path).load()
+    noise = S.open_zarr(noise_path).load() if noise_path else None
     out_html = Path(out_html)
     out_html.parent.mkdir(parents=True, exist_ok=True)
     fdir = Path(figures_dir) if figures_dir else out_html.parent / "figures"
@@ -583,43 +450,17 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
     prob = S.load_problem(ds)
     stats = run_stats(ds)
     name = ds.attrs.get("study", "study")
-
-    def envelope():  # the base scene run once, then drawn with the samples
-        if not with_base:
-            return fig_envelope(ds, None)
-        return fig_envelope(ds, early if early is not None else base_run(ds))
-
-    # the study's own pieces (the indices are not needed for them) first: the bounds check
-    # in one piece per process (it builds every sample's scene, ~0.4 ms each: 2.4 s of the
-    # 6144-run default study, which as the last piece kept the report waiting after the
-    # figures of the indices, issue 9), then the longest first (benchmarks/report_figures.py): the scatter plots, the envelope
-    # (and its base run, where the early one did not run), the run statistics
-    outputs = json.loads(ds.attrs["outputs"])  # the outputs the indices are of (analyze's)
-    bound_parts = np.array_split(np.arange(ds.sizes["sample"]), max(1, processes))
-    study_work = {f"bounds_{k}": (lambda part=part: out_of_bounds(ds, str(study_path), part))
-                  for k, part in enumerate(bound_parts)}
-    study_work.update({f"scatter_{o}": (lambda o=o: png(fig_scatter(ds, o),
-                                                        fdir / f"scatter_{o}.png"))
-                       for o in outputs})
-    study_work["envelope"] = lambda: png(envelope(), fdir / "envelope.png")
-    study_work["runstats"] = lambda: png(fig_runstats(ds), fdir / "runstats.png")
-    pieces = _Work(processes)
-    try:
-        pieces.start(study_work)
-        if analysis is not None:  # the indices, here, while the study's figures are drawn
-            from solver.study.analyze import analyze_loaded
-
-            analyze_loaded(ds, noise, study_path, sobol_path, log=log, **analysis)
-        # computed here, read back as written: the page is the one rule analyze's gives
-        sob = given if analysis is None else S.open_zarr(sobol_path).load()
-        emu = sob.attrs.get("study_method") == "emulator"
-        with_convergence = not emu or "n_train" in sob.coords
-        for k in ("s2", "convergence", "indices"):  # the longest first
-            if k != "convergence" or with_convergence:
-                pieces.submit(k, _sobol_figure, k, sob, fdir / f"{k}.png")
-        done = pieces.results()
-    finally:
-        pieces.close()
+    with_base = base and ds.attrs.get("model", "debrisflow") == "debrisflow"
+    viol = out_of_bounds(ds, str(study_path))
+    emu = sob.attrs.get("study_method") == "emulator"
+    with_convergence = not emu or "n_train" in sob.coords
+    done = {k: png(fig(sob), fdir / f"{k}.png") for k, fig in SOBOL_FIGURES.items()
+            if k != "convergence" or with_convergence}
+    for o in json.loads(ds.attrs["outputs"]):  # the outputs the indices are of
+        done[f"scatter_{o}"] = png(fig_scatter(ds, o), fdir / f"scatter_{o}.png")
+    done["envelope"] = png(fig_envelope(ds, base_run(ds) if with_base else None),
+                           fdir / "envelope.png")
+    done["runstats"] = png(fig_runstats(ds), fdir / "runstats.png")
     whiskers = ("the half-width of the interval over the emulator's posterior paths and "
                 "the bootstrap (its ends: the index table)" if emu
                 else "the bootstrap confidence interval")
@@ -653,8 +494,6 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
                      "no extra run), with a quarter of the paths and no optimiser restarts "
                      "below the full budget."))
     figs.append(("runstats", "Run statistics", ""))
-    # the pieces' lists, each sorted by sample, in the order of their samples
-    viol = [v for k in range(len(bound_parts)) for v in done[f"bounds_{k}"]]
     parts = [(key, title, done[key], caption) for key, title, caption in figs]
     D = prob["num_vars"]
     t_end = float(ds.attrs.get("t_end", np.nan))
@@ -780,33 +619,17 @@ def yaml_name(ds):
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m solver.study.report")
     p.add_argument("--study", required=True)
-    p.add_argument("--sobol", required=True)
+    p.add_argument("--sobol", required=True, help="sobol.zarr (rule analyze's)")
     p.add_argument("--out", required=True, help="report.html")
     p.add_argument("--figures", default=None, help="folder for the PNG files")
-    p.add_argument("--noise", default=None, help="noise.zarr (the simulate job's noise runs): "
-                   "its failed runs")
+    p.add_argument("--noise", default=None, help="noise.zarr (rule noise's): its failed runs")
     p.add_argument("--accuracy", nargs="*", default=[],
                    help="folders written by `debrisflow accuracy` to include")
-    p.add_argument("--processes", type=int, default=1,
-                   help="processes that draw the figures (default 1)")
-    g = p.add_argument_group("the indices", "with --analyze, the Sobol indices are computed "
-                             "into --sobol first, as `python -m solver.study.analyze` does, "
-                             "while the study's own figures are drawn")
-    g.add_argument("--analyze", action="store_true", help="compute the indices into --sobol")
-    g.add_argument("--bootstrap", type=int, default=200)
-    g.add_argument("--conf-level", type=float, default=0.95)
-    g.add_argument("--emulator", default="", help="the config's study.emulator (JSON), for a "
-                   "study whose method is emulator (empty: the schema's defaults)")
     a = p.parse_args(argv)
-    analysis = None
-    if a.analyze:
-        analysis = {"num_resamples": a.bootstrap, "conf_level": a.conf_level,
-                    "emulator": json.loads(a.emulator) if a.emulator else None}
     try:
         build_report(a.study, a.sobol, a.out, a.figures,
                      log=lambda m: print(m, file=sys.stderr, flush=True),
-                     accuracy_dirs=a.accuracy, noise_path=a.noise, processes=a.processes,
-                     analysis=analysis)
+                     accuracy_dirs=a.accuracy, noise_path=a.noise)
     except S.StoreDamaged as e:
         print(f"report: {e}", file=sys.stderr)
         return e.exit_code
@@ -817,6 +640,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    from solver.teardown import quick_exit
-
-    quick_exit(main())
+    sys.exit(main())

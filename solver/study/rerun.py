@@ -20,15 +20,18 @@ from pathlib import Path
 
 import numpy as np
 
+from solver.dataset import provenance, write
 from solver.errors import InputError, RerunMismatch
 from solver.provenance import code_hash, versions
+from solver.simulate import run
+from solver.study import store as S
+from solver.study.config import scene_file_drift
+from solver.study.evaluate import scene_for
 
 
 def _open(store, sample=None):
     """The study store, its defining attributes and (with ``sample``) the chunks
     holding that sample verified against their checksums."""
-    from solver.study import store as S
-
     p = Path(store)
     if not p.exists():
         raise InputError("STUDY.zarr", str(store), "the study.zarr of a study "
@@ -60,10 +63,6 @@ def rerun(store, sample, out=None, log=None) -> dict:
     out : path or None
         Also write the run dataset (snapshots, hydrographs) to this zarr store.
     """
-    from solver.simulate import run
-    from solver.study import store as S
-    from solver.study.evaluate import scene_for
-
     if log is None:
         log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     ds = _open(store)
@@ -93,8 +92,6 @@ def rerun(store, sample, out=None, log=None) -> dict:
         log("rerun: the solver's source differs from the one that ran the study "
             f"(code hash {ds.attrs['code_hash']} -> {code_hash()})")
     if ds.attrs.get("scene_file"):
-        from solver.study.config import scene_file_drift
-
         drift = scene_file_drift(ds.attrs["scene"], ds.attrs["scene_file"],
                                  json.loads(ds.attrs.get("scene_overrides") or "{}"))
         if drift:
@@ -102,12 +99,8 @@ def rerun(store, sample, out=None, log=None) -> dict:
     log(f"rerun: sample {i} of {n} (status {status!r}): "
         + ", ".join(f"{k} = {v!r}" for k, v in zip(names, row)))
     scene = scene_for(ds.attrs["scene"], names, row)
-    if out:
-        import solver.dataset  # noqa: F401  (import errors before computing)
     result = run(scene)
     if out:
-        from solver.dataset import provenance, write
-
         attrs = provenance(scene, command=f"debrisflow rerun {store} {i}")
         attrs.update(study_store=str(store), study_sample=i)
         write(result, out, attrs)

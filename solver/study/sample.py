@@ -17,11 +17,25 @@ same numbers whatever the other columns' distributions are (tested).
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
 import sys
+from pathlib import Path
 
 import numpy as np
+from SALib.sample import sobol
+from SALib.util import scale_samples
+from scipy.stats import qmc
 
-from solver.study.config import MAX_RUNS, n_runs, salib_problem
+from solver.study.config import (
+    MAX_RUNS,
+    n_runs,
+    resolved_scene,
+    salib_problem,
+    scene_sha256,
+)
+from solver.study.config import problem as study_problem
 
 #: how far (relative to the width of its bounds) an inverse CDF's round-off may put a
 #: non-uniform sample outside [low, high] before it is clipped back; more is an error
@@ -41,8 +55,6 @@ def sample(problem: dict, N: int, second_order: bool, seed: int) -> np.ndarray:
 
     At most :data:`solver.study.config.MAX_RUNS` rows (the config check says so
     first, with the key; this guards direct calls)."""
-    from SALib.sample import sobol
-
     if isinstance(N, bool) or not isinstance(N, (int, np.integer)):
         raise ValueError(f"N = {N!r}: an integer power of two is needed for the Sobol sequence")
     if N < 1 or N & (N - 1):
@@ -87,9 +99,6 @@ def design(problem: dict, runs: int, seed: int, kind: str = "sobol") -> np.ndarr
     through SALib's own scaling (``SALib.util.scale_samples``: the bounds, or each
     distribution's inverse CDF, exactly as :func:`sample` maps its sequence) and the same
     clipping of inverse-CDF round-off to [low, high]."""
-    from scipy.stats import qmc
-    from SALib.util import scale_samples
-
     D = problem["num_vars"]
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 2:
         raise ValueError(f"runs = {runs!r}: an integer >= 2 is needed for a design")
@@ -140,8 +149,6 @@ def study_spec(cfg: dict, model: str = "debrisflow") -> dict:
     :func:`solver.study.config.study_scene_drift` can tell a rerun whether the
     file now differs.
     """
-    from solver.study.config import problem, resolved_scene, scene_sha256
-
     st = cfg["study"]
     scene_yaml, scene_path = "", None
     if model == "debrisflow":
@@ -151,7 +158,7 @@ def study_spec(cfg: dict, model: str = "debrisflow") -> dict:
         "name": st["name"], "model": model, "scene": st["scene"],
         "scene_overrides": st.get("scene_overrides") or {},
         "scene_file": scene_path, "scene_sha256": scene_sha256(scene_yaml) if scene_path else None,
-        "scene_yaml": scene_yaml, "problem": problem(cfg), "N": int(st["samples"]),
+        "scene_yaml": scene_yaml, "problem": study_problem(cfg), "N": int(st["samples"]),
         "seed": int(st["seed"]), "second_order": bool(st["second_order"]),
         "outputs": list(st["outputs"]), "chunk": int(st["chunk"]),
         "bootstrap": int(st["bootstrap"]), "conf_level": float(st["conf_level"]),
@@ -201,10 +208,6 @@ def write_sample(spec: dict, X: np.ndarray, samples_csv, spec_json) -> None:
     """``samples.csv`` (:func:`write_csv`) and ``study.json``, each written aside and
     renamed into place (the study runner writes them when its runs are done: a study
     stopped before leaves none behind for Snakemake to call incomplete)."""
-    import json
-    import os
-    from pathlib import Path
-
     for path, write in ((Path(samples_csv), lambda p: write_csv(p, spec["problem"], X)),
                         (Path(spec_json),
                          lambda p: p.write_text(json.dumps(spec, indent=1) + "\n"))):
@@ -217,12 +220,7 @@ def write_sample(spec: dict, X: np.ndarray, samples_csv, spec_json) -> None:
 def main(argv=None) -> int:
     """Rule ``sample``: ``python -m solver.study.sample --study JSON --dask JSON --samples
     samples.csv --spec study.json``, the config's ``study`` and ``dask`` sections as the
-    workflow validated them (a shell command, not a ``run:`` block: Snakemake runs a
-    ``run:`` block by starting a whole new Snakemake, which reads the workflow again:
-    ~2 s of a 768-run study's fixed cost, issue 9)."""
-    import argparse
-    import json
-
+    workflow validated them."""
     p = argparse.ArgumentParser(prog="python -m solver.study.sample",
                                 description="the study's parameter matrix and spec")
     p.add_argument("--study", required=True, help="the config's study section (JSON), "
@@ -237,6 +235,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from solver.teardown import quick_exit
-
-    quick_exit(main())
+    sys.exit(main())

@@ -4,11 +4,19 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
+
+from distributed import Client, LocalCluster
+
+from solver.study.config import check_study, validate_config
+from solver.study.evaluate import SINGLE_THREAD_ENV
+from solver.study.sample import sample, study_spec
 
 #: a scene small enough for tests: 200 cells, 8 s (the flume surge reaches 67 m by ~7 s)
 TINY_SCENE = {"numerics.cells": 200, "numerics.t_end": 8.0, "output.times": [1.0, 4.0]}
@@ -44,9 +52,6 @@ def tiny_config(name="tiny", N=8, chunk=16, seed=7, workers=2, scene_overrides=N
 
 def prepared(cfg: dict):
     """(spec, X) of a config: validated, checked and sampled."""
-    from solver.study.config import check_study, validate_config
-    from solver.study.sample import sample, study_spec
-
     cfg = validate_config(cfg)
     check_study(cfg)
     spec = study_spec(cfg)
@@ -64,10 +69,6 @@ def loopback_cluster(workers=2, folder=None, timeout=60.0):
 
     Yields the scheduler address; stops every process it started (by its pid).
     """
-    import tempfile
-
-    from solver.study.evaluate import SINGLE_THREAD_ENV
-
     tmp = Path(folder or tempfile.mkdtemp(prefix="dask-loopback-"))
     sfile = tmp / "scheduler.json"
     env = dict(os.environ, **SINGLE_THREAD_ENV)
@@ -93,8 +94,6 @@ def loopback_cluster(workers=2, folder=None, timeout=60.0):
                 [_bin("dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
                  "--host", "127.0.0.1", "--no-dashboard", "--name", f"loopback-{i}"],
                 stdout=log, stderr=subprocess.STDOUT, env=env))
-        from distributed import Client
-
         with Client(address, timeout="30s") as c:
             c.wait_for_workers(workers, timeout=timeout)
         yield address
@@ -116,12 +115,6 @@ def loopback_cluster(workers=2, folder=None, timeout=60.0):
 def local_client(workers=1):
     """A dask client of a local cluster of ``workers`` single-threaded worker processes, as
     the runner starts one (:data:`solver.study.evaluate.SINGLE_THREAD_ENV`), closed after."""
-    import logging
-
-    from distributed import Client, LocalCluster
-
-    from solver.study.evaluate import SINGLE_THREAD_ENV
-
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            dashboard_address=None, env=dict(SINGLE_THREAD_ENV),
                            silence_logs=logging.ERROR)

@@ -54,6 +54,11 @@ R = f"results/{STUDY}"
 DASK = CFG["dask"]
 ADDRESS = DASK.get("scheduler_address") or ""
 DASHBOARD = DASK.get("dashboard") or ""
+# the dask cluster of rules simulate and noise, as their commands take it
+CLUSTER_ARGS = " ".join([f"--workers {DASK['workers']}",
+                         f"--threads-per-worker {DASK['threads_per_worker']}"]
+                        + ([f"--scheduler-address {shlex.quote(ADDRESS)}"] if ADDRESS else [])
+                        + ([f"--dashboard {shlex.quote(DASHBOARD)}"] if DASHBOARD else []))
 # Snakemake threads = the local cluster's cores, so `-j2` does not oversubscribe; an
 # external cluster's workers are not on Snakemake's cores.
 SIM_THREADS = 1 if ADDRESS else DASK["workers"] * DASK["threads_per_worker"]
@@ -69,9 +74,8 @@ DONE = {k: study_markers.marker(v) for k, v in STORE.items()}
 # dataset was deleted: the job runs again
 study_markers.drop_stale([(DONE[k], STORE[k]) for k in STORE])
 study_markers.drop_orphan_summaries(f"{R}/samples")
-# the analysis's settings, as the analyze and report commands take them (a change reruns
-# whichever job makes the indices); the emulator's only for an emulator study (a Saltelli
-# study's command, and so its rerun triggers, are what they were)
+# the analysis's settings, as the analyze command takes them (a change reruns it); the
+# emulator's only for an emulator study
 ANALYSIS_ARGS = (f"--bootstrap {CFG['study']['bootstrap']} --conf-level {CFG['study']['conf_level']}"
                  + (f" --emulator {shlex.quote(json.dumps(CFG['study']['emulator']))}"
                     if CFG["study"]["method"] == "emulator" else ""))

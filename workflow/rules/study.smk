@@ -1,21 +1,17 @@
-# The study's rules: input/output/log/params/threads and one call each.
+# The study's rules: one step each, with its input, output, log, benchmark and one command.
+#
+# The stores (study.zarr, noise.zarr, sobol.zarr) are not outputs themselves: each rule
+# declares the store's marker <store>.done (workflow/rules/common.smk, DONE), the next
+# rules take the marker as input and the store's path as a param.
 import json
 from pathlib import Path
 
 
-# `snakemake -j2 results/<study>/samples.csv` (or `sample`): the matrix alone, by rule
-# sample; the study itself (`snakemake -j2`) gets it from rule simulate, whose runner
-# samples while its cluster starts (issue 9: one job, its process and imports less). Both
-# write the same samples.csv and study.json; where a target could come from either,
-# sample makes it.
-ruleorder: sample > simulate
-
-
 rule sample:
-    # A study follows its scene: the scene file is an input (edited -> newer) and the hash
-    # of the resolved scene (file, scene_overrides, solver defaults) a param, so any change
-    # re-samples (Snakemake's params trigger); the same in rule simulate, which samples
-    # the study's own matrix.
+    # The study's matrix (SALib's scrambled Sobol sequence, or the emulator's design) and
+    # its spec. A study follows its scene: the scene file is an input (edited -> newer) and
+    # the hash of the resolved scene (file, scene_overrides, solver defaults) a param, so
+    # any change re-samples (Snakemake's params trigger).
     input:
         scene=SCENE["file"],
     output:
@@ -34,49 +30,25 @@ rule sample:
     conda:
         ENV
     shell:
-        # a command, not a run: block (Snakemake starts a new Snakemake for one: ~2 s)
         "python -m solver.study.sample --study {params.study:q} --dask {params.dask:q} "
         "--samples {output.samples:q} --spec {output.spec:q} 2>&1 | tee {log:q}"
 
 
 rule simulate:
-    # The study's matrix (as rule sample writes it, sampled while the cluster starts), its
-    # runs on dask into study.zarr, then on the same cluster its numerical noise
-    # (solver/study/noise.py) into noise.zarr: M study samples rerun as stored and with
-    # every input moved by a relative step, 2 M or 3 M runs, timed in the noise log. One job,
-    # so the local cluster starts and its workers warm up once (issue 9: a second job for
-    # the noise started a second cluster, 3-4 s); runs already in the stores for this
-    # study and these settings are not rerun (`--forcerun simulate` recomputes nothing).
+    # The matrix's runs on dask into study.zarr; a study stopped (Ctrl-C, kill -9 of
+    # Snakemake) resumes from its finished chunks, and runs already in the store for this
+    # study are not rerun (`--forcerun simulate` recomputes nothing).
     input:
-        scene=SCENE["file"],
+        samples=rules.sample.output.samples,
+        spec=rules.sample.output.spec,
     output:
-        samples=f"{R}/samples.csv",
-        spec=f"{R}/study.json",
-        # the markers of study.zarr and noise.zarr (workflow/rules/common.smk), written once
-        # they are
-        study=DONE["study"],
-        noise=DONE["noise"],
+        DONE["study"],
     threads: SIM_THREADS
     params:
-        # any change of the study's settings or its resolved scene reruns it (as rule
-        # sample): the validated sections, as JSON for the command
-        study=json.dumps(CFG["study"]),
-        dask=json.dumps(CFG["dask"]),
-        scene_sha256=SCENE["sha256"],
-        # the stores' paths, from their markers (solver/study/markers.py)
-        store=lambda wc, output: study_markers.store_of(output.study),
-        noise_store=lambda wc, output: study_markers.store_of(output.noise),
-        workers=DASK["workers"],
-        tpw=DASK["threads_per_worker"],
-        address=f"--scheduler-address {ADDRESS}" if ADDRESS else "",
-        dashboard=f"--dashboard {DASHBOARD}" if DASHBOARD else "",
-        noise_samples=CFG["study"]["noise"]["samples"],
-        noise_step=CFG["study"]["noise"]["relative_step"],
-        noise_method=CFG["study"]["noise"]["method"],
+        store=lambda wc, output: study_markers.store_of(output[0]),
+        cluster=CLUSTER_ARGS,
     log:
-        # the job's whole output (the noise lines too); the noise lines alone
-        simulate=f"{R}/logs/simulate.log",
-        noise=f"{R}/logs/noise.log",
+        f"{R}/logs/simulate.log",
     benchmark:
         f"{R}/benchmarks/simulate.tsv"
     conda:
@@ -84,26 +56,44 @@ rule simulate:
     shell:
         # --watch-pid $PPID: $PPID is Snakemake itself (the shell's parent), so the runner
         # and its dask workers stop when Snakemake dies, even by kill -9 (never orphans)
-        "python -m solver.study.runner --study {params.study:q} --dask {params.dask:q} "
-        "--spec {output.spec:q} --samples {output.samples:q} "
-        "--out {params.store:q} --workers {params.workers} --threads-per-worker {params.tpw} "
-        "{params.address} {params.dashboard} --watch-pid $PPID "
-        "--noise-out {params.noise_store:q} --noise-samples {params.noise_samples} "
-        "--noise-relative-step {params.noise_step} --noise-method {params.noise_method} "
-        "--noise-log {log.noise:q} 2>&1 | tee {log.simulate:q}; "
-        "python -m solver.study.markers {params.store:q} {output.study:q} "
-        "{params.noise_store:q} {output.noise:q}"
+        "python -m solver.study.runner --spec {input.spec:q} "
+        "--samples {input.samples:q} --out {params.store:q} {params.cluster} "
+        "--watch-pid $PPID 2>&1 | tee {log:q}; "
+        "python -m solver.study.markers {params.store:q} {output:q}"
 
 
-# `snakemake -j2 results/<study>/sobol.zarr.done` (or `analyze`): the indices alone, by
-# rule analyze; the study itself (`snakemake -j2`) gets them from rule report, which
-# computes them in its own process while it draws the study's figures (issue 9: one
-# process and its imports less, and the second core busy while SALib runs). Both write
-# the same sobol.zarr; where a target could come from either, analyze makes it.
-ruleorder: analyze > report
+rule noise:
+    # The study's numerical noise (solver/study/noise.py): M study samples rerun as stored
+    # and with every input moved by a relative step, 2 M or 3 M runs, on a dask cluster of
+    # its own; a noise.zarr that already holds these runs is kept (nothing rerun).
+    input:
+        DONE["study"],
+    output:
+        DONE["noise"],
+    threads: SIM_THREADS
+    params:
+        study=lambda wc, input: study_markers.store_of(input[0]),
+        store=lambda wc, output: study_markers.store_of(output[0]),
+        samples=CFG["study"]["noise"]["samples"],
+        step=CFG["study"]["noise"]["relative_step"],
+        method=CFG["study"]["noise"]["method"],
+        cluster=CLUSTER_ARGS,
+    log:
+        f"{R}/logs/noise.log",
+    benchmark:
+        f"{R}/benchmarks/noise.tsv"
+    conda:
+        ENV
+    shell:
+        "python -m solver.study.noise --study {params.study:q} "
+        "--out {params.store:q} --samples {params.samples} --relative-step {params.step} "
+        "--method {params.method} {params.cluster} --watch-pid $PPID 2>&1 | tee {log:q}; "
+        "python -m solver.study.markers {params.store:q} {output:q}"
 
 
 rule analyze:
+    # The Sobol indices (SALib, or the emulator's) with their intervals, and the noise's
+    # share of each output's variance, into sobol.zarr.
     input:
         study=DONE["study"],
         noise=DONE["noise"],
@@ -121,30 +111,28 @@ rule analyze:
     conda:
         ENV
     shell:
-        "python -m solver.study.analyze --study {params.study:q} --noise {params.noise:q} "
-        "--out {params.store:q} {params.analysis} "
-        "2>&1 | tee {log:q}; python -m solver.study.markers {params.store:q} {output:q}"
+        "python -m solver.study.analyze --study {params.study:q} "
+        "--noise {params.noise:q} --out {params.store:q} {params.analysis} 2>&1 | tee {log:q}; "
+        "python -m solver.study.markers {params.store:q} {output:q}"
 
 
 rule report:
+    # The self-contained page with its figures beside it.
     input:
         study=DONE["study"],
         noise=DONE["noise"],
+        sobol=DONE["sobol"],
         # what accuracy costs in time (workflow/rules/accuracy.smk), shown in the report
         accuracy=ACCURACY_REPORT if CFG["study"].get("accuracy_in_report", True) else [],
     output:
         html=report(REPORT, caption="../report/report.rst", category="Study"),
         figures=directory(f"{R}/figures"),
-        sobol=DONE["sobol"],
     params:
         study=lambda wc, input: study_markers.store_of(input.study),
         noise=lambda wc, input: study_markers.store_of(input.noise),
-        sobol=lambda wc, output: study_markers.store_of(output.sobol),
-        analysis=ANALYSIS_ARGS,
+        sobol=lambda wc, input: study_markers.store_of(input.sobol),
         accuracy_dirs=lambda wc, input: " ".join(sorted({str(Path(f).parent)
                                                         for f in input.accuracy})),
-    # its figures are drawn by this many processes (nothing else runs at the end of a study)
-    threads: 2
     log:
         f"{R}/logs/report.log",
     benchmark:
@@ -153,10 +141,8 @@ rule report:
         ENV
     shell:
         "python -m solver.study.report --study {params.study:q} --noise {params.noise:q} "
-        "--sobol {params.sobol:q} --analyze {params.analysis} --out {output.html:q} "
-        "--figures {output.figures:q} --accuracy {params.accuracy_dirs} "
-        "--processes {threads} 2>&1 | tee {log:q}; "
-        "python -m solver.study.markers {params.sobol:q} {output.sobol:q}"
+        "--sobol {params.sobol:q} --out {output.html:q} --figures {output.figures:q} "
+        "--accuracy {params.accuracy_dirs} 2>&1 | tee {log:q}"
 
 
 rule sample_run:
@@ -177,6 +163,8 @@ rule sample_run:
         store=lambda wc, output: str(Path(output.summary).with_suffix(".zarr")),
     log:
         f"{R}/logs/sample_{{n}}.log",
+    benchmark:
+        f"{R}/benchmarks/sample_{{n}}.tsv"
     conda:
         ENV
     shell:
