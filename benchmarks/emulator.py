@@ -154,7 +154,7 @@ def main(argv=None):
                       f"{e['RMSE'].values[o, g]:.3g} {unit:2s}  {str(ranks):13s}  {within}")
     print("\nthe smallest budget at which every gauge agrees (ranking / total indices):")
     for out in outs:
-        def first(k):
+        def first(k, out=out):
             ok = [n for n in budgets
                   if all(verdict[(out, g, m)][k] for g in range(len(gauges))
                          for m in budgets if m >= n)]

@@ -100,7 +100,7 @@ def main(argv=None):
         print(f"{s}: all figures, CPU {sums[s]:.3f} s (median of the rounds' sums)")
     if "against" in sums:
         pairs = [sum(v[0] for v in t.values()) / sum(v[0] for v in g.values())
-                 for t, g in zip(runs["this"], runs["against"])]
+                 for t, g in zip(runs["this"], runs["against"], strict=False)]
         print("ratio this / against (CPU of all figures), per round: "
               + ", ".join(f"{x:.2f}" for x in pairs)
               + f"; median {statistics.median(pairs):.2f}; of the medians "

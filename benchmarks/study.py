@@ -94,7 +94,7 @@ def main(argv=None):
           f" D = {spec['problem']['num_vars']}, N = {a.N}: {X.shape[0]} runs in chunks of "
           f"{spec['chunk']}; {os.cpu_count()} cores")
     results = {1: [], 2: []}
-    for rep in range(a.repeat):
+    for _ in range(a.repeat):
         for w in (1, 2):
             r = measure(spec, X, w, folder, log)
             results[w].append(r)

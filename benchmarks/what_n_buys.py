@@ -98,8 +98,10 @@ def main(argv=None):
                 ratio = abs(A["ST"][j] - B["ST"][j]) / conf if conf > 0 else np.nan
                 worst.append((ratio, o, gx, names[j]))
                 print(f"{o:13s} {gx:5.0f}m {names[j]:13s} "
-                      f"{A['S1'][j]:6.3f}±{A['S1_conf'][j]:5.3f} {B['S1'][j]:6.3f}±{B['S1_conf'][j]:5.3f} "
-                      f"{A['ST'][j]:6.3f}±{A['ST_conf'][j]:5.3f} {B['ST'][j]:6.3f}±{B['ST_conf'][j]:5.3f} "
+                      f"{A['S1'][j]:6.3f}±{A['S1_conf'][j]:5.3f} "
+                      f"{B['S1'][j]:6.3f}±{B['S1_conf'][j]:5.3f} "
+                      f"{A['ST'][j]:6.3f}±{A['ST_conf'][j]:5.3f} "
+                      f"{B['ST'][j]:6.3f}±{B['ST_conf'][j]:5.3f} "
                       f"{ratio:10.2f}")
     worst.sort(key=lambda r: -np.nan_to_num(r[0]))
     r = worst[0]

@@ -173,14 +173,15 @@ def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
     names = prob["names"]
     D = len(names)
     gauges = ds["gauge"].values
-    G, O = gauges.size, len(outputs)
-    shape1, shape2 = (O, G, D), (O, G, D, D)
+    G, nout = gauges.size, len(outputs)
+    shape1, shape2 = (nout, G, D), (nout, G, D, D)
     res = {k: np.full(shape1, np.nan) for k in ("S1", "S1_conf", "ST", "ST_conf")}
     res.update({k: np.full(shape2, np.nan) for k in ("S2", "S2_conf")})
-    constant = np.zeros((O, G), dtype=bool)
-    variance = np.zeros((O, G))
+    constant = np.zeros((nout, G), dtype=bool)
+    variance = np.zeros((nout, G))
     sizes = convergence_sizes(N)
-    conv = {k: np.full((len(sizes), O, G, D), np.nan) for k in ("S1", "S1_conf", "ST", "ST_conf")}
+    conv = {k: np.full((len(sizes), nout, G, D), np.nan)
+            for k in ("S1", "S1_conf", "ST", "ST_conf")}
     reached = ds["reached"].values
     censored = (~reached).sum(axis=0).astype(np.int64)
 
@@ -188,7 +189,7 @@ def analyze_dataset(ds, *, num_resamples=200, conf_level=0.95, store_path=None,
         return (f"{out} at gauge {gauge:g} m", f", {num_resamples} bootstrap resamples, "
                 f"convergence over N = {sizes[0]}..{sizes[-1]}")
 
-    for o, out, g, Y in each_output_at_each_gauge(ds, outputs, log, describe):
+    for o, _, g, Y in each_output_at_each_gauge(ds, outputs, log, describe):
         r = sobol_indices(prob, Y, N=N, second_order=so, seed=seed,
                           num_resamples=num_resamples, conf_level=conf_level)
         for k in res:
@@ -372,7 +373,8 @@ def _noise_vars(noise, ds, outputs, num_resamples, conf_level, seed, log):
     if noise.attrs.get("study_fingerprint") != ds.attrs.get("fingerprint"):
         raise NoiseMismatch(
             "analyze: the noise store is of another study (its study_fingerprint "
-            f"{noise.attrs.get('study_fingerprint')!r}, the study's {ds.attrs.get('fingerprint')!r})"
+            f"{noise.attrs.get('study_fingerprint')!r}, the study's "
+            f"{ds.attrs.get('fingerprint')!r})"
             ": rerun the simulate job, which remeasures it (snakemake -j2 --forcerun simulate)")
     if log and int((~noise["base_equal"].values).sum()):
         log(f"analyze: {int((~noise['base_equal'].values).sum())} noise base runs differ from "

@@ -63,7 +63,7 @@ def unit_inputs(problem: dict, X) -> np.ndarray:
     X = np.asarray(X, dtype=float)
     dists = problem.get("distributions") or [{"dist": "uniform"}] * problem["num_vars"]
     Z = np.empty_like(X)
-    for j, ((lo, hi), d) in enumerate(zip(problem["bounds"], dists)):
+    for j, ((lo, hi), d) in enumerate(zip(problem["bounds"], dists, strict=False)):
         if d["dist"] == "log_uniform":
             Z[:, j] = (np.log(X[:, j]) - np.log(lo)) / (np.log(hi) - np.log(lo))
         else:
@@ -181,11 +181,11 @@ def path_indices(Ypaths, D: int, second_order: bool, *, bootstrap: int, conf_lev
     for _ in range(int(bootstrap)):
         r = rng.integers(0, n, n)
         got = saltelli_indices(A[r], AB[r], None if BA is None else BA[r], B[r], second_order)
-        for k, v in zip(("S1", "ST", "S2"), got):
+        for k, v in zip(("S1", "ST", "S2"), got, strict=False):
             boots[k].append(v)
     q = (0.5 - conf_level / 2, 0.5 + conf_level / 2)
     out = {}
-    for k, v in zip(("S1", "ST", "S2"), full):
+    for k, v in zip(("S1", "ST", "S2"), full, strict=False):
         allv = np.stack(boots[k], axis=-1)  # (..., paths, bootstrap)
         lo, hi = np.quantile(allv, q, axis=(-2, -1))
         out[k] = np.mean(v, axis=-1)
@@ -261,24 +261,25 @@ def analyze_emulator(ds, settings: dict, *, num_resamples=200, conf_level=0.95, 
     seed = int(ds.attrs["seed"])
     outputs = json.loads(ds.attrs["outputs"])
     gauges = ds["gauge"].values
-    O, G = len(outputs), gauges.size
+    nout, G = len(outputs), gauges.size
     X = np.stack([ds[n].values for n in names], axis=1).astype(float)
     runs = X.shape[0]
     Xmc = sample(dict(prob), int(settings["mc_samples"]), so, seed)
     keys1 = [f"{k}{s}" for k in ("S1", "ST") for s in ("", "_conf", "_low", "_high",
                                                         "_sd_emulator", "_sd_mc")]
     keys2 = [f"S2{s}" for s in ("", "_conf", "_low", "_high", "_sd_emulator", "_sd_mc")]
-    res = {k: np.full((O, G, D), np.nan) for k in keys1}
-    res.update({k: np.full((O, G, D, D), np.nan) for k in keys2})
-    q2, rmse = np.full((O, G), np.nan), np.full((O, G), np.nan)
-    constant = np.zeros((O, G), dtype=bool)
-    variance = np.zeros((O, G))
+    res = {k: np.full((nout, G, D), np.nan) for k in keys1}
+    res.update({k: np.full((nout, G, D, D), np.nan) for k in keys2})
+    q2, rmse = np.full((nout, G), np.nan), np.full((nout, G), np.nan)
+    constant = np.zeros((nout, G), dtype=bool)
+    variance = np.zeros((nout, G))
     kernels = {}
     nested = ds.attrs.get("design") == "sobol" and convergence
     sizes = [n for n in (2 ** k for k in range(4, 20)) if 4 * D <= n < runs] + [runs] \
         if nested else []
     sizes = sizes if len(sizes) > 1 else []  # one point is no trend
-    conv = {k: np.full((len(sizes), O, G, D), np.nan) for k in ("S1", "S1_conf", "ST", "ST_conf")}
+    conv = {k: np.full((len(sizes), nout, G, D), np.nan)
+            for k in ("S1", "S1_conf", "ST", "ST_conf")}
     def describe(out, gauge):
         return (f"emulator of {out} at gauge {gauge:g} m",
                 f": fit on {runs} runs, {settings['folds']}-fold CV, {settings['paths']} "

@@ -58,7 +58,8 @@ def _run_short(text: str) -> None:
 
 def scene_for(scene_yaml: str, names, row):
     """The Scene of one sample: the base scene with ``names`` set to ``row``."""
-    return load_scene(_parsed(scene_yaml), [(k, float(v)) for k, v in zip(names, row)])
+    return load_scene(_parsed(scene_yaml),
+                      [(k, float(v)) for k, v in zip(names, row, strict=False)])
 
 
 def gauge_layout(scene_yaml: str):
@@ -100,7 +101,10 @@ def run_chunk(model: str, scene_yaml: str, names, rows) -> dict:
         raise ValueError(f"model {model!r}: one of {MODELS}")
     gauges, gtime, t_end = gauge_layout(scene_yaml)
     out = empty_result(len(rows), gauges.size, gtime.size)
-    quiet = lambda msg: None
+
+    def quiet(msg):  # a worker's runs are short; the runner reports
+        pass
+
     for i, row in enumerate(rows):
         t0 = time.perf_counter()
         try:
@@ -110,7 +114,7 @@ def run_chunk(model: str, scene_yaml: str, names, rows) -> dict:
             out["status"][i] = f"failed: {type(e).__name__}: {e}"
             out["wall_time"][i] = time.perf_counter() - t0
             continue
-        except Exception as e:  # a bug, but the sample must not vanish
+        except Exception as e:  # noqa: BLE001  (a bug, but the sample must not vanish)
             out["status"][i] = f"failed: {type(e).__name__}: {e}"
             out["wall_time"][i] = time.perf_counter() - t0
             continue

@@ -72,10 +72,10 @@ def _coords(sob):
 def fig_indices(sob):
     plt = _plt()
     outs, gauges, params = _coords(sob)
-    O, G, D = len(outs), len(gauges), len(params)
-    fig, axes = plt.subplots(O, G, figsize=(3.4 * G, 2.8 * O), squeeze=False, sharey=True)
+    nout, G, D = len(outs), len(gauges), len(params)
+    fig, axes = plt.subplots(nout, G, figsize=(3.4 * G, 2.8 * nout), squeeze=False, sharey=True)
     x = np.arange(D)
-    for o in range(O):
+    for o in range(nout):
         for g in range(G):
             ax = axes[o, g]
             if bool(sob["constant"].values[o, g]):
@@ -115,7 +115,7 @@ def fig_s2(sob):
     below 0.07 look alike), with each value and its interval written in its cell."""
     plt = _plt()
     outs, gauges, params = _coords(sob)
-    O, G, D = len(outs), len(gauges), len(params)
+    nout, G, D = len(outs), len(gauges), len(params)
     S2 = sob["S2"].values
     finite = np.abs(S2[np.isfinite(S2)])
     vmax = max(float(finite.max()) if finite.size else 0.0, 0.01)
@@ -123,13 +123,13 @@ def fig_s2(sob):
     # enough (10.4 in, 1040 px, for 5 inputs and 3 gauges) that a page 760-1200 px wide
     # shows that text at 7-9 px (at 1.17 in a cell it was 19 in wide: 4 px at 800 px)
     cell = 0.6
-    fig = plt.figure(figsize=(cell * D * G + 1.4, cell * D * O + 0.9))
+    fig = plt.figure(figsize=(cell * D * G + 1.4, cell * D * nout + 0.9))
     # the colour bar in a column of its own, so that tight_layout lays the figure out in
     # one pass (constrained layout, which makes room for a bar taken from the axes, cost
     # 1.0-1.2 s against 0.70-0.77 s)
-    grid = fig.add_gridspec(O, G + 1, width_ratios=[1] * G + [0.06])
-    axes = np.array([[fig.add_subplot(grid[o, g]) for g in range(G)] for o in range(O)])
-    for o in range(O):
+    grid = fig.add_gridspec(nout, G + 1, width_ratios=[1] * G + [0.06])
+    axes = np.array([[fig.add_subplot(grid[o, g]) for g in range(G)] for o in range(nout)])
+    for o in range(nout):
         for g in range(G):
             ax = axes[o, g]
             m = S2[o, g]
@@ -225,13 +225,13 @@ def fig_envelope(ds, base=None):
 def fig_convergence(sob):
     plt = _plt()
     outs, gauges, params = _coords(sob)
-    O, G, D = len(outs), len(gauges), len(params)
+    nout, G, D = len(outs), len(gauges), len(params)
     emu = "n_train" in sob.coords  # an emulator's: fitted to the first n runs of its design
     n = sob["n_train" if emu else "n_base"].values
-    fig, axes = plt.subplots(O, G, figsize=(3.4 * G, 2.7 * O), squeeze=False, sharex=True,
+    fig, axes = plt.subplots(nout, G, figsize=(3.4 * G, 2.7 * nout), squeeze=False, sharex=True,
                              sharey=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for o in range(O):
+    for o in range(nout):
         for g in range(G):
             ax = axes[o, g]
             for j in range(D):
@@ -244,7 +244,7 @@ def fig_convergence(sob):
                 ax.plot(n, s1, ":", color=c, lw=0.9)
             ax.set_xscale("log", base=2)
             ax.set_title(f"{LABELS.get(outs[o], outs[o])}, gauge {float(gauges[g]):g} m")
-            if o == O - 1:
+            if o == nout - 1:
                 ax.set_xlabel("training runs (the design's first n)" if emu
                               else "base sample count N (runs = N (2D+2))")
             if g == 0:

@@ -4,9 +4,9 @@ A ``directory()`` output gets Snakemake's ``.snakemake_timestamp`` file inside i
 inside a zarr store that file is an object zarr does not know (a ``ZarrUserWarning`` at
 every open).  So the study's rules do not declare the stores as outputs: each declares a
 marker file beside its store -- ``study.zarr.done`` beside ``study.zarr`` -- written by
-``python -m solver.study.markers STORE MARKER [STORE MARKER ...]`` once the store is, and the next rules take
-the marker as input and the store's path as a param.  The stores keep the paths of
-docs/interface.md; the marker is the Snakemake target (``snakemake -j2
+``python -m solver.study.markers STORE MARKER [STORE MARKER ...]`` once the store is, and
+the next rules take the marker as input and the store's path as a param.  The stores keep
+the paths of docs/interface.md; the marker is the Snakemake target (``snakemake -j2
 results/<study>/study.zarr.done``, or the rule's name, ``snakemake -j2 simulate``).
 
 The marker holds the SHA-256 of the store's root ``zarr.json`` -- its consolidated
@@ -101,7 +101,7 @@ def main(argv=None) -> int:
         print("usage: python -m solver.study.markers STORE MARKER [STORE MARKER ...]",
               file=sys.stderr)
         return 2
-    for store, path in zip(args[0::2], args[1::2]):
+    for store, path in zip(args[0::2], args[1::2], strict=False):
         write(store, path)
     return 0
 

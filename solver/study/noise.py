@@ -181,18 +181,18 @@ def shares(noise_ds: xr.Dataset, study_ds: xr.Dataset, outputs, *, num_resamples
            conf_level=0.95, seed=1) -> dict:
     """The share, its interval and the counts per (output, gauge), as arrays.
 
-    Keys: ``noise_share``, ``noise_share_low``, ``noise_share_high`` (O, G);
-    ``noise_pairs_used`` (O, G), ``noise_failed`` (), ``noise_censored`` (G,):
+    Keys: ``noise_share``, ``noise_share_low``, ``noise_share_high`` (nout, G);
+    ``noise_pairs_used`` (nout, G), ``noise_failed`` (), ``noise_censored`` (G,):
     pairs with at least one censored arrival, ``noise_censored_mixed`` (G,): pairs
     where one run reached the gauge and the other did not.
     """
     G = study_ds.sizes["gauge"]
-    O = len(outputs)
+    nout = len(outputs)
     sets = _sets(noise_ds)
     ok = np.all([_status(noise_ds, f"{w}_status") == "ok" for w in sets], axis=0)
-    out = {k: np.full((O, G), np.nan) for k in ("noise_share", "noise_share_low",
+    out = {k: np.full((nout, G), np.nan) for k in ("noise_share", "noise_share_low",
                                                  "noise_share_high")}
-    out["noise_pairs_used"] = np.zeros((O, G), dtype=np.int64)
+    out["noise_pairs_used"] = np.zeros((nout, G), dtype=np.int64)
     rs = np.stack([noise_ds[f"{w}_reached"].values for w in sets])
     out["noise_censored"] = (np.any(~rs, axis=0) & ok[:, None]).sum(axis=0).astype(np.int64)
     mixed = np.any(rs, axis=0) & np.any(~rs, axis=0)
@@ -514,7 +514,7 @@ def out_of_bounds(ds: xr.Dataset, study_path="results/<study>/study.zarr", sampl
         rows = np.nonzero(ok)[0]  # the hydrographs of the checked runs alone
         h = ds["gauge_depth"].values[rows]
         neg = np.nanmin(np.where(np.isfinite(h), h, np.inf), axis=2) < 0
-        for r, g in zip(*np.nonzero(neg)):
+        for r, g in zip(*np.nonzero(neg), strict=False):
             add(rows[r], g, "gauge_depth (hydrograph minimum)", float(np.nanmin(h[r, g])),
                 ">= 0 m")
     out.sort(key=lambda d: (d["sample"], d["gauge"] if d["gauge"] is not None else -1))

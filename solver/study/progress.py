@@ -59,7 +59,7 @@ def each_output_at_each_gauge(ds, outputs, log, describe):
     pair (what, detail), as 'analyze: what (k/n)detail' and, from the second on, the time
     left (the Saltelli analysis and the emulator's both go through their outputs so)."""
     gauges = ds["gauge"].values
-    G, O = gauges.size, len(outputs)
+    G, nout = gauges.size, len(outputs)
     t0 = time.perf_counter()
     for o, out in enumerate(outputs):
         Yall = ds[out].values
@@ -67,7 +67,7 @@ def each_output_at_each_gauge(ds, outputs, log, describe):
             if log:
                 k = o * G + g
                 el = time.perf_counter() - t0
-                eta = f", ETA {el / k * (O * G - k):.0f} s" if k else ""
+                eta = f", ETA {el / k * (nout * G - k):.0f} s" if k else ""
                 what, detail = describe(out, gauges[g])
-                log(f"analyze: {what} ({k + 1}/{O * G}){detail}{eta}")
+                log(f"analyze: {what} ({k + 1}/{nout * G}){detail}{eta}")
             yield o, out, g, Yall[:, g]

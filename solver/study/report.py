@@ -107,7 +107,8 @@ def parameter_table(prob: dict) -> str:
     dists = prob.get("distributions") or [{"dist": "uniform"}] * prob["num_vars"]
     table = _table(["parameter (scene key)", "distribution", "low", "high", "units"],
                    [(n, distribution_text(d, units_of(n)), f"{b[0]:g}", f"{b[1]:g}",
-                     units_of(n)) for n, d, b in zip(prob["names"], dists, prob["bounds"])],
+                     units_of(n))
+                    for n, d, b in zip(prob["names"], dists, prob["bounds"], strict=False)],
                    left=2)
     if prob.get("distributions"):
         table += ("<p>The indices apportion each output's variance under these "
@@ -259,7 +260,7 @@ def noise_section(sob, noise=None) -> str:
                      "the share, as the study analyses them): " + ", ".join(
                          f"{int(c)} at {gx:g} m" + (f" ({int(m)} with one run reaching the "
                                                     "gauge and the other not)" if m else "")
-                         for c, m, gx in zip(cens, mixed, gauges) if c) + ".</p>")
+                         for c, m, gx in zip(cens, mixed, gauges, strict=False) if c) + ".</p>")
     if noise is not None:
         frows = []
         for which in ("base", "perturbed"):
@@ -521,14 +522,14 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
             ntxt = (pct(sh) + (" WARNING: above 1%" if sh > WARN_SHARE else "")) \
                 if has_noise else "not measured"
             for j, pn in enumerate(map(str, sob["parameter"].values)):
-                rows.append((LABELS.get(out, out), f"{gx:g} m", pn,
-                             f"{sob['S1'].values[o, g, j]:.3f} ± {sob['S1_conf'].values[o, g, j]:.3f}",
-                             f"{sob['ST'].values[o, g, j]:.3f} ± {sob['ST_conf'].values[o, g, j]:.3f}",
-                             ntxt))
+                s1, c1 = sob["S1"].values[o, g, j], sob["S1_conf"].values[o, g, j]
+                st_, ct = sob["ST"].values[o, g, j], sob["ST_conf"].values[o, g, j]
+                rows.append((LABELS.get(out, out), f"{gx:g} m", pn, f"{s1:.3f} ± {c1:.3f}",
+                             f"{st_:.3f} ± {ct:.3f}", ntxt))
     if emu:  # the interval's half-width: it may be asymmetric, so its ends too
-        for r, (o, g, j) in zip(range(len(rows)), [(o, g, j) for o in range(sob.sizes["output"])
-                                                     for g in range(sob.sizes["gauge"])
-                                                     for j in range(sob.sizes["parameter"])]):
+        ogj = [(o, g, j) for o in range(sob.sizes["output"]) for g in range(sob.sizes["gauge"])
+               for j in range(sob.sizes["parameter"])]
+        for r, (o, g, j) in zip(range(len(rows)), ogj, strict=False):
             rows[r] = rows[r][:5] + (f"[{sob['ST_low'].values[o, g, j]:.3f}, "
                                      f"{sob['ST_high'].values[o, g, j]:.3f}]",) + rows[r][5:]
     itab = _table(["output", "gauge", "parameter", "S1", "ST"]
@@ -548,13 +549,15 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
                          "run: its indices are undefined.</p>" for o, g in const)
     size = (f"an emulator of {st['runs']} runs (second order "
             f"{'on' if int(ds.attrs['second_order']) else 'off'})," if emu else
-            f"N = {ds.attrs['N']} (second order {'on' if int(ds.attrs['second_order']) else 'off'}),")
+            f"N = {ds.attrs['N']} "
+            f"(second order {'on' if int(ds.attrs['second_order']) else 'off'}),")
     body = [f"<h1>Sobol sensitivity study <code>{html.escape(name)}</code></h1>",
             f"<p>Scene <code>{html.escape(yaml_name(ds))}</code>, {D} parameters, "
             f"{size}"
             f" seed {ds.attrs['seed']}, {st['runs']} runs; outputs "
-            f"{', '.join(LABELS.get(o, o) + ' (' + OUTPUTS.get(o, '1') + ')' for o in map(str, sob['output'].values))}"
-            f" at gauges {', '.join(f'{g:g} m' for g in sob['gauge'].values)}.</p>",
+            + ", ".join(f"{LABELS.get(o, o)} ({OUTPUTS.get(o, '1')})"
+                        for o in map(str, sob["output"].values))
+            + f" at gauges {', '.join(f'{g:g} m' for g in sob['gauge'].values)}.</p>",
             ptab, cens_note, const_note, "<h2>Contents</h2><ul>"
             + ("<li><a href='#emulator'>The emulator and its validation</a></li>" if emu else "")
             + "<li><a href='#dominant'>What dominates each output</a></li>"

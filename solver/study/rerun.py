@@ -97,7 +97,7 @@ def rerun(store, sample, out=None, log=None) -> dict:
         if drift:
             log(f"rerun: note: {drift}")
     log(f"rerun: sample {i} of {n} (status {status!r}): "
-        + ", ".join(f"{k} = {v!r}" for k, v in zip(names, row)))
+        + ", ".join(f"{k} = {v!r}" for k, v in zip(names, row, strict=False)))
     scene = scene_for(ds.attrs["scene"], names, row)
     result = run(scene)
     if out:

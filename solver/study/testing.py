@@ -84,7 +84,8 @@ def loopback_cluster(workers=2, folder=None, timeout=60.0):
         t0 = time.time()
         while not sfile.exists() or not sfile.read_text().strip():
             if time.time() - t0 > timeout or procs[0].poll() is not None:
-                raise RuntimeError(f"dask scheduler did not start: {(tmp / 'scheduler.log').read_text()}")
+                raise RuntimeError("dask scheduler did not start: "
+                                   + (tmp / "scheduler.log").read_text())
             time.sleep(0.1)
         address = json.loads(sfile.read_text())["address"]
         for i in range(workers):
