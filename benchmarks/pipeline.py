@@ -18,11 +18,11 @@ and as medians:
   it (``simulate: 768 runs in 11.9 s wall``), and the same for the noise runs;
 * fixed cost = total - study fan-out, and the same
   less the noise runs' fan-out too (what is left that is not the solver running);
-* the fixed cost: Snakemake itself + sample + the cluster's start +
-  analyze + report (the rest of the simulate job -- its store, the workers' warm-up, the
-  noise runs, the cluster's close -- not counted; a checkout whose simulate job samples
-  and whose report job computes the indices has no sample or analyze job: what they did
-  is in those jobs' times, and the sampling within the simulate job is not counted);
+* the fixed cost: Snakemake itself + sample + the cluster's start + analyze + report
+  (the rest of the simulate job -- its store, the workers' warm-up, the cluster's close --
+  not counted; a checkout of an older layout, whose simulate job sampled and whose report
+  job computed the indices, has no sample or analyze job: what they did is in those
+  jobs' times);
 * the cluster's start and the workers' warm-up, where the logs say them.
 
 ``--accuracy`` then times the one-off accuracy jobs (``snakemake -j2 accuracy_all``: the

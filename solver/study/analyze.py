@@ -375,7 +375,7 @@ def _noise_vars(noise, ds, outputs, num_resamples, conf_level, seed, log):
             "analyze: the noise store is of another study (its study_fingerprint "
             f"{noise.attrs.get('study_fingerprint')!r}, the study's "
             f"{ds.attrs.get('fingerprint')!r})"
-            ": rerun the simulate job, which remeasures it (snakemake -j2 --forcerun simulate)")
+            ": run rule noise again, which remeasures it (snakemake -j2 --forcerun noise)")
     if log and int((~noise["base_equal"].values).sum()):
         log(f"analyze: {int((~noise['base_equal'].values).sum())} noise base runs differ from "
             "the stored study values: the solver changed since the study was run, or its runs "
@@ -482,7 +482,7 @@ def main(argv=None):
     p.add_argument("--out", required=True, help="sobol.zarr to write")
     p.add_argument("--bootstrap", type=int, default=200)
     p.add_argument("--conf-level", type=float, default=0.95)
-    p.add_argument("--noise", default=None, help="noise.zarr (the simulate job's noise runs): "
+    p.add_argument("--noise", default=None, help="noise.zarr (rule noise's runs): "
                    "the numerical share of each output's variance")
     p.add_argument("--emulator", default="", help="the config's study.emulator (JSON), for a "
                    "study whose method is emulator (empty: the schema's defaults)")
