@@ -15,8 +15,8 @@ import xarray as xr
 import zarr
 from distributed import Client, LocalCluster
 
-import solver.simulate
 from solver.errors import InputError, RerunMismatch, SimulationError
+from solver.study import evaluate
 from solver.study import store as S
 from solver.study.evaluate import SINGLE_THREAD_ENV, run_chunk
 from solver.study.rerun import rerun
@@ -171,7 +171,7 @@ def test_a_worker_that_dies_mid_study_loses_no_finished_sample(tmp_path, tiny, r
 
 def test_failed_sample_is_recorded_not_dropped(monkeypatch, tiny):
     spec, X = tiny
-    real = solver.simulate.run
+    real = evaluate.run  # the solver's run, as the chunk calls it
 
     names = spec["problem"]["names"]
 
@@ -181,7 +181,7 @@ def test_failed_sample_is_recorded_not_dropped(monkeypatch, tiny):
             raise SimulationError("the solution became non-finite at t = 0.5 s, x = 3 m")
         return real(scene, progress)
 
-    monkeypatch.setattr(solver.simulate, "run", flaky)
+    monkeypatch.setattr(evaluate, "run", flaky)
     r = run_chunk("debrisflow", spec["scene_yaml"], spec["problem"]["names"], X[:4])
     assert r["status"][2].startswith("failed: SimulationError: the solution became non-finite")
     assert [s for i, s in enumerate(r["status"]) if i != 2] == ["ok"] * 3
