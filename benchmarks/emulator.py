@@ -1,4 +1,4 @@
-"""The emulator against the full Saltelli study on the same model (issue 13).
+"""The emulator against the full Saltelli study on the same model.
 
 Runs the default study's box (config/config.yaml: scene, five parameters, seed) twice
 through the study's own runner (a local dask cluster, ``study.zarr``) and analysis:
@@ -154,7 +154,7 @@ def main(argv=None):
                       f"{e['RMSE'].values[o, g]:.3g} {unit:2s}  {str(ranks):13s}  {within}")
     print("\nthe smallest budget at which every gauge agrees (ranking / total indices):")
     for out in outs:
-        def first(k):
+        def first(k, out=out):
             ok = [n for n in budgets
                   if all(verdict[(out, g, m)][k] for g in range(len(gauges))
                          for m in budgets if m >= n)]

@@ -13,7 +13,7 @@ timed (the envelope is drawn without it): it is the solver's time, not the figur
 ``--against CHECKOUT`` times another checkout's figures (say an export of main) in a
 child process per round, alternating with this one's, so both see the same load; it
 prints both and the ratio of the sums (this / against).  The figures' CPU is what the
-report job spends beyond its imports, shared over its two processes (issue 9).
+report job spends beyond its imports.
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def main(argv=None):
         print(f"{s}: all figures, CPU {sums[s]:.3f} s (median of the rounds' sums)")
     if "against" in sums:
         pairs = [sum(v[0] for v in t.values()) / sum(v[0] for v in g.values())
-                 for t, g in zip(runs["this"], runs["against"])]
+                 for t, g in zip(runs["this"], runs["against"], strict=False)]
         print("ratio this / against (CPU of all figures), per round: "
               + ", ".join(f"{x:.2f}" for x in pairs)
               + f"; median {statistics.median(pairs):.2f}; of the medians "

@@ -1,6 +1,6 @@
 """Benchmark of the study's fan-out: parallel efficiency and overhead around the solver.
 
-    /opt/dfenv/bin/python benchmarks/study.py [--N 32] [--chunk 32] [--repeat 2]
+    python benchmarks/study.py [--N 32] [--chunk 32] [--repeat 2]
 
 Runs the default study's scene and parameters (config/config.yaml, full
 resolution) with base size N (N (2D + 2) runs) through the real path --
@@ -94,7 +94,7 @@ def main(argv=None):
           f" D = {spec['problem']['num_vars']}, N = {a.N}: {X.shape[0]} runs in chunks of "
           f"{spec['chunk']}; {os.cpu_count()} cores")
     results = {1: [], 2: []}
-    for rep in range(a.repeat):
+    for _ in range(a.repeat):
         for w in (1, 2):
             r = measure(spec, X, w, folder, log)
             results[w].append(r)
