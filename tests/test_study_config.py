@@ -186,9 +186,7 @@ def test_dashboard_needs_bokeh(monkeypatch):
 
 
 def test_dashboard_reaches_the_local_cluster_and_its_link_is_logged(monkeypatch):
-    import distributed
-
-    from solver.study import runner
+    from solver.study import cluster
 
     seen = {}
 
@@ -202,15 +200,15 @@ def test_dashboard_reaches_the_local_cluster_and_its_link_is_logged(monkeypatch)
         def __init__(self, cluster):
             pass
 
-    monkeypatch.setattr(distributed, "LocalCluster", FakeCluster)
-    monkeypatch.setattr(distributed, "Client", FakeClient)
+    monkeypatch.setattr(cluster, "LocalCluster", FakeCluster)
+    monkeypatch.setattr(cluster, "Client", FakeClient)
     logs = []
-    runner.make_client(2, 1, None, log=logs.append, dashboard=":8787")
+    cluster.make_client(2, 1, None, log=logs.append, dashboard=":8787")
     assert seen["dashboard_address"] == ":8787"
     assert any("dashboard at http://127.0.0.1:8787/status" in m for m in logs)
     seen.clear()
     logs.clear()
-    runner.make_client(2, 1, None, log=logs.append)
+    cluster.make_client(2, 1, None, log=logs.append)
     assert seen["dashboard_address"] is None and not any("dashboard" in m for m in logs)
 
 

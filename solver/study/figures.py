@@ -36,7 +36,7 @@ def pct(x) -> str:
 
 
 def units_of(name):
-    return S._units(name)
+    return S.units(name)
 
 
 def _plt():

@@ -295,13 +295,13 @@ def noise_dataset(study_ds, rows, Xb, Xp, sign, rb, rp, *, relative_step, seed, 
     dims = ("pair", "gauge")
     data = {}
     for j, n in enumerate(names):
-        data[f"base_{n}"] = (("pair",), Xb[:, j], {"units": S._units(n),
+        data[f"base_{n}"] = (("pair",), Xb[:, j], {"units": S.units(n),
                                                    "long_name": f"{n} of the study sample"})
         data[f"perturbed_{n}"] = (("pair",), Xp[:, j], {
-            "units": S._units(n), "long_name": f"{n} moved by {relative_step:g} of its value"})
+            "units": S.units(n), "long_name": f"{n} moved by {relative_step:g} of its value"})
         if Xm is not None:
             data[f"minus_{n}"] = (("pair",), Xm[:, j], {
-                "units": S._units(n), "long_name": f"{n} moved the other way"})
+                "units": S.units(n), "long_name": f"{n} moved the other way"})
     stored = {o: study_ds[o].values[rows] for o in outputs}
     equal = np.ones(M, dtype=bool)
     for which, r in (("base", rb), ("perturbed", rp)) + ((("minus", rm),) if rm else ()):
@@ -349,7 +349,7 @@ def write_store(ds: xr.Dataset, path) -> None:
     tmp = path.with_name(f".{path.name}.creating-{os.getpid()}")
     if tmp.exists():
         shutil.rmtree(tmp)
-    enc = {v: {"compressors": S._compressors()} for v in list(ds.data_vars) + list(ds.coords)}
+    enc = {v: {"compressors": S.compressors()} for v in list(ds.data_vars) + list(ds.coords)}
     write_dataset(ds, tmp, mode="w-", encoding=enc)
     if path.exists():
         shutil.rmtree(path)

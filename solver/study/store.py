@@ -165,7 +165,7 @@ def create(path, *, X, problem, N, seed, second_order, scene_yaml, gauges, gauge
     ds["status"] = ("sample", np.array([PENDING] * n, dtype=object), STATUS_ATTRS)
     enc["status"] = {"chunks": (min(chunk, n),)}
     for v in enc.values():
-        v["compressors"] = _compressors()
+        v["compressors"] = compressors()
 
     fp = fingerprint(model, scene_yaml, problem, N, seed, second_order, chunk, X, method)
     # Conventions, title, source, history (this command), versions, code_hash
@@ -227,7 +227,7 @@ def _strings(values) -> np.ndarray:
     return np.array([str(x) for x in np.asarray(values, dtype=object)], dtype=str)
 
 
-def _compressors():
+def compressors():
     # zstd, then a CRC32C of the compressed bytes: a flipped bit is an error on read
     return (ZstdCodec(), Crc32cCodec())
 
@@ -247,7 +247,6 @@ def units(name) -> str:
     return "1" if u in ("-", "") else u
 
 
-_units = units  # the name the noise step and the figures call it by
 
 
 def open_zarr(path, consolidated=None) -> xr.Dataset:
