@@ -132,9 +132,11 @@ def accuracy_section(acc_dir) -> str:
     ref = html.escape(rows[0].get("reference", ""))
     warn = "".join(f"<p class='warn'>{html.escape(t)}</p>"
                    for t in convergence_warnings(acc_dir))
+    # the command that made this table (accuracy.json), else the scene's default one
+    cmd = _accuracy_doc(acc_dir).get("command") or f"debrisflow accuracy {acc_dir.name}"
     return (f"<img src='{uri}' alt='accuracy {html.escape(acc_dir.name)}'>"
             f"<p class='note'>Scene <code>{html.escape(acc_dir.name)}</code>; error against: "
-            f"{ref}. Reproduce: <code>debrisflow accuracy {html.escape(acc_dir.name)}</code>."
+            f"{ref}. Reproduce: <code>{html.escape(cmd)}</code>."
             f"</p>{tab}{warn}")
 
 
@@ -587,11 +589,13 @@ def build_report(study_path, sobol_path, out_html, figures_dir=None, base=True, 
     body.append("<h2 id='table'>Index table</h2>" + itab)
     if accuracy_dirs:
         body.append("<h2 id='accuracy'>What accuracy costs in time</h2><p class='note'>Error "
-                    "against the solver's wall time per scheme and resolution: the cost of a "
-                    "study's runs at each setting (docs/accuracy.md). The wall times are the "
+                    "against the solver's wall time per resolution of the study's scheme "
+                    "(every scheme: <code>debrisflow accuracy SCENE</code>, docs/accuracy.md): "
+                    "the cost of a study's runs at each setting. The wall times are the "
                     "median of repeated runs of the solver loop alone; the workflow's "
-                    "accuracy jobs hold every core Snakemake was given, so no other job of "
-                    "the workflow ran beside them.</p>")
+                    "accuracy jobs take two threads, all of the default "
+                    "<code>snakemake -j2</code>, so no other job of the workflow ran beside "
+                    "them.</p>")
         for d in accuracy_dirs:
             body.append(accuracy_section(d))
     body.append(f"<p class='note'>Method: {html.escape(str(sob.attrs.get('method', '')))}; "
