@@ -3,7 +3,8 @@
 #   snakemake -j2                         the default study of config/config.yaml
 #   snakemake -j2 --configfile MY.yaml    another study (keys merged; parameters replaced)
 #   snakemake -j2 results/<study>/samples/sample_17.json   one sample's full run dataset
-#   snakemake -j2 accuracy_all            the study's accuracy jobs (hll2, 100-800 cells; docs/accuracy.md)
+#   snakemake -j2 accuracy_all            the study's accuracy jobs (hll2, 100-800 cells;
+#                                         docs/accuracy.md)
 #
 # One rule per step, each with its own input, output, log and benchmark:
 #
