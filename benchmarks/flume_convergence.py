@@ -7,7 +7,7 @@ variant with earth pressure switched off (k = 1, the scene's other effects on).
 It prints the arrival times (s) and peak depths (m) at the three gauges and
 writes a figure of them against the cell count.
 
-What it shows (README, "Accuracy"; docs/accuracy.md): at cfl 0.45 the two
+What it shows (docs/accuracy.md, "Why the flume's peaks converge slowly"): at cfl 0.45 the two
 second-order schemes approach different values and neither converges
 monotonically; at a small Courant number they agree (they share the spatial
 scheme).  The outputs depend on the time step at a fixed grid, partly as any

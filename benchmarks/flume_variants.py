@@ -15,7 +15,7 @@ the depth against time from
 * with the gate, lam carried by the material and drained (effect
   ``consolidation``) at D = 0.01 and 0.1 m2/s, the hydraulic diffusivity of
   the flume's sand-gravel in its body and at the base of its release
-  (README, "The flume's diffusivity, from the literature");
+  (docs/model.md, "The flume's diffusivity, from the literature");
 
 and the measured mean flow thickness of the sand-gravel flows on the flume's
 smooth bed at 2, 32 and 66 m (the aggregate of Iverson et al. 2010,

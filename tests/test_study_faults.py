@@ -1,6 +1,6 @@
 """Faults a study must survive: interrupted at any point, killed, run twice at
 once, its store damaged, its folder read-only or full.  Each test names the guarantee the
-README states ("What is guaranteed")."""
+docs/study.md states ("Resume, dying workers, the same numbers", "A damaged store")."""
 
 import contextlib
 import errno

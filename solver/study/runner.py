@@ -15,7 +15,7 @@ only after its data is in the store.  Hence:
 * the numbers do not depend on the number of workers or their order (each
   sample is its own deterministic run).
 
-Faults (README "What is guaranteed"):
+Faults (docs/study.md, "Resume, dying workers, the same numbers"):
 
 * The work happens in ``.study.zarr.partial`` beside ``study.zarr``, created
   atomically (:func:`solver.study.store.create`), and is *kept* when the study

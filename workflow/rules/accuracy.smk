@@ -6,8 +6,8 @@
 # when their outputs are gone or the scene file, the command or its params change; after an
 # update of the solver itself, `snakemake -j2 --forcerun accuracy` redoes them.
 #
-#   snakemake -j1 accuracy_all                                   both scenes
-#   snakemake -j1 results/accuracy/dambreak/accuracy.csv         one scene
+#   snakemake -j2 accuracy_all                                   both scenes
+#   snakemake -j2 results/accuracy/dambreak/accuracy.csv         one scene
 #
 # Standalone: it needs nothing from the other rule files, so the Snakefile can `include:` it
 # anywhere.  Each job runs one `debrisflow accuracy` and takes two threads: with the
