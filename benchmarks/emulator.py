@@ -18,7 +18,8 @@ their intervals against the number of runs for both methods.
 
 Full scale (512 + 6,144 solver runs; measured on 2 idle cores: the runs 9.6 s and 78.5 s,
 the emulators' fits and paths for the six outputs 11.5, 14.5, 29.9 and 114.0 s at 64, 128,
-256 and 512 runs; the whole script about 8 minutes; the results are in docs/study.md, "The emulator against the full study")::
+256 and 512 runs; the whole script about 8 minutes; the results are in docs/study.md,
+"The emulator against the full study")::
 
     python benchmarks/emulator.py --plot docs/figures/emulator.png
 

@@ -665,8 +665,8 @@ async def _identity(addr: str, timeout: float):
     """The ``identity`` the dask server at ``addr`` replies."""
     # distributed takes 3 s to import (measured under load), paid only where a scheduler
     # address is given: the Snakefile imports this module whenever it is read
-    from distributed.comm import connect
-    from distributed.security import Security
+    from distributed.comm import connect  # noqa: PLC0415
+    from distributed.security import Security  # noqa: PLC0415
 
     comm = await connect(addr, timeout=timeout, **Security().get_connection_args("client"))
     try:
@@ -792,7 +792,7 @@ def check_study(cfg: dict):
         corners += [tuple(int(i == j) * s for j in range(len(names)))
                     for i in range(len(names)) for s in (0, 1)]
     for corner in corners:
-        ov = [(k, params[k][c]) for k, c in zip(names, corner)]
+        ov = [(k, params[k][c]) for k, c in zip(names, corner, strict=True)]
         try:
             load_scene(data, ov)
         except InputError as e:

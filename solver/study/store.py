@@ -640,7 +640,7 @@ class StoreLock:
                     raise StoreBusy(
                         f"{self.path.name}: another runner is writing this study ("
                         f"{self.holder()}); waited {waited:.0f} s. Let it finish, or stop it "
-                        "(kill PID), then run the study again: finished chunks are kept")
+                        "(kill PID), then run the study again: finished chunks are kept") from None
                 if self.log and waited - said >= self.say_every:
                     said = waited
                     self.log(f"simulate: another runner is writing this study "
