@@ -18,6 +18,23 @@ settings.register_profile("explore", max_examples=400, deadline=None,
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
+# The README's test command runs the suite on two workers, `-n 2 --dist loadgroup`:
+# pytest-xdist hands out one test at a time, but the tests of one xdist_group go whole
+# to one worker, the largest groups first.  The hard cases are grouped by their compiled
+# kernel (tests/test_hard_cases.py: kernel), so one worker compiles each; the tests of
+# these modules share a module-scoped fixture (a pip install, a study computed once)
+# that a second worker would build again, so each module is a group.
+WHOLE_MODULES = {"test_install", "test_stores", "test_study_dask", "test_study_emulator",
+                 "test_study_faults", "test_study_snakemake"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        name = item.module.__name__ if item.module else ""
+        if name in WHOLE_MODULES and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(name))
+
+
 @pytest.fixture
 def quiet():
     """A progress callback that prints nothing."""

@@ -4,8 +4,8 @@ Model (solver.kernels.physics.consolidate): the excess of the material's lam
 over lam_h = rho_f / rho decays at (pi^2 / 4) D / h^2 at each cell's depth,
 taken by the exact exponential over each step.  Checked here: a uniform layer
 at rest against the exact solution, D -> 0 equal to the material frame bit for
-bit, lam in [0, 1] after every step on hard cases, mass, ``effects: auto``'s
-choice and its numbers, and the input errors.
+bit, mass, ``effects: auto``'s choice and its numbers, and the input errors
+(lam in [0, 1] after every step on hard cases: tests/test_hard_cases.py).
 """
 
 import math
@@ -16,13 +16,15 @@ import numpy as np
 import pytest
 
 import drive
-from solver import dataset, simulate
+from solver import dataset
 from solver.errors import InputError
 from solver.kernels import layout as T
-from solver.kernels.stepper import make_stepper
 from solver.scene import load_scene
 from solver.simulate import Problem, run
 
+# Every run here has these effects, or OFF: each is one compiled kernel per scheme, and
+# a compile takes tens of seconds (the curvature's term, kappa v^2, is 0 on a straight
+# bed, so the flat and straight scenes need no kernel of their own): 6 kernels in all
 ON = ["bed_friction", "pore_pressure", "earth_pressure", "curvature", "consolidation"]
 OFF = ON[:-1]
 #: surge-runout with a body above hydrostatic (lam_h = 1000 / 2000 = 0.5), so there is an
@@ -47,7 +49,7 @@ def test_uniform_layer_at_rest_relaxes_as_the_exact_exponential():
     D, lam0, h0 = 2.0e-3, 0.95, 0.2
     scene = load_scene("dambreak", ["bed.slope_deg=0", "bed.length=10", "numerics.cells=50",
                                     "gauges=[]",
-                                    "pore_pressure.frame=material", f"effects={ON[:3] + ON[4:]}",
+                                    "pore_pressure.frame=material", f"effects={ON}",
                                     f"material.hydraulic_diffusivity={D}"])
     p = Problem(scene)
     n = p.n
@@ -71,8 +73,7 @@ def test_uniform_layer_at_rest_relaxes_as_the_exact_exponential():
 
 
 HEAP = ["pore_pressure.frame=material", "pore_pressure.head=0.6", "pore_pressure.body=0.6",
-        "release.aspect_ratio=0.02", "effects=[bed_friction, pore_pressure, earth_pressure, "
-        "consolidation]", "material.hydraulic_diffusivity=1e-3"]
+        "release.aspect_ratio=0.02", f"effects={ON}", "material.hydraulic_diffusivity=1e-3"]
 
 
 @pytest.mark.parametrize("scheme", ["hll2", "lagrangian"])
@@ -144,91 +145,9 @@ def test_vanishing_diffusivity_is_the_material_frame_bit_for_bit(scheme):
     assert a.pore_ratio.max() == pytest.approx(0.9, abs=1e-3)
 
 
-# ----------------------------------------------- lam in [0, 1] and mass, every step
-
-def _per_step(scene):
-    """Run ``scene`` one step at a time; return (result, [(h, lh) after each step])."""
-    real = make_stepper(scene.effects, scene.numerics.scheme, scene.pore_pressure.frame)
-    states = []
-
-    def wrapped(*args):
-        real.advance(*args)
-        u = args[0]
-        states.append((u[T.DEPTH].copy(), u[T.TRACER].copy()))
-
-    import dataclasses
-
-    old = simulate.CHUNK_STEPS, simulate.make_stepper
-    simulate.make_stepper = lambda *a, **k: dataclasses.replace(real, advance=wrapped)
-    simulate.CHUNK_STEPS = 1
-    try:
-        r = run(scene, quiet)
-    finally:
-        simulate.CHUNK_STEPS, simulate.make_stepper = old
-    return r, states
-
-
-HARD = {
-    # a thin, 10 cm release 97 m long whose tail thins to films (fast drainage)
-    "thin-tail-flume": ("usgs-flume-1995", ["release.aspect_ratio=0.001",
-                                            "pore_pressure.frame=material",
-                                            "pore_pressure.body=0.95",
-                                            "material.hydraulic_diffusivity=1e-3"]),
-    # a micrometre layer: every wet cell nearly dry, rate dt ~ 1e9: lam -> lam_h at once
-    "micrometre-flume": ("usgs-flume-1995", ["release.volume=2.0e-5",
-                                             "release.aspect_ratio=1.0e-7",
-                                             "output.depth_threshold=1.0e-7",
-                                             "pore_pressure.frame=material",
-                                             "pore_pressure.head=0.99", "pore_pressure.body=0.99",
-                                             "material.hydraulic_diffusivity=1e-3"]),
-    # wet/dry fronts both ways on the flat, the largest D allowed (the stiff limit)
-    "stiff-dambreak-flat": ("dambreak", ["bed.slope_deg=0", "pore_pressure.frame=material",
-                                         "pore_pressure.head=0.99", "pore_pressure.body=0.99",
-                                         "material.hydraulic_diffusivity=1e4",
-                                         "numerics.t_end=3.0"]),
-    # the flume's surge with its dry head carried, D such that the tail drains in the run
-    "flume-material": ("usgs-flume-1995", ["pore_pressure.frame=material",
-                                           "material.hydraulic_diffusivity=1e-2"]),
-}
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("scheme", ["hll1", "hll2", "hll2-rk2", "lagrangian"])
-@pytest.mark.parametrize("case", list(HARD))
-def test_lam_in_unit_interval_and_mass_every_step(case, scheme):
-    """After every step 0 <= lam h <= h in every cell; mass to round-off; lam never rises.
-
-    The Lagrangian scheme: its elements' lam at 100 snapshots (each element's lam is a
-    state of its own, relaxed at its own depth) in [lam_h, its start value].
-    """
-    name, ov = HARD[case]
-    scene = load_scene(name, ov + ["effects=auto", f"numerics.scheme={scheme}",
-                                   "numerics.early_stop=false"])
-    assert "consolidation" in scene.effects, scene.reasons["consolidation"]
-    if scheme == "lagrangian":
-        t_end = scene.numerics.t_end
-        scene = load_scene(name, ov + ["effects=auto", f"numerics.scheme={scheme}",
-                                       "numerics.early_stop=false",
-                                       f"output.times={[t_end * k / 100 for k in range(101)]}"])
-        r = run(scene, quiet)
-        lam = r.nodes["lam"]
-        lam0 = lam[0]
-        lam_h = scene.material.lam_hydrostatic
-        assert np.all(lam >= np.minimum(lam0, lam_h) - 1e-15) and np.all(lam <= lam0 + 1e-15)
-        assert np.all(np.diff(lam, axis=0) <= 0.0)  # it only drains
-        states = []
-    else:
-        r, states = _per_step(scene)
-    h_dry = scene.numerics.h_dry
-    for k, (h, lh) in enumerate(states):
-        assert np.all(lh >= 0.0), (k, lh.min())
-        wet = h > h_dry
-        assert np.all(lh[wet] <= h[wet]), (k, (lh[wet] / h[wet]).max())
-    assert np.all((r.pore_ratio >= 0.0) & (r.pore_ratio <= 1.0))
-    # advected and relaxed towards rho_f / rho, lam never exceeds its largest start value
-    assert r.pore_ratio.max() <= max(scene.pore_pressure.lam_max, 0.0) + 1e-12
-    m = r.summary["mass"]
-    assert m["relative_error"] < 1e-12 and m["clipped"] <= 1e-12 * m["initial"], m
+# lam in [0, 1] after every step on hard cases (a 10 cm thin tail, a micrometre layer,
+# wet/dry fronts at the largest D, the flume's surge), with mass to round-off:
+# tests/test_hard_cases.py, its consolidation cases (test_lam_in_unit_interval)
 
 
 def test_mass_conserved_and_lam_falls():

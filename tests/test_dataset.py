@@ -43,8 +43,8 @@ def test_run_dataset_layout(tmp_path, capsys):
 
 
 def test_run_dataset_records_where_it_came_from(tmp_path, capsys):
-    """Issue 10: the resolved scene, the --set as given, versions, the code hash and CF-style
-    Conventions / history / source; before, --set material.phi_bed_deg=30 left no trace."""
+    """The resolved scene, the --set as given, versions, the code hash and CF-style
+    Conventions / history / source: a --set such as material.phi_bed_deg=30 leaves a trace."""
     import yaml
 
     from solver.provenance import code_hash, versions
@@ -82,7 +82,7 @@ def test_seeded_regression_l1(name):
 
 
 def test_lagrangian_run_dataset_stores_nodes_and_elements(tmp_path, capsys):
-    """Issue 11: a Lagrangian run's dataset holds its nodes and elements at the snapshot
+    """A Lagrangian run's dataset holds its nodes and elements at the snapshot
     times, with units; they round-trip bit for bit, and the elements' mass equals the
     grid's at every snapshot. A finite-volume run has no such variables."""
     out = tmp_path / "lag.zarr"

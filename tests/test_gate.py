@@ -1,4 +1,4 @@
-"""The gate (``release.gate``, issue 12 item 4): the face at x = 0 opens from ``start`` over
+"""The gate (``release.gate``): the face at x = 0 opens from ``start`` over
 ``duration``; while it opens the flow through it is limited by the opening fraction.
 
 Each test can fail: the hold test if the closed gate leaked anything (f = 1 always moves

@@ -1,4 +1,4 @@
-"""Hard cases: scenes that break weaker solvers, each run to completion (issue #4).
+"""Hard cases: scenes that break weaker solvers, each run to completion.
 
 Every case is a scene from ``config/scenes`` with ``--set``-style overrides
 (CASES below, with what each tests), run with ``numerics.early_stop=false``,
@@ -21,6 +21,8 @@ inside a step):
   after every step (the output hides such momentum: velocity is 0 there);
 * ``test_energy_first_step`` and ``test_energy_never_rises``: together, the
   mechanical energy never rises in any step where there is no energy source;
+* ``test_lam_in_unit_interval`` (the material-frame cases): lam h in [0, h] in every
+  wet cell after every step, and lam never above its largest start value;
 * ``test_deposit_ten_times_longer``: deposits stepped on for 10 x the time they
   took to stop do not change a bit, and equal the early-stopped deposit.
 
@@ -48,7 +50,7 @@ Weaknesses found are ``xfail(strict=True)`` with the reason (``KNOWN_SPEED``;
 docs/accuracy.md has the reproductions): the cases are not weakened,
 and a fix turns the mark into a failure that asks for its removal.
 
-The Lagrangian scheme (``lagrangian``, issue 11) runs every case and corner too;
+The Lagrangian scheme (``lagrangian``) runs every case and corner too;
 its state is nodes that move with the flow and elements of fixed area between
 them (:class:`NodeLog` logs it after every step), so each check means this for
 a moving mesh:
@@ -102,7 +104,27 @@ SNAPSHOTS = 100          # output.times per run, evenly spaced in (0, t_end]
 MASS_TOL = 1e-12         # relative mass error (round-off)
 ENERGY_TOL = 1e-13       # per-step energy rise allowed, relative to the energy scale
 FLAT = ["bed.slope_deg=0"]
-LIQUEFIED = ["effects=auto", "pore_pressure.head=1", "pore_pressure.body=1"]
+
+# The compiled kernels the cases run on.  Compiling one choice of effects and scheme
+# takes tens of seconds, and effects: auto gave these cases 10 sets of effects (40
+# kernels with the four schemes).  A case sets the physics it tests by its inputs; a term
+# its inputs make zero is compiled in and computes zero: bed friction (1 - lam) tan(phi)
+# at lam = 1, the earth pressure's K = k (1 - lam) + lam = 1 at lam = 1 (the ramp's
+# stress carries 1 - lam too), the pore pressure at lam = 0, the curvature's kappa v^2 on
+# a straight bed.  So every case runs on one of these four, each with every scheme: 16
+# kernels (test_cases_run_on_four_kernels); with surge-runout's deposit (the study's
+# effects in the material frame) this file compiles 20, all but one of them also used
+# by other test files.
+KERNELS = {
+    "study": ("bed_friction", "pore_pressure", "earth_pressure", "curvature"),  # the flume's
+    "viscous": ("bed_friction", "pore_pressure", "earth_pressure", "curvature", "viscous"),
+    "straight": ("bed_friction", "pore_pressure", "earth_pressure"),  # the dam break's
+    "draining": ("bed_friction", "pore_pressure", "earth_pressure", "curvature",
+                 "consolidation"),
+}
+STUDY, VISCOUS, STRAIGHT, DRAINING = ([f"effects=[{', '.join(KERNELS[k])}]"] for k in KERNELS)
+LIQUEFIED = STRAIGHT + ["pore_pressure.head=1", "pore_pressure.body=1"]
+DRY = STUDY + ["pore_pressure.head=0", "pore_pressure.body=0"]   # granular: lam = 0
 FLUME = "usgs-flume-1995"
 FLUME_45 = ["bed.slope_deg=45", "bed.segments=[{length: 78, slope_deg: 45}, "
             "{bend_radius: 10, slope_deg: 2.5}, {length: 26, slope_deg: 2.5}]"]
@@ -131,7 +153,8 @@ CASES = [
          "complete liquefaction, mu = 0, on 35 deg: a frictionless slide, gravity the only force",
          energy=True),
     Case("liquefied-inviscid-flume", FLUME,
-         ("pore_pressure.head=1", "pore_pressure.body=1", "material.fluid_viscosity=0"),
+         tuple(STUDY + ["pore_pressure.head=1", "pore_pressure.body=1",
+                        "material.fluid_viscosity=0"]),
          "complete liquefaction, mu = 0, down the flume and through the bend"),
     # -- lam near 1 where h -> 0 ---------------------------------------------------------
     Case("lam-near-1-at-front-flume", FLUME,
@@ -158,8 +181,8 @@ CASES = [
     Case("slope-45deg-flume", FLUME, tuple(FLUME_45),
          "a 45 deg chute into the flume's bend and runout: a fast surge decelerates hard"),
     Case("slope-45deg-to-horizontal", "granular-avalanche",
-         ("bed.slope_deg=45", "bed.segments=[{length: 6, slope_deg: 45}, "
-          "{bend_radius: 2, slope_deg: 0}, {length: 6, slope_deg: 0}]"),
+         tuple(DRY + ["bed.slope_deg=45", "bed.segments=[{length: 6, slope_deg: 45}, "
+                      "{bend_radius: 2, slope_deg: 0}, {length: 6, slope_deg: 0}]"]),
          "a dry avalanche from 45 deg through a tight bend onto the flat, where it stops"),
     # -- aspect ratio -------------------------------------------------------------------------
     Case("eps-0.001-flume", FLUME, ("release.aspect_ratio=0.001",),
@@ -181,40 +204,46 @@ CASES = [
          ("release.volume=2.0e-5", "release.aspect_ratio=1.0e-7", "output.depth_threshold=1.0e-7"),
          "the same with the flume's pore fluid: drag nu v / h^2 ~ 1e5 1/s holds it (implicit)"),
     # -- viscous where h -> 0 -----------------------------------------------------------------
-    Case("viscous-thin-front-10deg", "liquefied-viscous", (),
+    Case("viscous-thin-front-10deg", "liquefied-viscous", tuple(VISCOUS),
          "Hunt's limit: lam = 1 mud, drag ~ v / h^2 at a front where h -> 0", energy=True),
     Case("viscous-thin-front-flat", "liquefied-viscous",
-         ("bed.slope_deg=0", "release.shape=parabola", "release.aspect_ratio=0.02"),
+         tuple(VISCOUS + ["bed.slope_deg=0", "release.shape=parabola",
+                          "release.aspect_ratio=0.02"]),
          "a viscous parabolic cap spreading on the flat, h -> 0 at both edges", energy=True),
     Case("viscous-thin-front-flume", FLUME, ("material.fluid_viscosity=50",),
          "the flume with mu = 50 Pa s: viscous drag on, a front that thins to nothing"),
     # -- shocks at the bend -------------------------------------------------------------------
     Case("surge-into-runout-bend", FLUME, (),
          "the flume itself: the surge decelerates in the bend onto the 2.5 deg pad (a shock)"),
-    Case("avalanche-into-runout-bend", "granular-avalanche", (),
+    Case("avalanche-into-runout-bend", "granular-avalanche", tuple(DRY),
          "Savage-Hutter cap from 40 deg into a 2 m bend onto the flat: a standing shock"),
     # -- resolution ---------------------------------------------------------------------------
     Case("cells-16000-flume", FLUME, ("numerics.cells=16000",),
          "the flume on 16,000 cells (dx = 7 mm, ~54,000 steps)",
          schemes=(DEFAULT_SCHEME, LAGRANGIAN),
          snapshots=40),
-    # -- consolidation (lam relaxing to rho_f / rho, material frame); lam in [0, 1] after
-    # every step: tests/test_consolidation.py ----------------------------------------------
+    # -- consolidation (lam relaxing to rho_f / rho, material frame) --------------------------
     Case("consolidation-thin-tail-flume", FLUME,
          ("release.aspect_ratio=0.001", "pore_pressure.frame=material", "pore_pressure.body=0.95",
           "material.hydraulic_diffusivity=1e-3"),
          "lam 0.95 carried by a 10 cm thin release whose tail thins to films and drains "
          "(T_c = h^2 / D from 10 s to microseconds)"),
     Case("consolidation-micrometre-flume", FLUME,
-         ("release.volume=2.0e-5", "release.aspect_ratio=1.0e-7", "output.depth_threshold=1.0e-7",
-          "pore_pressure.frame=material", "pore_pressure.head=0.99", "pore_pressure.body=0.99",
-          "material.hydraulic_diffusivity=1e-3"),
-         "a 1.4 um layer, lam 0.99, drained at once (rate dt ~ 1e9)"),
+         tuple(DRAINING + ["release.volume=2.0e-5", "release.aspect_ratio=1.0e-7",
+                           "output.depth_threshold=1.0e-7", "pore_pressure.frame=material",
+                           "pore_pressure.head=0.99", "pore_pressure.body=0.99",
+                           "material.hydraulic_diffusivity=1e-3"]),
+         "a 1.4 um layer, lam 0.99, drained at once (rate dt ~ 1e9), without drag (the "
+         "viscous micrometre layer is micrometre-layer-flume-viscous)"),
     Case("consolidation-stiff-flat", "dambreak",
-         tuple(FLAT + ["effects=auto", "pore_pressure.frame=material", "pore_pressure.head=0.99",
+         tuple(FLAT + DRAINING + ["pore_pressure.frame=material", "pore_pressure.head=0.99",
                        "pore_pressure.body=0.99", "material.hydraulic_diffusivity=1e4",
                        "numerics.t_end=3.0"]),
          "wet/dry fronts on the flat with the largest D allowed: lam -> 0.5 within a step"),
+    Case("consolidation-surge-flume", FLUME,
+         ("pore_pressure.frame=material", "material.hydraulic_diffusivity=1e-2"),
+         "the flume's surge with its dry head carried by the mass, D such that the tail "
+         "drains within the run"),
 ] + [
     # -- volumes from a bucket to a million cubic metres --------------------------------------
     Case(f"volume-{v:g}m3-flume", FLUME, (("release.volume", v),),
@@ -224,7 +253,7 @@ CASES = [
 def study_box():
     """The default study's scene, fixed overrides and parameter box, from config/config.yaml.
 
-    Falls back to the box of issue #4 if the file (owned by the study) is absent.
+    Falls back to the box the study had when these cases were written if the file is absent.
     """
     box = {"material.phi_bed_deg": [24.0, 32.0], "material.phi_int_deg": [36.0, 44.0],
            "pore_pressure.head": [0.0, 0.3], "pore_pressure.body": [0.5, 0.95],
@@ -284,7 +313,7 @@ def skip_reason(case_id, scheme, check):
 # dt g sin(th) h, so a frictionless slide gained dt^2 (g sin th)^2 M / 2 each
 # step (liquefied-inviscid-35deg, viscous-thin-front-10deg); hll1 is now a
 # Hancock step with zero slopes, and the marks turned into XPASS and went.
-# Fixed in 706b130 (the marks were removed when they turned into XPASS):
+# Fixed later (the marks were removed when they turned into XPASS):
 # one-stage schemes made energy in the first step from rest (every face a rest face);
 # hll2-rk2 left momentum in averaged dry cells and its early stop could stop a state
 # whose step had moved mass; hll2-vanleer made energy at dry fronts (scheme dropped).
@@ -294,11 +323,12 @@ def skip_reason(case_id, scheme, check):
 
 @contextlib.contextmanager
 def per_step(scene, record):
-    """Call ``record(h, q, t)`` with the solver's state after every time step.
+    """Call ``record(h, q, lam h, t)`` with the solver's state after every time step.
 
     Hands :func:`solver.simulate.run` a stepper whose ``advance`` is wrapped
     (``simulate.make_stepper``) and makes it call it one step at a time
-    (``simulate.CHUNK_STEPS = 1``); ``run`` looks both up when it runs.  The caller checks that it saw ``steps + 1`` states
+    (``simulate.CHUNK_STEPS = 1``); ``run`` looks both up when it runs.  The caller
+    checks that it saw ``steps + 1`` states
     (the zero-step warm-up call gives the initial state), so a change of that
     plumbing fails loudly instead of checking nothing.
     """
@@ -307,7 +337,7 @@ def per_step(scene, record):
     def wrapped(*args):
         real.advance(*args)  # (u, w, ..., st_i, st_f): stepper.advance
         u = args[0]
-        record(u[T.DEPTH], u[T.MOMENTUM], float(args[-1][T.F_T]))
+        record(u[T.DEPTH], u[T.MOMENTUM], u[T.TRACER], float(args[-1][T.F_T]))
 
     old = simulate.CHUNK_STEPS, simulate.make_stepper
     simulate.make_stepper = lambda *a, **k: dataclasses.replace(real, advance=wrapped)
@@ -346,15 +376,17 @@ def per_step_lagrangian(scene, record):
 def energy_model(scene):
     """(beta, g sin th, x, dx) of a straight bed with uniform K; asserts the case allows it."""
     assert not scene.bed.segments, "energy check on a straight bed only"
-    assert "curvature" not in scene.effects
     p = simulate.Problem(scene)
-    assert p.k_a == p.k_p or "earth_pressure" not in scene.effects, "K must be uniform"
+    assert not p.kappa.any(), "a straight bed has no curvature (its term kappa v^2 is 0)"
     pp = scene.pore_pressure
     if "pore_pressure" in scene.effects:
         assert pp.head == pp.body, "lambda must be uniform"
         lam = pp.head
     else:
         lam = 0.0
+    # K = k (1 - lam) + lam: uniform where k is (k_a = k_p) or where lam = 1 (K = 1)
+    assert p.k_a == p.k_p or "earth_pressure" not in scene.effects or lam == 1.0, (
+        "K must be uniform")
     g = scene.material.gravity
     th = math.radians(scene.bed.slope_deg)
     beta = g * math.cos(th) * (p.k_a * (1.0 - lam) + lam)
@@ -382,14 +414,20 @@ class StepLog:
         self.rest_violation = None  # what happened after it, if anything
         self.zero_q_shifts = []     # (state, max dh) of steps with q = 0 at both ends that
         #                             moved mass anyway
+        self.tracer_outside = None  # (state, lam h min, max lam h / h) of the first state
+        #                             with lam h < 0 or lam h > h in a wet cell
         self.energies, self.scales = [], []
 
-    def __call__(self, h, q, t):
+    def __call__(self, h, q, m, t):
         hh, qq = h[2:-2], q[2:-2]
         k = self.n
         self.n += 1
         if self.nonfinite is None and not (np.all(np.isfinite(hh)) and np.all(np.isfinite(qq))):
             self.nonfinite = k
+        wet = hh > self.h_dry
+        mm = m[2:-2]
+        if self.tracer_outside is None and (np.any(mm < 0.0) or np.any(mm[wet] > hh[wet])):
+            self.tracer_outside = (k, float(mm.min()), float((mm[wet] / hh[wet]).max()))
         self.h_min = min(self.h_min, float(hh.min()))
         qd = qq[hh <= self.h_dry]
         if qd.any():
@@ -524,6 +562,23 @@ def simulate_case(case_id, scheme):
     return r, log
 
 
+_kernels: dict = {}
+
+
+def kernel(scene_name, overrides, scheme):
+    """The compiled kernel that runs ``scene_name`` with ``overrides`` and ``scheme``.
+
+    It names the tests' xdist group: the tests of one kernel run in one worker process,
+    which compiles it once (and the checks of one case share its run: simulate_case).
+    """
+    key = repr((scene_name, list(overrides), scheme))
+    if key not in _kernels:
+        s = load_scene(scene_name, list(overrides) + [("numerics.scheme", scheme)])
+        frame = s.pore_pressure.frame if "pore_pressure" in s.effects else "flow"
+        _kernels[key] = f"{scheme} {'+'.join(sorted(s.effects))} {frame}"
+    return _kernels[key]
+
+
 def params(cases, known=None, only_energy=False, check=None):
     known = known or {}
     out = []
@@ -537,7 +592,8 @@ def params(cases, known=None, only_energy=False, check=None):
             why = skip_reason(c.id, s, check)
             if why:
                 marks = [pytest.mark.skip(reason=why)]
-            out.append(pytest.param(c.id, s, marks=marks, id=f"{c.id}-{s}"))
+            group = pytest.mark.xdist_group(kernel(c.scene, c.overrides, s))
+            out.append(pytest.param(c.id, s, marks=marks + [group], id=f"{c.id}-{s}"))
     return out
 
 
@@ -576,6 +632,13 @@ def check_invariants(r, log):
                 f"{r.times[k]:.4g} s, by up to {np.abs(r.depth[k] - log.fixed[1]).max():.3e} m")
 
 
+def test_cases_run_on_four_kernels():
+    """Every case's effects are one of KERNELS: 16 compiled kernels serve every case."""
+    for c in CASES:
+        effects = load_scene(c.scene, list(c.overrides)).effects
+        assert sorted(effects) in [sorted(k) for k in KERNELS.values()], (c.id, effects)
+
+
 @pytest.mark.parametrize("case_id,scheme", params(CASES))
 def test_hard_case(case_id, scheme):
     """Finite, never negative (every step), mass to round-off, no creep in the output.
@@ -590,7 +653,7 @@ def test_hard_case(case_id, scheme):
     check_invariants(r, log)
 
 
-# Found by the bound when it was added (issue 8).  Fixed (the marks went when they
+# Found by the bound when it was added.  Fixed (the marks went when they
 # passed): a thin cell beside a deep one at a rest face got the deep column's
 # pressure without mass (volume-0.01m3: 200.9 m/s after the first step, bound
 # 3.34 m/s), a micrometre layer's wave CFL let gravity make
@@ -601,7 +664,7 @@ def test_hard_case(case_id, scheme):
 # sat at the signal-speed cap as it grew by 2 c_film a step (eps-0.001-flume
 # 42.51 against 42.36 m/s at 7.62 s, micrometre-layer-flume, volume-0.01m3;
 # gone with the update's gravity at the mid-step depth, (h^n + h^(n+1)) / 2,
-# issue 8 item 4; the cause in the films not analysed).  Left:
+# the cause in the films not analysed).  Left:
 # * volume-1e+06m3: dx = 3.2 m on the 600-cell flume, the 2 m gauge lies in the
 #   first cell past the gate, which fills in the first step (dt 0.013 s); the
 #   arrival interpolated in that step is 1.4e-6 s against 0.0069 s;
@@ -622,7 +685,7 @@ KNOWN_SPEED: dict = {
 def test_speed_bound(case_id, scheme):
     """No cell with h > h_dry ever moves faster than a frictionless dam break allows.
 
-    solver.bounds.speed_bound: |v0| + 2 c0 + g sin(theta_max) t (issue 8: a
+    solver.bounds.speed_bound: |v0| + 2 c0 + g sin(theta_max) t (before the bound: a
     1 mm sliver beside the gate reached 185 m/s); and no gauge is reached
     before solver.bounds.earliest_arrival.
     """
@@ -658,7 +721,33 @@ def test_rest_is_final(case_id, scheme):
     assert log.rest_violation is None, log.rest_violation
 
 
-# Found when the Lagrangian scheme joined the suite (issue 11; measured): Heun's two
+@pytest.mark.parametrize("case_id,scheme", params(
+    [c for c in CASES if "pore_pressure.frame=material" in c.overrides]))
+def test_lam_in_unit_interval(case_id, scheme):
+    """lam carried by the mass (the material frame) stays in [0, 1], and draining never
+    raises it above its largest start value.
+
+    Finite volumes: 0 <= lam h <= h in every wet cell after every step.  Lagrangian: each
+    element's lam at the 100 snapshots in [min(lam0, lam_h), lam0], never rising (lam is
+    each element's own state; consolidation only drains it towards lam_h = rho_f / rho).
+    """
+    r, log = simulate_case(case_id, scheme)
+    c = CASE[case_id]
+    scene = load_scene(c.scene, list(c.overrides))
+    assert scene.pore_pressure.frame == "material" and "pore_pressure" in scene.effects
+    if scheme == LAGRANGIAN:
+        lam = r.nodes["lam"]
+        lam0, lam_h = lam[0], scene.material.lam_hydrostatic
+        assert np.all(lam >= np.minimum(lam0, lam_h) - 1e-15) and np.all(lam <= lam0 + 1e-15)
+        assert np.all(np.diff(lam, axis=0) <= 0.0)  # it only drains
+    else:
+        assert log.tracer_outside is None, (
+            "state {}: lam h down to {:.3e} m, lam up to {:.6g}".format(*log.tracer_outside))
+    assert np.all((r.pore_ratio >= 0.0) & (r.pore_ratio <= 1.0))
+    assert r.pore_ratio.max() <= max(scene.pore_pressure.lam_max, 0.0) + 1e-12
+
+
+# Found when the Lagrangian scheme joined the suite (measured): Heun's two
 # explicit stages on the elements' pressure potential beta A^2 / (2 d), which is convex
 # in the element length d, make energy where nothing dissipates (the shock viscosity acts
 # only where nodes close in; friction and drag only where the case has them): in the first
@@ -687,7 +776,7 @@ def test_energy_first_step(case_id, scheme):
 
 @pytest.mark.parametrize("case_id,scheme", params(CASES, KNOWN_ENERGY, only_energy=True))
 def test_energy_never_rises(case_id, scheme):
-    """Every later step dissipates or keeps the energy (with test_energy_first_step: every step)."""
+    """Every later step dissipates or keeps the energy (with test_energy_first_step: all)."""
     _, log = simulate_case(case_id, scheme)
     E, scale = np.array(log.energies), max(log.scales)
     dE = np.diff(E)[1:]
@@ -706,8 +795,8 @@ DEPOSITS = {  # id -> (scene, overrides)
     # hll2-rk2's last moving cell comes to rest at 5.95 s with the explicit ramp and at
     # 6.58 s with its implicit step (measured); what is checked is the rest after the
     # stop, not when it comes
-    "granular-avalanche": ("granular-avalanche", (("numerics.t_end", 10.0),
-                                                  ("output.times", [10.0]))),
+    "granular-avalanche": ("granular-avalanche", tuple(DRY) + (("numerics.t_end", 10.0),
+                                                              ("output.times", [10.0]))),
     "avalanche-45deg": ("granular-avalanche", CASE["slope-45deg-to-horizontal"].overrides),
     # less liquefied than the paper's run: a deposit on the runout pad
     "flume-body-0.5": (FLUME, ("pore_pressure.body=0.5",)),
@@ -715,7 +804,8 @@ DEPOSITS = {  # id -> (scene, overrides)
 
 
 @pytest.mark.parametrize("deposit,scheme", [
-    pytest.param(d, s, id=f"{d}-{s}") for d in DEPOSITS for s in ALL_SCHEMES])
+    pytest.param(d, s, id=f"{d}-{s}", marks=pytest.mark.xdist_group(kernel(*DEPOSITS[d], s)))
+    for d in DEPOSITS for s in ALL_SCHEMES])
 def test_deposit_ten_times_longer(deposit, scheme):
     """A deposit stepped on for ten times as long as it took to stop: not one bit changes.
 
@@ -748,7 +838,7 @@ def test_deposit_ten_times_longer(deposit, scheme):
 
 
 # ------------------------------------------------------------- smooth in every input
-# Issue 8: a Sobol study reads noise between neighbouring inputs as sensitivity.
+# A Sobol study reads noise between neighbouring inputs as sensitivity.
 # Each study input is swept with steps of 1/200 of its study range around a
 # few points of the box (the precursor's aspect ratios among them), with every
 # scheme at the default resolution; the largest second difference of each
@@ -764,7 +854,7 @@ SWEEPS = [("release.aspect_ratio", 0.17312769712880255), ("release.aspect_ratio"
           ("pore_pressure.body", 0.6)]
 
 
-# Found when the Lagrangian scheme joined the sweeps (issue 11; measured, 200 elements):
+# Found when the Lagrangian scheme joined the sweeps (measured, 200 elements):
 # its peak depths at the gauges jitter along the inputs, second differences 1.15-2.31 % of
 # the mean (release.aspect_ratio at 0.3 1.15 %, phi_bed at 28 and 25 deg 1.30 % and
 # 1.55 %, phi_int at 42 deg 2.08 %, head at 0 2.27 %, body at 0.9 and 0.6 1.60 % and
@@ -787,7 +877,8 @@ def sweep_params():
         for s in ALL_SCHEMES:
             why = KNOWN_ROUGH.get((key, x0, s))
             marks = [pytest.mark.xfail(strict=True, reason=why)] if why else []
-            out.append(pytest.param(key, x0, s, id=f"{key}={x0:g}-{s}", marks=marks))
+            group = pytest.mark.xdist_group(kernel(CORNER_SCENE, tuple(CORNER_FIXED), s))
+            out.append(pytest.param(key, x0, s, id=f"{key}={x0:g}-{s}", marks=marks + [group]))
     return out
 
 

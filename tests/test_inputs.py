@@ -28,7 +28,7 @@ CASES = [
     (["release.volume=-3"], ["release.volume", "-3"]),
     (["release.shape=cone"], ["release.shape", "cone", "'wedge'"]),
     (["release.aspect_ratio=0"], ["release.aspect_ratio", "0"]),
-    # the gate (issue 12): null or {start: s, duration: s}, both >= 0, a wedge, finite volumes
+    # the gate: null or {start: s, duration: s}, both >= 0, a wedge, finite volumes
     (["release.gate.start=0.2"], ["release.gate.duration", "required"]),
     (["release.gate={start: 0.2, duration: 0.5, width: 1}"], ["release.gate.width",
                                                                "unknown key", "duration, start"]),

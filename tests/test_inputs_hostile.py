@@ -1,4 +1,4 @@
-"""Hostile scene and command-line input (issue 7, section 4).
+"""Hostile scene and command-line input.
 
 Every case: exit 2, stderr names the key, the value given (shortened if long)
 and what is allowed, no traceback, a short message, nothing computed.  The
@@ -222,7 +222,7 @@ def test_hostile_set(item, words, capsys, no_compute):
 # --------------------------------------------------------------------------- extreme values
 
 EXTREME_CASES = [
-    # the issue's list: each a traceback or a NaN run before
+    # each of these gave a traceback or a NaN run before
     (["release.volume=5.0e-324"], ["release.volume", "5e-324", "[1e-09, 1e+11] m3"]),
     (["release.volume=1.0e-300"], ["release.volume", "1e-300", "[1e-09, 1e+11] m3"]),
     (["release.volume=1.0e+308"], ["release.volume", "1e+308", "[1e-09, 1e+11] m3"]),
@@ -272,7 +272,7 @@ def test_extreme_bed_length(capsys, no_compute):
 
 
 def test_study_box_and_test_scenes_valid():
-    """The corners of the default study's box stay valid (issue: must not change)."""
+    """The corners of the default study's box stay valid (the study's inputs must not change)."""
     import itertools
     box = {"material.phi_bed_deg": (24.0, 32.0), "material.phi_int_deg": (36.0, 44.0),
            "pore_pressure.head": (0.0, 0.3), "pore_pressure.body": (0.5, 0.95),

@@ -1,4 +1,4 @@
-"""A plain (non-editable) install works from any folder (issue 9, part 3; docs/interface.md).
+"""A plain (non-editable) install works from any folder (docs/interface.md).
 
 The package is installed with ``pip install --no-deps --target DIR .`` (a wheel
 built from this checkout), then used from an empty folder with only DIR ahead

@@ -33,8 +33,14 @@ def test_flume_mass_with_outflow():
 @pytest.mark.slow
 @pytest.mark.parametrize("scheme", list(SCHEMES))
 def test_stable_heap_exactly_at_rest(scheme):
-    """Surface slopes below the friction threshold: the heap does not move at all."""
-    s = load_scene("static-heap", [f"numerics.scheme={scheme}"])
+    """Surface slopes below the friction threshold: the heap does not move at all.
+
+    On the dam break's kernel (pore pressure on, at lam = 0 it changes nothing), which
+    every scheme compiles for test_exact.py anyway: a compiled kernel fewer per scheme
+    (the heap's own kernel, hll2's, runs in test_every_scene_mass_and_positivity).
+    """
+    s = load_scene("static-heap", [f"numerics.scheme={scheme}",
+                                   "effects=[bed_friction, pore_pressure, earth_pressure]"])
     r = run(s, progress=lambda m: None)
     assert r.summary["steps"] > 1000
     assert np.array_equal(r.depth[-1], r.depth[0])

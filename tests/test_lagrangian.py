@@ -1,4 +1,4 @@
-"""The Lagrangian scheme (numerics.scheme: lagrangian, issue 11) against exact solutions."""
+"""The Lagrangian scheme (numerics.scheme: lagrangian) against exact solutions."""
 
 import math
 
@@ -51,8 +51,13 @@ def test_rigid_slide_acceleration():
 
 
 def test_static_heap_stays_exactly_at_rest():
-    """A heap below its friction threshold does not move at all: every node, to the bit."""
-    r = run(load_scene("static-heap", LAG), progress=lambda m: None)
+    """A heap below its friction threshold does not move at all: every node, to the bit.
+
+    (On the dam break's kernel: pore pressure on, at the heap's lam = 0 it changes
+    nothing; a compiled kernel fewer.)
+    """
+    r = run(load_scene("static-heap", LAG + ["effects=[bed_friction, pore_pressure, "
+                                             "earth_pressure]"]), progress=lambda m: None)
     x = r.nodes["x"]
     assert np.array_equal(x[-1], x[0]) and not np.any(r.nodes["velocity"])
     assert np.array_equal(r.depth[-1], r.depth[0])

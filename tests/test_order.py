@@ -90,7 +90,7 @@ def lam_step(x):
 
 
 # (scheme, frame, slope): observed L1 orders at 100/200/400/800 cells against
-# 8x 800, measured (issue 8 item 4), depth h / tracer lam h:
+# 8x 800, measured, depth h / tracer lam h:
 #   hll2 material 0 deg: 1.85 1.96 1.94 / 1.97 1.98 1.88; without the
 #     predictor's dlam/dx source: 1.21 1.11 1.11 (h)
 #   hll2-rk2 material 0 deg: 1.71 1.89 1.92 / 1.85 1.93 1.92
