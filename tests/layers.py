@@ -21,7 +21,10 @@ def stopping_layer(overrides=()):
     """
     v0, th2 = 5.0, 5.0
     times = [round(0.01 * i, 2) for i in range(1, 301)]
-    s = long_layer([f"bed.slope_deg={th2}", "effects=[bed_friction, earth_pressure]",
+    # (pore pressure on at lam = 0, where it changes nothing: the dam break's kernel, which
+    # both schemes compile for their other tests)
+    s = long_layer([f"bed.slope_deg={th2}", "pore_pressure.head=0", "pore_pressure.body=0",
+                    "effects=[bed_friction, pore_pressure, earth_pressure]",
                     "material.phi_bed_deg=20", f"release.velocity={v0}",
                     "numerics.t_end=3.0", f"output.times={times}", *overrides])
     mu = math.tan(math.radians(20))

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from solver.earth import earth_pressure_coefficients
 from solver.exact import (dambreak_depth, dambreak_velocity, hunt_velocity,
                           slide_acceleration, stopping_distance)
 from solver.scene import load_scene
@@ -29,45 +30,33 @@ def dambreak_error(scene, t, K, theta, tan_eff):
     return float(np.sum(np.abs(r.depth[k] - he)[sel]) * dx / (h0 * L0)), r
 
 
-# (scheme, largest L1 error at 1000 cells, smallest observed order): the dry
-# front and the rarefaction's kinks hold a second-order scheme to first order
-# in L1; the first-order scheme smears the kinks further (0.55 then 0.70 measured).
-@pytest.mark.parametrize("scheme,max_err,min_order", [("hll1", 5e-3, 0.65), ("hll2", 2.0e-3, 0.95),
-                                                     ("hll2-rk2", 2.2e-3, 0.95)])
-def test_dambreak_mangeney_generalised(scheme, max_err, min_order):
-    """Coulomb friction, lam = 0.3 and k_a: the generalised Mangeney et al. (2000) solution."""
-    errs = []
-    for cells in (250, 500, 1000):
-        s = load_scene("dambreak", [f"numerics.cells={cells}", f"numerics.scheme={scheme}"])
-        lam = 0.3
-        from solver.earth import earth_pressure_coefficients
-        k_a, _ = earth_pressure_coefficients(40.0, 30.0)
-        K = k_a * (1 - lam) + lam
-        e, r = dambreak_error(s, 1.0, K, math.radians(35), (1 - lam) * math.tan(math.radians(30)))
-        assert r.summary["mass"]["relative_error"] < 1e-13
-        errs.append(e)
-    orders = [math.log2(errs[i] / errs[i + 1]) for i in range(2)]
-    # A dry front and the rarefaction's kinks limit any scheme to first order in L1.
-    assert errs[-1] < max_err, errs
-    assert orders[-1] > min_order, (errs, orders)  # the finest pair: nearest asymptotic
+# scheme: (largest depth L1 error at 1000 cells, smallest observed order; the same of
+# the momentum).  The dry front and the rarefaction's kinks hold a second-order scheme to
+# first order in L1; the first-order scheme smears the kinks further (depth orders 0.55
+# then 0.70 measured).  Momentum measured 4.6e-3 / 0.68, 1.5e-3 / 1.30, 2.1e-3 / 1.13.
+DAMBREAK = {"hll1": (5e-3, 0.65, 6e-3, 0.55), "hll2": (2.0e-3, 0.95, 2.0e-3, 1.1),
+            "hll2-rk2": (2.2e-3, 0.95, 2.8e-3, 1.0)}
 
 
-# (scheme, largest momentum L1 error at 1000 cells, smallest finest-pair order):
-# measured 4.6e-3 / 0.68, 1.5e-3 / 1.30, 2.1e-3 / 1.13
-@pytest.mark.parametrize("scheme,max_err,min_order", [("hll1", 6e-3, 0.55), ("hll2", 2.0e-3, 1.1),
-                                                     ("hll2-rk2", 2.8e-3, 1.0)])
-def test_dambreak_momentum(scheme, max_err, min_order):
-    """The momentum h v of the same dam break against the exact h and v (Mangeney et al.
-    2000): L1 over the valid region, relative to h0 L0 c0, converging with resolution."""
-    from solver.earth import earth_pressure_coefficients
+@pytest.mark.parametrize("scheme", list(DAMBREAK))
+def test_dambreak_mangeney_generalised(scheme):
+    """Coulomb friction, lam = 0.3 and k_a: the generalised Mangeney et al. (2000) solution.
+
+    The depth, and the momentum h v against the exact h and v: L1 over the valid region
+    (relative to h0 L0, and h0 L0 c0), converging with resolution (one run of each
+    resolution serves both).
+    """
+    max_err, min_order, max_q_err, min_q_order = DAMBREAK[scheme]
     lam, theta = 0.3, math.radians(35)
     k_a, _ = earth_pressure_coefficients(40.0, 30.0)
     K = k_a * (1 - lam) + lam
     tan_eff = (1 - lam) * math.tan(math.radians(30))
-    errs = []
+    errs, q_errs = [], []
     for cells in (250, 500, 1000):
         s = load_scene("dambreak", [f"numerics.cells={cells}", f"numerics.scheme={scheme}"])
-        r = run(s, progress=lambda m: None)
+        e, r = dambreak_error(s, 1.0, K, theta, tan_eff)
+        assert r.summary["mass"]["relative_error"] < 1e-13
+        errs.append(e)
         t = 1.0
         k = list(r.times).index(t)
         h0, L0 = s.release_height, s.release_length
@@ -79,9 +68,13 @@ def test_dambreak_momentum(scheme, max_err, min_order):
         sel = (r.x - 0.5 * a * t * t) > -L0 + c0 * t
         dx = r.x[1] - r.x[0]
         q = r.depth[k] * r.velocity[k]
-        errs.append(float(np.sum(np.abs(q - qe)[sel]) * dx / (h0 * L0 * c0)))
+        q_errs.append(float(np.sum(np.abs(q - qe)[sel]) * dx / (h0 * L0 * c0)))
+    orders = [math.log2(errs[i] / errs[i + 1]) for i in range(2)]
+    # A dry front and the rarefaction's kinks limit any scheme to first order in L1.
     assert errs[-1] < max_err, errs
-    assert math.log2(errs[1] / errs[2]) > min_order, errs
+    assert orders[-1] > min_order, (errs, orders)  # the finest pair: nearest asymptotic
+    assert q_errs[-1] < max_q_err, q_errs
+    assert math.log2(q_errs[1] / q_errs[2]) > min_q_order, q_errs
 
 
 def test_ritter():
@@ -106,7 +99,7 @@ def test_rigid_slide_acceleration():
 
 
 def test_stopping_distance():
-    """A layer moving at v0 onto a slope it cannot slide down stops after v0^2 / (2 g (mu cos - sin))."""
+    """A layer at v0 onto a slope it cannot slide down stops after v0^2 / (2 g (mu cos - sin))."""
     s, v0, th2, mu, d = stopping_layer()
     r = run(s, progress=lambda m: None)
     t_stop = v0 / d
@@ -116,7 +109,6 @@ def test_stopping_distance():
     # the interior decelerates uniformly, v = v0 - d t, and stops for good at t = v0 / d;
     # snapshots inside the step that stops it are interpolated in time, so leave
     # out one step, at most cfl dx / sqrt(g cos th k_a h) near the stop
-    from solver.earth import earth_pressure_coefficients
     k_a = earth_pressure_coefficients(40.0, 20.0)[0]
     step = 0.45 * (r.x[1] - r.x[0]) / math.sqrt(9.81 * math.cos(math.radians(th2)) * k_a
                                                  * s.release_height)

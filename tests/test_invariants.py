@@ -73,11 +73,15 @@ def test_stopped_deposit_does_not_creep():
 
 @pytest.mark.slow
 def test_off_equals_neutral_viscous():
-    """viscous off equals viscous on with mu = 0 (and hence mu* = 0), to round-off."""
-    a = run(load_scene("surge-runout", ["effects=[bed_friction, pore_pressure, earth_pressure]",
-                                        "material.fluid_viscosity=0"]), progress=lambda m: None)
+    """viscous off equals viscous on with mu = 0 (and hence mu* = 0), to round-off.
+
+    (The scene's own effects, with and without viscous: the kernels of the other tests.)
+    """
+    a = run(load_scene("surge-runout", ["effects=[bed_friction, pore_pressure, earth_pressure, "
+                                        "curvature]", "material.fluid_viscosity=0"]),
+            progress=lambda m: None)
     b = run(load_scene("surge-runout", ["effects=[bed_friction, pore_pressure, earth_pressure, "
-                                        "viscous]", "material.fluid_viscosity=0"]),
+                                        "curvature, viscous]", "material.fluid_viscosity=0"]),
             progress=lambda m: None)
     np.testing.assert_allclose(a.depth, b.depth, rtol=0, atol=1e-12)
     np.testing.assert_allclose(a.velocity, b.velocity, rtol=0, atol=1e-12)

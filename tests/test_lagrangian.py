@@ -75,8 +75,11 @@ def test_mass_is_exact_on_the_output_grid():
         assert r.depth[k].sum() * dx == pytest.approx(m["initial"], rel=1e-13)
 
 
+# (with the flume's effects: pore pressure at the avalanche's lam = 0 changes nothing, and
+# the Lagrangian kernel of those effects is compiled for the other tests anyway)
+FLUME_EFFECTS = "effects=[bed_friction, pore_pressure, earth_pressure, curvature]"
 CROSS = ["granular-avalanche", "--set", "numerics.scheme=lagrangian", "--set",
-         "numerics.elements=20", "--set", "numerics.cfl=0.99"]
+         "numerics.elements=20", "--set", "numerics.cfl=0.99", "--set", FLUME_EFFECTS]
 
 
 def test_crossing_nodes_end_the_run_with_exit_3_saying_when_and_where():
@@ -87,7 +90,7 @@ def test_crossing_nodes_end_the_run_with_exit_3_saying_when_and_where():
     import subprocess
     import sys
 
-    ok = run(load_scene("granular-avalanche", LAG + ["numerics.elements=20"]),
+    ok = run(load_scene("granular-avalanche", LAG + ["numerics.elements=20", FLUME_EFFECTS]),
              progress=lambda m: None)
     assert ok.summary["t_end"] > 0
     p = subprocess.run([sys.executable, "-m", "solver", "run", *CROSS, "--json"],
