@@ -67,21 +67,22 @@ def evolve(p, lam0=None):
     return x0, dx, h[2:-2].copy(), m[2:-2].copy()
 
 
-def errors(scheme, cells, ratio=16, frame="flow", lam0=None, field="h", slope=0.0):
-    """L1 errors (m2) of the depth (or the tracer lam h) in the middle of the bed."""
+def errors(scheme, cells, ratio=16, frame="flow", lam0=None, slope=0.0):
+    """L1 errors (m2) of the depth and of the tracer lam h in the middle of the bed:
+    ([depth errors], [tracer errors]), one of each per resolution in ``cells``."""
     fine = evolve(smooth_problem(scheme, cells[-1] * ratio, frame, slope), lam0)
-    out = []
+    out = {2: [], 3: []}
     for c in cells:
-        x0, dx, h, m = evolve(smooth_problem(scheme, c, frame, slope), lam0)
+        coarse = evolve(smooth_problem(scheme, c, frame, slope), lam0)
+        x0, dx = coarse[:2]
         assert x0 == pytest.approx(fine[0], abs=1e-12)
         r = fine[2].size // c
-        k = 2 if field == "h" else 3
-        ref = fine[k].reshape(c, r).mean(axis=1)
-        got = h if field == "h" else m
         xs = x0 + dx * (np.arange(c) + 0.5)
         sel = np.abs(xs - X_C) < 25.0  # the ends (a wall, an outflow) stay out
-        out.append(float(np.sum(np.abs(got - ref)[sel]) * dx))
-    return out
+        for k in out:  # 2: the depth, 3: the tracer
+            ref = fine[k].reshape(c, r).mean(axis=1)
+            out[k].append(float(np.sum(np.abs(coarse[k] - ref)[sel]) * dx))
+    return out[2], out[3]
 
 
 def lam_step(x):
@@ -103,12 +104,12 @@ ORDER_CASES = [("hll2", "material", 0.0), ("hll2-rk2", "material", 0.0), ("hll2"
 def test_second_order_with_pore_pressure_gradient(scheme, frame, slope):
     """Observed order near 2 where the source -g cos th (1 - k) h dlam/dx acts."""
     lam0 = lam_step if frame == "material" else None
-    errs = errors(scheme, (100, 200, 400), ratio=16, frame=frame, lam0=lam0, slope=slope)
+    errs, em = errors(scheme, (100, 200, 400), ratio=16, frame=frame, lam0=lam0, slope=slope)
     orders = [math.log2(errs[i] / errs[i + 1]) for i in range(len(errs) - 1)]
     assert min(orders) > 1.7 and orders[-1] > 1.8, (errs, orders)
     if frame == "material":
-        # the tracer lam h: second order too (the limited reconstruction of lam)
-        em = errors(scheme, (100, 200, 400), ratio=16, frame=frame, lam0=lam0, field="m")
+        # the tracer lam h: second order too (the limited reconstruction of lam), from
+        # the same runs
         om = [math.log2(em[i] / em[i + 1]) for i in range(len(em) - 1)]
         assert min(om) > 1.7, (em, om)
 
