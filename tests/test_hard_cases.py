@@ -146,6 +146,7 @@ class Case:
     energy: bool = False            # straight bed, uniform beta, no outflow: E never rises
     schemes: tuple = tuple(ALL_SCHEMES)
     snapshots: int = SNAPSHOTS
+    alone: bool = False             # a long run: an xdist group of its own (params)
 
 
 CASES = [
@@ -226,7 +227,7 @@ CASES = [
     Case("cells-16000-flume", FLUME, ("numerics.cells=16000",),
          "the flume on 16,000 cells (dx = 7 mm, ~54,000 steps)",
          schemes=(DEFAULT_SCHEME, LAGRANGIAN),
-         snapshots=40),
+         snapshots=40, alone=True),
     # -- consolidation (lam relaxing to rho_f / rho, material frame) --------------------------
     Case("consolidation-thin-tail-flume", FLUME,
          ("release.aspect_ratio=0.001", "pore_pressure.frame=material", "pore_pressure.body=0.95",
@@ -595,7 +596,9 @@ def params(cases, known=None, only_energy=False, check=None):
             why = skip_reason(c.id, s, check)
             if why:
                 marks = [pytest.mark.skip(reason=why)]
-            group = pytest.mark.xdist_group(kernel(c.scene, c.overrides, s))
+            # the tests of one kernel on one worker, which compiles it; a long run beside
+            # them on the other (its kernel then loaded from numba's cache)
+            group = pytest.mark.xdist_group(c.id if c.alone else kernel(c.scene, c.overrides, s))
             out.append(pytest.param(c.id, s, marks=marks + [group], id=f"{c.id}-{s}"))
     return out
 
