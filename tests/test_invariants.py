@@ -33,8 +33,14 @@ def test_flume_mass_with_outflow():
 @pytest.mark.slow
 @pytest.mark.parametrize("scheme", list(SCHEMES))
 def test_stable_heap_exactly_at_rest(scheme):
-    """Surface slopes below the friction threshold: the heap does not move at all."""
-    s = load_scene("static-heap", [f"numerics.scheme={scheme}"])
+    """Surface slopes below the friction threshold: the heap does not move at all.
+
+    On the dam break's kernel (pore pressure on, at lam = 0 it changes nothing), which
+    every scheme compiles for test_exact.py anyway: a compiled kernel fewer per scheme
+    (the heap's own kernel, hll2's, runs in test_every_scene_mass_and_positivity).
+    """
+    s = load_scene("static-heap", [f"numerics.scheme={scheme}",
+                                   "effects=[bed_friction, pore_pressure, earth_pressure]"])
     r = run(s, progress=lambda m: None)
     assert r.summary["steps"] > 1000
     assert np.array_equal(r.depth[-1], r.depth[0])
@@ -67,11 +73,15 @@ def test_stopped_deposit_does_not_creep():
 
 @pytest.mark.slow
 def test_off_equals_neutral_viscous():
-    """viscous off equals viscous on with mu = 0 (and hence mu* = 0), to round-off."""
-    a = run(load_scene("surge-runout", ["effects=[bed_friction, pore_pressure, earth_pressure]",
-                                        "material.fluid_viscosity=0"]), progress=lambda m: None)
+    """viscous off equals viscous on with mu = 0 (and hence mu* = 0), to round-off.
+
+    (The scene's own effects, with and without viscous: the kernels of the other tests.)
+    """
+    a = run(load_scene("surge-runout", ["effects=[bed_friction, pore_pressure, earth_pressure, "
+                                        "curvature]", "material.fluid_viscosity=0"]),
+            progress=lambda m: None)
     b = run(load_scene("surge-runout", ["effects=[bed_friction, pore_pressure, earth_pressure, "
-                                        "viscous]", "material.fluid_viscosity=0"]),
+                                        "curvature, viscous]", "material.fluid_viscosity=0"]),
             progress=lambda m: None)
     np.testing.assert_allclose(a.depth, b.depth, rtol=0, atol=1e-12)
     np.testing.assert_allclose(a.velocity, b.velocity, rtol=0, atol=1e-12)

@@ -1,4 +1,4 @@
-"""The Lagrangian scheme (numerics.scheme: lagrangian, issue 11) against exact solutions."""
+"""The Lagrangian scheme (numerics.scheme: lagrangian) against exact solutions."""
 
 import math
 
@@ -51,8 +51,13 @@ def test_rigid_slide_acceleration():
 
 
 def test_static_heap_stays_exactly_at_rest():
-    """A heap below its friction threshold does not move at all: every node, to the bit."""
-    r = run(load_scene("static-heap", LAG), progress=lambda m: None)
+    """A heap below its friction threshold does not move at all: every node, to the bit.
+
+    (On the dam break's kernel: pore pressure on, at the heap's lam = 0 it changes
+    nothing; a compiled kernel fewer.)
+    """
+    r = run(load_scene("static-heap", LAG + ["effects=[bed_friction, pore_pressure, "
+                                             "earth_pressure]"]), progress=lambda m: None)
     x = r.nodes["x"]
     assert np.array_equal(x[-1], x[0]) and not np.any(r.nodes["velocity"])
     assert np.array_equal(r.depth[-1], r.depth[0])
@@ -70,8 +75,11 @@ def test_mass_is_exact_on_the_output_grid():
         assert r.depth[k].sum() * dx == pytest.approx(m["initial"], rel=1e-13)
 
 
+# (with the flume's effects: pore pressure at the avalanche's lam = 0 changes nothing, and
+# the Lagrangian kernel of those effects is compiled for the other tests anyway)
+FLUME_EFFECTS = "effects=[bed_friction, pore_pressure, earth_pressure, curvature]"
 CROSS = ["granular-avalanche", "--set", "numerics.scheme=lagrangian", "--set",
-         "numerics.elements=20", "--set", "numerics.cfl=0.99"]
+         "numerics.elements=20", "--set", "numerics.cfl=0.99", "--set", FLUME_EFFECTS]
 
 
 def test_crossing_nodes_end_the_run_with_exit_3_saying_when_and_where():
@@ -82,7 +90,7 @@ def test_crossing_nodes_end_the_run_with_exit_3_saying_when_and_where():
     import subprocess
     import sys
 
-    ok = run(load_scene("granular-avalanche", LAG + ["numerics.elements=20"]),
+    ok = run(load_scene("granular-avalanche", LAG + ["numerics.elements=20", FLUME_EFFECTS]),
              progress=lambda m: None)
     assert ok.summary["t_end"] > 0
     p = subprocess.run([sys.executable, "-m", "solver", "run", *CROSS, "--json"],
