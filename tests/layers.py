@@ -1,4 +1,5 @@
-"""Scenes that the exact-solution tests of both schemes share (test_exact.py, test_lagrangian.py)."""
+"""Scenes that the exact-solution tests of both schemes share (test_exact.py,
+test_lagrangian.py)."""
 
 import math
 

@@ -6,10 +6,10 @@
 from pathlib import Path
 
 import numpy as np
+from test_dataset import REGRESSION_SCENES
 
 from solver.scene import load_scene
 from solver.simulate import run
-from test_dataset import REGRESSION_SCENES
 
 if __name__ == "__main__":
     out = Path(__file__).parent / "data"

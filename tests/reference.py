@@ -121,7 +121,8 @@ def stage(h, q, m, dt, x, P, a, b):
             vs = v - hdx * (v * sv + beta * sh) + 0.5 * dt * g * P["sin_t"]
             if P["earth"] and P["pore"]:
                 # half a step of the source -g cos th (1 - k) h dlam/dx (per unit mass)
-                lam_x = ((lam - np.roll(lam, 1)) * nwl + (np.roll(lam, -1) - lam) * nwr) / (2 * P["dx"])
+                lam_x = (((lam - np.roll(lam, 1)) * nwl + (np.roll(lam, -1) - lam) * nwr)
+                         / (2 * P["dx"]))
                 vs = vs - 0.5 * dt * g * P["cos_t"] * (1 - k) * h * lam_x
             gn = g * P["cos_t"]
             if P["curvature"]:
@@ -152,7 +153,8 @@ def stage(h, q, m, dt, x, P, a, b):
     ql, qr = hl * vl_, hr * vr_
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         inv = 1.0 / (sr - sl)
-        fh = np.where(sl >= 0, ql, np.where(sr <= 0, qr, (sr * ql - sl * qr + sl * sr * (hr - hl)) * inv))
+        fh = np.where(sl >= 0, ql,
+                      np.where(sr <= 0, qr, (sr * ql - sl * qr + sl * sr * (hr - hl)) * inv))
         fa = np.where(sl >= 0, ql * vl_, np.where(sr <= 0, qr * vr_,
                       (sr * ql * vl_ - sl * qr * vr_ + sl * sr * (qr - ql)) * inv))
         pw = np.where(sl >= 0, 0.5 * hl ** 2, np.where(sr <= 0, 0.5 * hr ** 2,
@@ -179,7 +181,7 @@ def stage(h, q, m, dt, x, P, a, b):
         fh[0] = 0.0
         fm[0] = 0.0
     smax = spd.max()
-    FH = np.zeros(N); FA = np.zeros(N); PW = np.zeros(N); FM = np.zeros(N)
+    FH, FA, PW, FM = (np.zeros(N) for _ in range(4))
     FH[f], FA[f], PW[f], FM[f] = fh, fa, pw, fm
     i = np.arange(a, b + 1)
     r = dt / P["dx"]
@@ -187,7 +189,8 @@ def stage(h, q, m, dt, x, P, a, b):
     hn = np.where((hn < 0) & (hn >= -1e-14 * h[a:b + 1].max()), 0.0, hn)
     # MUSCL-Hancock (one stage, second order): the sources see the mid-step depth
     hm = 0.5 * (h[i] + hn) if (P["hancock"] and P["order2"]) else h[i]
-    qs = q[i] - r * ((FA[i + 1] - FA[i]) + beta[i] * (PW[i + 1] - PW[i])) + dt * g * P["sin_t"][i] * hm
+    qs = (q[i] - r * ((FA[i + 1] - FA[i]) + beta[i] * (PW[i + 1] - PW[i]))
+          + dt * g * P["sin_t"][i] * hm)
     acc = g * np.abs(P["sin_t"][i])  # the accelerations that can raise a speed in dt
     if P["earth"] and P["pore"]:
         hc = h[i]
@@ -221,7 +224,8 @@ def earth_pressure_implicit(h, q, hn, qn, vx, lam, cos_t, P, dt):
     """The ramp's stress change over a stage by linearised backward Euler.
 
     Solves hn u - dt/dx^2 [A+ (u+ - u) - A- (u - u-)] = hn u* for u = v - v^n
-    (u* = qs / hn - v^n, qs the stage's momentum before friction) on the cells given, as one dense linear system;
+    (u* = qs / hn - v^n, qs the stage's momentum before friction) on the cells given, as one
+    dense linear system;
     A = g cos th (1 - lam) h^2 (k_p - k_a) / (2 EP_RATE) times a window that is
     0 at rest, rises to 1 over the first quarter of the ramp and falls to 0 over
     its last quarter, taken at a

@@ -12,10 +12,10 @@ import math
 import subprocess
 import sys
 
+import drive
 import numpy as np
 import pytest
 
-import drive
 from solver import dataset
 from solver.errors import InputError
 from solver.kernels import layout as T
@@ -32,7 +32,7 @@ OFF = ON[:-1]
 WET = ["pore_pressure.body=0.9"]
 
 
-def quiet(msg):  # noqa: D103
+def quiet(msg):
     pass
 
 

@@ -4,14 +4,18 @@ import math
 
 import numpy as np
 import pytest
+from layers import long_layer, stopping_layer
 
 from solver.earth import earth_pressure_coefficients
-from solver.exact import (dambreak_depth, dambreak_velocity, hunt_velocity,
-                          slide_acceleration, stopping_distance)
+from solver.exact import (
+    dambreak_depth,
+    dambreak_velocity,
+    hunt_velocity,
+    slide_acceleration,
+    stopping_distance,
+)
 from solver.scene import load_scene
 from solver.simulate import run
-
-from layers import long_layer, stopping_layer
 
 
 def dambreak_error(scene, t, K, theta, tan_eff):

@@ -78,7 +78,7 @@ def test_three_inputs_runs_end_to_end(tmp_path):
         nz = S.open_zarr(out / "noise.zarr").load()
     assert ds.sizes["sample"] == 512 and set(S.status_array(ds)) == {"ok"}
     names = ["material.phi_bed_deg", "pore_pressure.head", "pore_pressure.body"]
-    for j, k in enumerate(names):
+    for k in names:
         lo, hi = C.read_yaml(THREE, "x")["study"]["parameters"][k]
         assert lo <= ds[k].values.min() and ds[k].values.max() <= hi, k
     assert "material.phi_int_deg" not in ds and "release.aspect_ratio" not in ds

@@ -18,7 +18,8 @@ from solver.scene import load_scene
 from solver.simulate import run
 
 FLUME = "usgs-flume-1995"
-MEASURED = "release.gate={start: 0.2, duration: 0.55}"   # D-Claw's flume setup (README)
+# D-Claw's flume setup (docs/model.md, "The gate")
+MEASURED = "release.gate={start: 0.2, duration: 0.55}"
 SMALL = ["numerics.cells=200"]
 
 

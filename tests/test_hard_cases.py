@@ -88,11 +88,11 @@ import numpy as np
 import pytest
 import yaml
 
+from solver import lagrangian as lagrangian_driver
 from solver import simulate
 from solver.bounds import earliest_arrival, speed_bound
-from solver.kernels import layout as T
-from solver import lagrangian as lagrangian_driver
 from solver.kernels import lagrangian as LK
+from solver.kernels import layout as T
 from solver.kernels.options import ALL_SCHEMES, DEFAULT_SCHEME, LAGRANGIAN
 from solver.kernels.stepper import make_stepper
 from solver.scene import load_scene
@@ -281,9 +281,9 @@ def corner_case(corner):
 
     Run to 1.5 t_end so that the deposits of the slower corners are seen at rest.
     """
-    ov = CORNER_FIXED + [(k, float(BOX[k][c])) for k, c in zip(BOX, corner)]
+    ov = CORNER_FIXED + [(k, float(BOX[k][c])) for k, c in zip(BOX, corner, strict=True)]
     t_end = load_scene(CORNER_SCENE, ov).numerics.t_end
-    label = ", ".join(f"{k.split('.')[-1]} {BOX[k][c]:g}" for k, c in zip(BOX, corner))
+    label = ", ".join(f"{k.split('.')[-1]} {BOX[k][c]:g}" for k, c in zip(BOX, corner, strict=True))
     return Case("corner-" + "".join(map(str, corner)), CORNER_SCENE,
                 tuple(ov + [("numerics.t_end", 1.5 * t_end)]),
                 f"study-box corner ({label})")
@@ -539,7 +539,7 @@ def times_for(t_end, n):
     return [t_end * (k + 1) / n for k in range(n)]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def simulate_case(case_id, scheme):
     """Run a case to completion without the early stop, logging every step.
 
@@ -701,7 +701,7 @@ def test_speed_bound(case_id, scheme):
             *log.overspeed))
     c = CASE[case_id]
     scene = load_scene(c.scene, list(c.overrides))
-    for gx, ta in zip(r.gauges, r.arrival):
+    for gx, ta in zip(r.gauges, r.arrival, strict=True):
         if not math.isnan(ta):
             assert ta >= earliest_arrival(scene, gx), (gx, ta, earliest_arrival(scene, gx))
 
@@ -898,7 +898,7 @@ def test_outputs_smooth_in_inputs(key, x0, scheme):
         v = float(start + j * step)
         scene = load_scene(CORNER_SCENE, CORNER_FIXED + [(key, v), ("numerics.scheme", scheme)])
         r = simulate.run(scene, progress=lambda m: None)
-        for gx, ta in zip(r.gauges, r.arrival):
+        for gx, ta in zip(r.gauges, r.arrival, strict=True):
             assert math.isnan(ta) or ta >= earliest_arrival(scene, gx), (key, v, gx, ta)
         arr.append(r.arrival)
         peak.append(r.peak)

@@ -17,10 +17,16 @@ import solver.accuracy.study
 import solver.simulate
 from solver.cli import main
 from solver.errors import ECHO_LIMIT, InputError, short_repr
-from solver.scene import (MAX_SCENE_BYTES, MAX_YAML_ALIASES, MAX_YAML_NODES, list_scenes,
-                          load_scene, load_yaml_text, read_yaml_file)
-from solver.scene import grid_cells
-from solver.simulate import check_memory, run_bytes
+from solver.memory import check_memory, run_bytes
+from solver.scene import (
+    MAX_SCENE_BYTES,
+    MAX_YAML_ALIASES,
+    MAX_YAML_NODES,
+    list_scenes,
+    load_scene,
+    load_yaml_text,
+    read_yaml_file,
+)
 
 MAX_ERR = 1200  # characters: every message here is one line of a few hundred
 
@@ -258,7 +264,8 @@ EXTREME_CASES = [
 ]
 
 
-@pytest.mark.parametrize("overrides,words", EXTREME_CASES, ids=[c[0][-1][:48] for c in EXTREME_CASES])
+@pytest.mark.parametrize("overrides,words", EXTREME_CASES,
+                         ids=[c[0][-1][:48] for c in EXTREME_CASES])
 def test_extreme_value(overrides, words, capsys, no_compute):
     args = ["run", "usgs-flume-1995"]
     for o in overrides:
@@ -278,7 +285,7 @@ def test_study_box_and_test_scenes_valid():
            "pore_pressure.head": (0.0, 0.3), "pore_pressure.body": (0.5, 0.95),
            "release.aspect_ratio": (0.1, 0.4)}
     for corner in itertools.product(*box.values()):
-        load_scene("usgs-flume-1995", list(zip(box, corner)))
+        load_scene("usgs-flume-1995", list(zip(box, corner, strict=True)))
     # the extremes the hard cases run: a bucket to a million m3, micrometre layers
     for v in (0.01, 1.0e6):
         load_scene("usgs-flume-1995", [("release.volume", v)])
@@ -318,8 +325,8 @@ def test_memory_estimate():
     d = load_scene("usgs-flume-1995").spec
     parts = run_bytes(d)
     # the cells the grid really has: numerics.cells = 600 plus the fixed domain behind
-    # the gate that covers the release at the study's lowest aspect ratio (scene.grid_layout)
-    n, nt, ng = grid_cells(d), 5, 3
+    # the gate that covers the release at the study's lowest aspect ratio (SceneSpec.grid_layout)
+    n, nt, ng = d.grid_cells, 5, 3
     assert n >= 600
     assert parts["hydrographs"] == 8 * (ng + 1) * (20.0 / 0.05 + 1)
     assert parts["snapshots"] == 8 * nt * (3 * (n + 4) + 5 * n)

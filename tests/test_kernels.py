@@ -2,16 +2,16 @@
 
 import math
 
+import drive
 import numpy as np
 import pytest
+import reference as ref
 from hypothesis import given
 from hypothesis import strategies as st
 
-import drive
-import reference as ref
 from solver.earth import earth_pressure_coefficients
-from solver.kernels import physics as ph
 from solver.kernels import layout as T
+from solver.kernels import physics as ph
 from solver.kernels.options import SCHEMES
 from solver.scene import load_scene
 from solver.simulate import Problem
@@ -51,7 +51,7 @@ def params(p, scheme, effects, frame):
                 rate=p.consolidation_rate, lam_h=p.lam_hydrostatic)
 
 
-def one_step(p, h, q, m):  # noqa: D103  (one kernel step from a given state)
+def one_step(p, h, q, m):
     _, st_i, st_f = drive.advance(p, h, q, m, 1e9, 1)
     return st_f[T.F_DT], st_i
 

@@ -2,6 +2,7 @@
 
 import math
 
+import layers
 import numpy as np
 import pytest
 
@@ -9,8 +10,6 @@ from solver.accuracy.solutions import exact_solution_for, l1_error
 from solver.exact import slide_acceleration
 from solver.scene import load_scene
 from solver.simulate import run
-
-import layers
 
 LAG = ["numerics.scheme=lagrangian"]
 
@@ -39,7 +38,8 @@ def long_layer(overrides):
 
 
 def test_rigid_slide_acceleration():
-    """The interior of an unstable uniform layer slides at a = g sin th - g cos th (1 - lam) tan phi."""
+    """The interior of an unstable uniform layer slides at
+    a = g sin th - g cos th (1 - lam) tan phi."""
     s = long_layer(["numerics.t_end=1.0", "output.times=[0.5, 1.0]"])
     r = run(s, progress=lambda m: None)
     a = slide_acceleration(math.radians(35), 0.7 * math.tan(math.radians(30)))
@@ -182,7 +182,8 @@ def test_flow_frame_extent_is_the_finite_volumes():
 def test_a_study_can_name_the_scheme():
     """study.scene_overrides numerics.scheme: lagrangian reaches every run of the study:
     a chunk's outputs are the Lagrangian runs of its rows, not hll2's (checked end to end
-    with snakemake on N = 4, 48 runs, and a rerun, by hand: see the README)."""
+    with snakemake on N = 4, 48 runs, and a rerun, by hand: docs/accuracy.md, "The
+    Lagrangian scheme beside hll2")."""
     import yaml
 
     from solver.study.evaluate import run_chunk, scene_for
@@ -200,7 +201,7 @@ def test_a_study_can_name_the_scheme():
         mine = run(s, progress=lambda m: None)
         np.testing.assert_array_equal(out["arrival_time"][i], mine.arrival)
         fv = run(load_scene(yaml.safe_load(spec["scene_yaml"]),
-                            [(k, float(v)) for k, v in zip(names, X[i])]
+                            [(k, float(v)) for k, v in zip(names, X[i], strict=True)]
                             + [("numerics.scheme", "hll2")]), progress=lambda m: None)
         assert not np.array_equal(fv.arrival, mine.arrival)
 

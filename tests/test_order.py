@@ -11,10 +11,10 @@ and far from the ends.
 
 import math
 
+import drive
 import numpy as np
 import pytest
 
-import drive
 from solver.kernels import layout as T
 from solver.scene import load_scene
 from solver.simulate import Problem
