@@ -1,7 +1,7 @@
 """Whether the finite-volume kernel's outputs are the same to the bit: record, then compare.
 
-A refactor of the time stepper (solver/kernels/) must not move a single bit of
-any output.  ``record`` runs a set of small cases that together take every
+A refactor of the kernels (solver/kernels/) must not move a single bit of any
+output.  ``record`` runs a set of small cases that together take every
 branch of the kernel (each shipped scene; each scheme; the gate; consolidation;
 the flow and the material frame; viscous drag; the earth-pressure ramp; subsets
 of the effects, as the tests use them) and saves every output array (depth,
@@ -10,8 +10,9 @@ step and cell counts to one .npz; ``compare`` runs the same cases with the code
 as it is now and asserts that every array is byte-equal (NaNs in the same
 places) and every count is equal.
 
-    PYTHONPATH=. python benchmarks/kernel_bits.py record  /tmp/kernel_ref/bits.npz
-    PYTHONPATH=. python benchmarks/kernel_bits.py compare /tmp/kernel_ref/bits.npz [-k NAME]
+    PYTHONPATH=. python benchmarks/kernel_bits.py record  REF.npz     (on the code before)
+    PYTHONPATH=. python benchmarks/kernel_bits.py compare REF.npz [-k NAME]   (after)
+    PYTHONPATH=. python benchmarks/kernel_bits.py list
 
 Keep the reference outside git: it is the output of one version of the code.
 """
@@ -91,6 +92,14 @@ def cases():
                 FLUME + ["numerics.scheme=hll2", "pore_pressure.frame=material"]))
     out.append(("usgs-flume-1995-gate[bed_friction]/hll2-rk2", "usgs-flume-1995-gate",
                 FLUME + ["numerics.scheme=hll2-rk2", "effects=[bed_friction]"]))
+    # the Lagrangian scheme (its kernel calls the same point-wise plug-ins, solver.kernels.physics)
+    for scene in ("granular-avalanche", "surge-runout", "usgs-flume-1995", "liquefied-viscous"):
+        out.append((f"{scene}/lagrangian", scene, SHORT[scene] + ["numerics.scheme=lagrangian"]))
+    out.append(("surge-runout+consolidation/lagrangian", "surge-runout",
+                surge + ["numerics.scheme=lagrangian",
+                         "effects=[bed_friction, pore_pressure, earth_pressure, curvature,"
+                         " viscous, consolidation]",
+                         "material.hydraulic_diffusivity=1e-2", "material.fluid_viscosity=0.5"]))
     return out
 
 
@@ -101,6 +110,7 @@ def outputs(scene, overrides):
     arrays = {"depth": r.depth, "velocity": r.velocity, "pore_ratio": r.pore_ratio,
               "gauge_depth": r.gauge_depth, "arrival": r.arrival, "peak": r.peak,
               "counts": np.array([s["steps"], s["cells"]], dtype=np.int64),
+              **{f"nodes_{k}": v for k, v in (r.nodes or {}).items()},
               "mass": np.array([s["mass"]["final"], s["mass"]["outflow"], s["mass"]["clipped"],
                                 s["t_stop"]])}
     return arrays
@@ -109,7 +119,7 @@ def outputs(scene, overrides):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("mode", choices=("record", "compare", "list"))
-    ap.add_argument("path", nargs="?", default="/tmp/kernel_ref/bits.npz")
+    ap.add_argument("path", nargs="?", help="the reference (.npz; not for list)")
     ap.add_argument("-k", default="", help="only the cases whose name contains this")
     a = ap.parse_args(argv)
     todo = [c for c in cases() if a.k in c[0]]

@@ -90,9 +90,10 @@ def main(argv=None):
     print(f"speeds from the best of {a.repeat} interleaved rounds ({a.clock} time of the solver); "
           "cost = time per active cell-update relative to the cheapest case")
     if a.plot:
-        import matplotlib
+        # only with --plot: matplotlib's import took 2.9 s (measured, a loaded machine)
+        import matplotlib  # noqa: PLC0415
         matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # noqa: PLC0415
         fig, ax = plt.subplots(figsize=(8, 4.5))
         names = [r[0] for r in rows][::-1]
         ax.barh(names, [r[1] / 1e6 for r in rows][::-1], color="tab:blue")

@@ -1,7 +1,7 @@
 """Run one scene with Savage and Hutter's Lagrangian scheme (``numerics.scheme: lagrangian``).
 
 Sets up the elements over the release, drives :mod:`solver.kernels.lagrangian`
-between the output times, and returns the same :class:`solver.simulate.Result`
+between the output times, and returns the same :class:`solver.problem.Result`
 as the finite-volume schemes: the depth, velocity and pore-pressure ratio on
 the fixed output grid of ``numerics.cells`` cells (the elements integrated onto
 its cells exactly: mass on the grid equals the elements'), the gauges'
@@ -21,9 +21,10 @@ from solver.kernels import lagrangian as K
 from solver.kernels import layout as T
 from solver.kernels.physics import flow_frame_lambda
 from solver.scene import Scene
-from solver.simulate import Problem, Result, advance_in_chunks, run_summary
+from solver.problem import (Result, SceneArrays, advance_in_chunks, compile_message,
+                            compile_notice, run_summary)
 
-CHUNK_STEPS = 4000  # steps per kernel call (simulate.advance_in_chunks)
+CHUNK_STEPS = 4000  # steps per kernel call (solver.problem.advance_in_chunks)
 
 
 def initial_elements(scene: Scene, n: int):
@@ -95,7 +96,7 @@ def run_lagrangian(scene: Scene, progress) -> Result:
         If nodes cross (an element inverts) or a value becomes non-finite; says
         when and where.
     """
-    p = Problem(scene)
+    p = SceneArrays(scene)
     num = scene.numerics
     n = num.elements
     stepper = K.make_lagrangian(scene.effects, scene.pore_pressure.frame)
@@ -149,11 +150,13 @@ def run_lagrangian(scene: Scene, progress) -> Result:
                 f"scene {scene.name}: the Lagrangian solution became non-finite at "
                 f"t = {st_f[T.F_T]:.6g} s, after {steps} steps")
 
-    steps, _, status, wall, cpu = advance_in_chunks(
-        lambda steps: stepper.advance(lx, le, bed, p.constants, nu_a, x_wall, x_end, p.t_end,
-                                      steps, p.gauges, gst, hyd, p.times, snap_x, snap_u,
-                                      snap_l, st_i, st_f),
-        CHUNK_STEPS, st_i, st_f, p.t_end, failed, progress, scene.name, " (lagrangian)")
+    what = "lagrangian, material frame" if stepper.frame == "material" else "lagrangian"
+    with compile_notice((stepper.advance,), compile_message(stepper.effects, what), progress):
+        steps, _, status, wall, cpu = advance_in_chunks(
+            lambda steps: stepper.advance(lx, le, bed, p.constants, nu_a, x_wall, x_end,
+                                          p.t_end, steps, p.gauges, gst, hyd, p.times, snap_x,
+                                          snap_u, snap_l, st_i, st_f),
+            CHUNK_STEPS, st_i, st_f, p.t_end, failed, progress, scene.name, " (lagrangian)")
     ks = int(st_i[T.I_SNAP])
     snap_x[ks:], snap_u[ks:] = lx[K.L_X], lx[K.L_U]
     if drains:

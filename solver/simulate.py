@@ -1,25 +1,16 @@
 """Run one scene: unpack it once, drive the compiled kernel, measure, summarise.
 
-The physics (Iverson 1997, eq. 1; doi:10.1029/97RG00426 for the derivation):
-
-    h_t + (h v)_x = 0
-    (h v)_t + (h v^2)_x = g h sin(th) - g_n h (1 - lam) tan(phi_bed) sign(v)
-                          - v_f (m + 2) (mu / rho) v / h
-                          - g cos(th) h [k d/dx((1 - lam) h) + d/dx(lam h)]
-
-with g_n = g cos(th) + kappa v^2 on a curved bed, lam = p_bed / (rho g h cos th)
-the basal pore-pressure ratio and k = k_a or k_p (eq. 1c) by the sign of v_x.
-The kernels are in :mod:`solver.kernels`; this module sets up their arrays,
-calls them between snapshot times, reports progress on long runs, and builds
-the run summary of docs/interface.md.
+The equations (Iverson 1997, eq. 1) and their discretisation are written at
+the top of :mod:`solver.kernels.stepper`, the finite-volume kernel.  This
+module sets up its arrays (:class:`Problem`), calls it between snapshot times,
+reports progress on long runs and on a compile, and builds the run summary of
+docs/interface.md; a scene of the Lagrangian scheme goes to
+:mod:`solver.lagrangian`.
 """
 
 from __future__ import annotations
 
-import math
 import sys
-import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -28,125 +19,29 @@ from solver.kernels import layout as T
 from solver.kernels.options import SCHEMES
 from solver.kernels.physics import flow_frame_profile
 from solver.kernels.stepper import make_stepper
-# the memory check, where it was (solver.memory keeps it out of numba's way)
-from solver.memory import (GIB, MAX_RUN_BYTES, check_memory, memory_limit,  # noqa: F401
-                           run_bytes)
+from solver.lagrangian import run_lagrangian
+from solver.problem import (Result, SceneArrays, advance_in_chunks, compile_message,
+                            compile_notice, run_summary)
 from solver.scene import Scene
 
-UNITS = {
-    "x": "m", "arrival_time": "s", "peak_depth": "m", "runout": "m", "t_end": "s",
-    "t_stop": "s", "wall_time": "s", "cpu_time": "s", "cell_updates_per_second": "1/s",
-    "active_cell_updates_per_second": "1/s", "mass": "m2 (per unit width)",
-    "term_scales": "-", "steps": "-", "cells": "-",
-}
-STATUS = {T.ST_TIME: "ok", T.ST_STOPPED: "stopped", T.ST_EMPTY: "left the domain"}
-PROGRESS_AFTER = 2.0  # s of wall time before a run starts printing progress
-CHUNK_STEPS = 4000
-@dataclass
-class Result:
-    """What a run produced: the summary and the arrays of the run dataset."""
-
-    summary: dict
-    x: np.ndarray
-    times: np.ndarray
-    depth: np.ndarray          # (time, x), m
-    velocity: np.ndarray       # (time, x), m/s
-    pore_ratio: np.ndarray     # (time, x), -
-    gauges: np.ndarray         # m
-    gauge_time: np.ndarray     # s
-    gauge_depth: np.ndarray    # (gauge, gauge_time), m
-    arrival: np.ndarray        # s, NaN where never reached
-    peak: np.ndarray           # m
-    #: the Lagrangian scheme's nodes at the output times: positions "x" (m) and velocities
-    #: "velocity" (m/s), (time, node); the elements' areas "area" (m2, fixed) and
-    #: pore-pressure ratios "lam" (time, element); None for the finite volumes
-    nodes: dict | None = None
+CHUNK_STEPS = 4000  # steps per kernel call (advance_in_chunks)
 
 
-class Problem:
-    """A scene unpacked, once, into the named arrays and numbers the kernel takes.
+class Problem(SceneArrays):
+    """A scene unpacked for the finite volumes: :class:`solver.problem.SceneArrays` and the
+    compiled kernel (``kernel``, a :class:`solver.kernels.stepper.Stepper`).
 
-    ``bed`` (rows B_*), ``constants`` (:class:`solver.kernels.layout.Constants`),
-    the gauges' cells and offsets and the snapshot times; :meth:`initial_state`
-    gives the state u (rows DEPTH, MOMENTUM, TRACER) and :meth:`new_work` the
-    work rows.
+    :meth:`initial_state` gives the state u (rows DEPTH, MOMENTUM, TRACER) and
+    :meth:`new_work` the work rows.
     """
 
     def __init__(self, scene: Scene):
-        self.scene = scene
-        self.effects = scene.effects
-        num, mat, pp, out = scene.numerics, scene.material, scene.pore_pressure, scene.output
-        # the finite-volume stepper; the Lagrangian scheme has its own (solver.lagrangian)
-        gate = scene.release.gate
-        self.kernel = (make_stepper(self.effects, num.scheme, pp.frame, gate=gate is not None)
-                       if num.scheme in SCHEMES else None)
-        grid = scene.grid()
-        self.grid = grid
-        n = grid.x.size
-        self.n = n
-        # the gate's face (ghosted index): between the last cell behind x = 0 and the
-        # first on the bed (a wedge's grid has a face there: scene.grid_layout; the
-        # schema refuses a gate for the other shapes)
-        self.gate_face = int(np.count_nonzero(grid.x < 0.0)) + 2 if gate is not None else 0
-        pad = lambda a: np.concatenate([a[:1], a[:1], a, a[-1:], a[-1:]])  # noqa: E731
-        dx = grid.dx
-        xg = np.concatenate([grid.x[:1] - 2 * dx, grid.x[:1] - dx, grid.x,
-                             grid.x[-1:] + dx, grid.x[-1:] + 2 * dx])
-        self.x = xg
-        self.sin_t = pad(np.sin(grid.theta))
-        self.cos_t = pad(np.cos(grid.theta))
-        kap = grid.kappa if "curvature" in self.effects else np.zeros(n)
-        self.kappa = pad(kap)
-        self.g = mat.gravity
-        self.tan_phi = mat.tan_phi_bed
-        if "earth_pressure" in self.effects:
-            self.k_a, self.k_p = mat.earth_pressure_k
-        else:
-            self.k_a = self.k_p = 1.0
-        self.nu = mat.viscous_coefficient
-        pore = "pore_pressure" in self.effects
-        self.lam = (pp.head, pp.body, pp.head_fraction, pp.ramp_fraction) if pore \
-            else (0.0, 0.0, 0.0, 0.0)
-        # consolidation (Terzaghi's slowest mode; physics.consolidate): its rate
-        # coefficient (pi^2 / 4) D (m2/s) and the hydrostatic lam, rho_f / rho
-        if "consolidation" in self.effects:
-            self.consolidation_rate = mat.consolidation_rate
-            self.lam_hydrostatic = mat.lam_hydrostatic
-        else:
-            self.consolidation_rate = self.lam_hydrostatic = 0.0
-        self.h_dry = num.h_dry
-        self.cfl = num.cfl
-        self.t_end = num.t_end
-        self.early_stop = 1 if num.early_stop else 0
-        self.threshold = out.depth_threshold
-        self.hyd_dt = out.hydrograph_dt
-        gx = np.asarray(scene.gauges, dtype=float)
-        self.gauges = gx
-        # Each gauge reads the cell that contains it, at its offset from the cell's
-        # centre (-0.5..0.5 cells) on the minmod-limited linear reconstruction
-        # (kernel: gauge_depth).  Interpolating between the two nearest centres put
-        # depth at a gauge beyond a wet cell's front face, or across the gate from
-        # the release: a 2 m gauge "reached" 4 cells ahead of the front of a
-        # 1e4 m3 release, and at 1e-6 s for 1e6 m3 (issue 8, the speed bound).
-        j = np.clip(np.floor((gx - grid.x_min) / dx).astype(np.int64), 0, max(n - 1, 0))
-        self.gauge_i = j + 2
-        self.gauge_w = np.clip((gx - grid.x[j]) / dx, -0.5, 0.5)
-        self.times = np.array(sorted(out.times), dtype=float)
-        self.bed = np.zeros((T.NBED, n + 4))
-        self.bed[T.B_X] = self.x
-        self.bed[T.B_SIN] = self.sin_t
-        self.bed[T.B_COS] = self.cos_t
-        self.bed[T.B_KAPPA] = self.kappa
-        self.constants = T.Constants(
-            dx=float(dx), g=float(self.g), tan_phi=self.tan_phi, k_a=float(self.k_a),
-            k_p=float(self.k_p), nu=float(self.nu), lam_head=float(self.lam[0]),
-            lam_body=float(self.lam[1]), head_fraction=float(self.lam[2]),
-            ramp_fraction=float(self.lam[3]), h_dry=float(self.h_dry), cfl=float(self.cfl),
-            threshold=float(self.threshold), hyd_dt=float(self.hyd_dt),
-            early_stop=bool(self.early_stop), consolidation_rate=float(self.consolidation_rate),
-            lam_hydrostatic=float(self.lam_hydrostatic), gate_face=self.gate_face,
-            gate_start=float(gate.start) if gate is not None else 0.0,
-            gate_duration=float(gate.duration) if gate is not None else 0.0)
+        super().__init__(scene)
+        # (None for the Lagrangian scheme, which has its own kernel: solver.lagrangian)
+        scheme = scene.numerics.scheme
+        self.kernel = (make_stepper(self.effects, scheme, scene.pore_pressure.frame,
+                                    gate=scene.release.gate is not None)
+                       if scheme in SCHEMES else None)
 
     def initial_state(self):
         """The state u[NVAR, n + 4] at t = 0 (ghost cells not yet filled)."""
@@ -163,7 +58,7 @@ class Problem:
         return np.zeros((T.NWORK, self.n + 4))
 
     def lambda_field(self, h, q, lh, w=None):
-        """The pore-pressure ratio in every cell for the state (h, q, lh); lh = lam h, the tracer."""
+        """The pore-pressure ratio in every cell for the state (h, q, lh); lh = lam h (m)."""
         if "pore_pressure" not in self.effects:
             return np.zeros_like(h)
         w = self.new_work() if w is None else w
@@ -187,88 +82,6 @@ class Problem:
         return lam
 
 
-def run_summary(scene: Scene, p: "Problem", arrival, peak, runout, status: int,
-                t_stop: float, mass: tuple, cells: int, steps: int, wall: float, cpu: float,
-                updates: int, active_updates: int, extra=None) -> dict:
-    """The run summary of docs/interface.md, for every scheme (one place for its keys).
-
-    ``mass`` is (initial, final, outflow, clipped) in m2; ``updates`` and
-    ``active_updates`` the cell-updates (cells x steps) and those actually
-    computed; ``extra`` further keys (with their units under "units").
-    """
-    mass0, mass1, outflow, clipped = mass
-    summary = {
-        "scene": scene.name,
-        "effects": list(scene.effects),
-        "effects_reason": scene.reasons,
-        "term_scales": scene.term_scales,
-        "gauges": [{"x": float(p.gauges[k]),
-                    "arrival_time": None if math.isnan(arrival[k]) else float(arrival[k]),
-                    "peak_depth": float(peak[k])} for k in range(p.gauges.size)],
-        "runout": runout,
-        "stopped": status == T.ST_STOPPED,
-        "status": STATUS.get(status, "ok"),
-        "t_stop": t_stop,
-        "mass": {"initial": mass0, "final": mass1, "outflow": outflow, "clipped": clipped,
-                 "relative_error": abs(mass1 + outflow - mass0) / mass0},
-        "scheme": scene.numerics.scheme,
-        "cells": cells,
-        "steps": steps,
-        "t_end": p.t_end,
-        "wall_time": wall,
-        "cpu_time": cpu,
-        "cell_updates_per_second": updates / wall if wall > 0 else None,
-        "active_cell_updates_per_second": active_updates / wall if wall > 0 else None,
-        "k_a": p.k_a, "k_p": p.k_p,
-        "units": UNITS,
-    }
-    for key, (value, unit) in (extra or {}).items():
-        summary[key] = value
-        summary["units"] = dict(summary["units"], **{key: unit})
-    return summary
-
-
-def advance_in_chunks(advance, chunk, st_i, st_f, t_end, failed, progress, name, label=""):
-    """Drive a kernel to ``t_end`` in calls of ``chunk`` steps, with progress; timed.
-
-    ``advance(steps)`` runs the kernel for at most ``steps`` steps (it is called once with
-    0 first, which loads the compiled kernel outside the timing); it reads and writes its
-    status in ``st_i`` and ``st_f`` (solver.kernels.layout's slots).  After each call
-    ``failed(status, steps)`` raises the scheme's SimulationError if the run failed; a
-    stopped or emptied state ends the run.  Progress lines every PROGRESS_AFTER s of wall
-    time, once a run has taken that long (``label`` is appended).
-
-    Returns
-    -------
-    steps, cells, status : int
-        Time steps, cell-updates (I_CELLS summed) and the last status (ST_*).
-    wall, cpu : float
-        The calls' wall and CPU time (s).
-    """
-    advance(0)
-    steps = 0
-    cells = 0
-    status = T.ST_TIME
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    last = t0
-    while st_f[T.F_T] < t_end:
-        advance(chunk)
-        steps += int(st_i[T.I_STEPS])
-        cells += int(st_i[T.I_CELLS])
-        status = int(st_i[T.I_STATUS])
-        failed(status, steps)
-        if status in (T.ST_STOPPED, T.ST_EMPTY):
-            break
-        now = time.perf_counter()
-        if now - t0 > PROGRESS_AFTER and now - last > PROGRESS_AFTER:
-            last = now
-            progress(f"[{name}] t = {st_f[T.F_T]:.3f} / {t_end:g} s "
-                     f"({100 * st_f[T.F_T] / t_end:.0f}%), {steps} steps, "
-                     f"{now - t0:.1f} s wall{label}")
-    return steps, cells, status, time.perf_counter() - t0, time.process_time() - c0
-
-
 def run(scene: Scene, progress=None) -> Result:
     """Simulate ``scene`` to ``numerics.t_end``.
 
@@ -287,10 +100,18 @@ def run(scene: Scene, progress=None) -> Result:
     if progress is None:
         progress = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
     if scene.numerics.scheme not in SCHEMES:
-        from solver.lagrangian import run_lagrangian  # noqa: PLC0415  (it imports this module)
-
         return run_lagrangian(scene, progress)
     p = Problem(scene)
+    k = p.kernel
+    what = ", ".join([k.scheme] + (["material frame"] if k.frame == "material" else [])
+                     + (["gate"] if k.gate else []))
+    with compile_notice((k.advance, k.coefficients), compile_message(k.effects, what), progress):
+        return run_problem(p, progress)
+
+
+def run_problem(p: Problem, progress) -> Result:
+    """:func:`run` of the scene that ``p`` unpacked, with its kernel (p.kernel)."""
+    scene = p.scene
     u = p.initial_state()
     h, q, lh = u[T.DEPTH], u[T.MOMENTUM], u[T.TRACER]
     w = p.new_work()

@@ -1,6 +1,10 @@
 """Each numba kernel against the slow NumPy reference (tests/reference.py)."""
 
+import json
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -42,8 +46,8 @@ def nearly_dry_states(draw, n, h_dry):
 def params(p, scheme, effects, frame):
     order2, integrator = SCHEMES[scheme]
     lim = "minmod" if order2 else "zero"
-    return dict(hancock=integrator == "hancock", g=p.g, dx=p.grid.dx, h_dry=p.h_dry, cfl=p.cfl, k_a=p.k_a, k_p=p.k_p,
-                tan_phi=p.tan_phi, nu=p.nu, lam=p.lam, cos_t=p.cos_t, sin_t=p.sin_t,
+    return dict(hancock=integrator == "hancock", g=p.g, dx=p.grid.dx, h_dry=p.h_dry, cfl=p.cfl,
+                k_a=p.k_a, k_p=p.k_p, tan_phi=p.tan_phi, nu=p.nu, lam=p.lam, cos_t=p.cos_t, sin_t=p.sin_t,
                 kappa=p.kappa, order2=order2, limiter=lim, frame=frame,
                 pore="pore_pressure" in effects, earth="earth_pressure" in effects,
                 friction="bed_friction" in effects, viscous="viscous" in effects,
@@ -106,11 +110,11 @@ def test_step_matches_numpy_reference(scheme, effects, frame, data):
     assert np.all(qk[s][hk[s] <= p.h_dry] == 0.0)
 
 
-# What only each effect or scheme calls: a piece of the stepper or a plug-in.  With
-# numba's inlining of the per-cell pieces off (DEBRISFLOW_INLINE=0: the same code, each
-# piece a function of its own) and LLVM's optimisation off (NUMBA_OPT=0) nothing is
-# inlined, so the compiled module holds every function the kernel calls, and only
-# those numba kept after it dropped the branches of the effects that are off.
+# What only each effect or scheme calls: a piece of the stepper or a plug-in.  numba
+# inlines none of them (solver.kernels.physics says why), and with LLVM's optimisation
+# off (NUMBA_OPT=0) LLVM inlines none either, so the compiled module holds every
+# function the kernel calls, and only those numba kept after it dropped the branches of
+# the effects that are off.
 OWNED = {
     "bed_friction": ["physics7coulomb", "basal_friction"],
     "viscous": ["physics12viscous_drag"],
@@ -157,15 +161,10 @@ def test_effects_not_compiled_in(tmp_path):
     """An effect that is off is not in the compiled kernel: its functions are not in the IR.
 
     Read from the LLVM IR of the whole compiled stepper, compiled afresh without
-    optimisation and without numba's inlining of the per-cell pieces (see OWNED), for
+    optimisation (see OWNED), for
     effect sets and schemes that switch each effect both ways.
     """
-    import json
-    import os
-    import subprocess
-    import sys
-
-    env = dict(os.environ, NUMBA_OPT="0", DEBRISFLOW_INLINE="0", NUMBA_CACHE_DIR=str(tmp_path))
+    env = dict(os.environ, NUMBA_OPT="0", NUMBA_CACHE_DIR=str(tmp_path))
     res = subprocess.run([sys.executable, "-c", IR_SCRIPT, json.dumps(IR_CASES)], env=env,
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-3000:]
@@ -277,14 +276,13 @@ def test_flow_frame_lambda_profile():
     assert f(0.4) == pytest.approx(0.9) and f(1.0) == 0.9
 
 
-@pytest.mark.parametrize("name", ["zero", "minmod", "vanleer", "mc"])
-def test_limiters_against_reference(name):
+def test_minmod_against_reference():
+    """The second-order schemes' limiter (the only one: the schemes of options.SCHEMES)."""
     rng = np.random.default_rng(5)
     a, b = rng.normal(size=1000), rng.normal(size=1000)
     a[:50] = 0.0
-    fn = getattr(ph, name)
-    got = np.array([fn(x, y) for x, y in zip(a, b)])
-    np.testing.assert_allclose(got, ref.limiter(name, a, b), rtol=1e-14, atol=0)
+    got = np.array([ph.minmod(x, y) for x, y in zip(a, b)])
+    np.testing.assert_allclose(got, ref.limiter("minmod", a, b), rtol=1e-14, atol=0)
 
 
 @pytest.mark.parametrize("scheme", ["hll1", "hll2"])
@@ -308,26 +306,31 @@ def test_step_from_rest_matches_reference(scheme):
 
 @pytest.mark.slow
 def test_fresh_compile_equals_cached_kernel(tmp_path):
-    """A kernel compiled afresh and the same kernel loaded from the cache agree to the bit.
+    """A kernel compiled afresh and the same kernel loaded from the cache agree to the bit,
+    and only the run that compiles says so.
 
-    (With the fast-math flags contract/reassoc they did not, which broke exact reruns
-    of study samples between workers that compiled and processes that loaded.)
+    (With the fast-math flags contract/reassoc they did not agree, which broke exact
+    reruns of study samples between workers that compiled and processes that loaded.)
+    The first process, on an empty numba cache, prints the progress line of the compile
+    to stderr (the run's default progress); the second, which loads the kernel from the
+    cache, prints none.
     """
-    import os
-    import subprocess
-    import sys
-
     code = ("import json; from solver.scene import load_scene; from solver.simulate import run; "
             "from solver.kernels.stepper import make_stepper; "
             "s = load_scene('usgs-flume-1995', ['material.phi_bed_deg=26.3', "
             "'pore_pressure.body=0.77', 'numerics.cells=300']); "
-            "r = run(s, progress=lambda m: None); "
+            "r = run(s); "
             "st = make_stepper(s.effects, 'hll2', 'flow').advance.stats; "
             "print(json.dumps([sum(st.cache_hits.values()), sum(st.cache_misses.values())])); "
             "print(json.dumps([r.arrival.tolist(), r.peak.tolist(), r.depth.sum()]))")
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
     runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                           check=True).stdout.splitlines() for _ in range(2)]
-    assert runs[0][0] == "[0, 1]"  # the first process compiled the kernel into the fresh cache
-    assert runs[1][0] == "[1, 0]"  # the second loaded it
-    assert runs[0][1] == runs[1][1]
+                           check=True) for _ in range(2)]
+    out = [r.stdout.splitlines() for r in runs]
+    assert out[0][0] == "[0, 1]"  # the first process compiled the kernel into the fresh cache
+    assert out[1][0] == "[1, 0]"  # the second loaded it
+    assert out[0][1] == out[1][1]
+    line = ("compiling the kernel for effects bed_friction, pore_pressure, earth_pressure, "
+            "curvature (hll2), once; about ")
+    assert runs[0].stderr.count(line) == 1, runs[0].stderr[-2000:]
+    assert "compiling" not in runs[1].stderr, runs[1].stderr[-2000:]

@@ -5,8 +5,8 @@ numba; the stepper (:mod:`solver.kernels.stepper`) calls only the plug-ins
 for the effects a scene calls for.  Plug-ins of one family share one
 signature:
 
-* limiters ``limiter(d_minus, d_plus) -> slope``: :func:`zero` (first order),
-  :func:`minmod`, :func:`vanleer`, :func:`mc`;
+* the slope limiter :func:`minmod` of the second-order schemes (a first-order
+  scheme takes no slope: the stepper's ``slope``);
 * the face flux :func:`hll_face` (HLL, Harten, Lax & van Leer 1983,
   doi:10.1137/1025002) split into an advective part and a pressure weight so
   that each cell can multiply the pressure gradient by its own coefficient
@@ -23,14 +23,12 @@ signature:
   Terzaghi's slowest rate: :func:`consolidate`;
 * and what lets the stepper's loops vectorise (:mod:`solver.kernels.stepper`,
   "How a stage runs"): :func:`sqrt`, :func:`fmin`, :func:`fmax` and
-  :func:`maxnum` in place of numba's calls, :func:`largest` for a maximum,
-  and :data:`POINT`, the options that inline the point-wise plug-ins.
+  :func:`maxnum` in place of numba's calls, and :func:`largest` for a maximum.
 
 All quantities are SI: depth h (m), velocity v (m/s), momentum q = h v (m2/s).
 """
 
 import math
-import os
 
 from llvmlite import ir
 from numba import njit, types
@@ -48,14 +46,12 @@ from numba.extending import intrinsic
 # alone every result is the IEEE value of the expression as written.
 FASTMATH = {"nsz"}
 JIT = dict(cache=True, error_model="numpy", fastmath=FASTMATH, nogil=True)
-#: Whether numba inlines the point-wise plug-ins (and the stepper's per-cell pieces) into
-#: the loop that calls them, so that LLVM sees the whole loop body: a call in a loop keeps
-#: it from vectorising.  ``DEBRISFLOW_INLINE=0`` keeps each a function of its own (the
-#: same code; slower), so that a profile names them and tests/test_kernels.py can read
-#: from the compiled module which of them an effect brings in; the setting is part of the
-#: stepper's cache key.
-INLINE = os.environ.get("DEBRISFLOW_INLINE", "1") != "0"
-POINT = dict(JIT, inline="always" if INLINE else "never")
+# numba does not inline these functions into their callers (no inline="always"): its
+# inliner types every inlined function again inside each caller, and the stepper's
+# pieces nest (face_values > cell_faces > predict > resistance > basal_friction), so
+# the flume kernel's first compile took 46 s with it and 26 s without (CPU s, a loaded
+# machine; benchmarks/compile_time.py).  LLVM inlines them into the loops that call
+# them, which stay vectorised: the runs were as fast (benchmarks/speed.py).
 
 
 @intrinsic
@@ -160,13 +156,7 @@ def mass_sum(h, a, b):
     return (s0 + s1) + (s2 + s3)
 
 
-@njit(**POINT)
-def zero(a, b):
-    """No slope: piecewise-constant (first-order) reconstruction."""
-    return 0.0
-
-
-@njit(**POINT)
+@njit(**JIT)
 def minmod(a, b):
     """Minmod limiter: the smaller slope if both agree in sign, else 0."""
     if a * b <= 0.0:
@@ -176,25 +166,7 @@ def minmod(a, b):
     return b
 
 
-@njit(**POINT)
-def vanleer(a, b):
-    """Van Leer's harmonic limiter."""
-    if a * b <= 0.0:
-        return 0.0
-    return 2.0 * a * b / (a + b)
-
-
-@njit(**POINT)
-def mc(a, b):
-    """Monotonised-central limiter (van Leer 1977)."""
-    if a * b <= 0.0:
-        return 0.0
-    c = 0.5 * (a + b)
-    s = 2.0 * a if abs(a) < abs(b) else 2.0 * b
-    return c if abs(c) < abs(s) else s
-
-
-@njit(**POINT)
+@njit(**JIT)
 def desingularise(h, q, h_dry):
     """Velocity q / h, zero where the cell is dry (h <= h_dry)."""
     if h <= h_dry:
@@ -212,7 +184,7 @@ def desingularise(h, q, h_dry):
 EP_RATE = 0.5
 
 
-@njit(**POINT)
+@njit(**JIT)
 def earth_k(vx, rate, k_a, k_p):
     """Earth-pressure coefficient from the longitudinal strain rate vx = dv/dx (1/s).
 
@@ -221,7 +193,7 @@ def earth_k(vx, rate, k_a, k_p):
     linear ramp between.  The ramp makes k a continuous function of the state:
     a sign switch made every cell whose neighbours' velocities crossed flip k
     by a factor of up to 10 in one step, and a run's outputs then jumped between
-    neighbouring inputs (issue 8); a noise-level vx moves k by a noise level.
+    neighbouring inputs; a noise-level vx moves k by a noise level.
     """
     w = -vx / rate
     if w <= 0.0:
@@ -234,7 +206,7 @@ def earth_k(vx, rate, k_a, k_p):
 EP_ONSET = 0.25  # the implicit ramp step's window rises and falls over this part of the ramp
 
 
-@njit(**POINT)
+@njit(**JIT)
 def ramp_window(vx, rate):
     """Weight (0..1) of a cell in the earth-pressure ramp's implicit step.
 
@@ -254,7 +226,7 @@ def ramp_window(vx, rate):
     return fmax(fmin(fmin(w / EP_ONSET, 1.0), (1.0 - w) / EP_ONSET), 0.0)
 
 
-@njit(**POINT)
+@njit(**JIT)
 def neighbour_weight(hn, hc, fraction, h_dry):
     """Weight (0..1) of a neighbour of depth ``hn`` in a gradient of a cell of depth ``hc``.
 
@@ -269,7 +241,7 @@ def neighbour_weight(hn, hc, fraction, h_dry):
     return fmin(fmax(r, 0.0), 1.0)
 
 
-@njit(**POINT)
+@njit(**JIT)
 def hll_face(hl, vl, hr, vr, beta, h_dry):
     """HLL flux at one face, split for a non-conservative pressure term.
 
@@ -326,7 +298,7 @@ def hll_face(hl, vl, hr, vr, beta, h_dry):
     return fh, fadv, pw, smax
 
 
-@njit(**POINT)
+@njit(**JIT)
 def rest_face(hl, hr, beta, h_dry):
     """Face between two cells at rest: no mass flux, no numerical diffusion.
 
@@ -341,7 +313,7 @@ def rest_face(hl, hr, beta, h_dry):
     return 0.0, 0.0, 0.25 * (hl * hl + hr * hr), 2.0 * sqrt(beta * hmax)
 
 
-@njit(**POINT)
+@njit(**JIT)
 def normal_acceleration(g, cos_t, kappa, v):
     """The bed-normal acceleration g cos(th) + kappa v^2 on a curved bed (m/s2), never below 0.
 
@@ -352,7 +324,7 @@ def normal_acceleration(g, cos_t, kappa, v):
     return fmax(g * cos_t + kappa * v * v, 0.0)
 
 
-@njit(**POINT)
+@njit(**JIT)
 def coulomb(qs, h, dt, tau):
     """Coulomb friction over dt as a projection: ``sign(q*) max(0, |q*| - dt tau h)``.
 
@@ -378,7 +350,7 @@ def coulomb(qs, h, dt, tau):
     return a
 
 
-@njit(**POINT)
+@njit(**JIT)
 def viscous_drag(q, h, dt, nu):
     """Implicit viscous drag ``nu q / h^2`` over dt: ``q / (1 + dt nu / h^2)``.
 
@@ -388,7 +360,7 @@ def viscous_drag(q, h, dt, nu):
     return q / (1.0 + dt * nu / (h * h))
 
 
-@njit(**POINT)
+@njit(**JIT)
 def consolidate(lh, h, lam_h, rate, dt):
     """The tracer lam h of a cell of depth h after dt of consolidation (m).
 
@@ -430,7 +402,7 @@ def consolidate(lh, h, lam_h, rate, dt):
     return lh
 
 
-@njit(**POINT)
+@njit(**JIT)
 def flow_frame_lambda(s, head, body, head_fraction, ramp_fraction):
     """Pore-pressure ratio at fractional distance ``s`` behind the front.
 

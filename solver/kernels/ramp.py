@@ -1,4 +1,4 @@
-"""The earth-pressure ramp's stress response, taken implicitly (issue 8, item 7).
+"""The earth-pressure ramp's stress response, taken implicitly.
 
 Inside the ramp of :func:`solver.kernels.physics.earth_k` the longitudinal
 stress grows with the compression rate: a stiff diffusion of the velocity
@@ -24,7 +24,7 @@ def run_end(hn, w, i, b, h_dry):
     g cos(th) (1 - lam) h^2 (k_p - k_a) / (2 EP_RATE): a diffusion of v with
     coefficient A / h, 10-30 m2/s in the flume's deep part, 6-9 times beyond
     what the explicit stage can take at the Courant step at 600 cells, and
-    more as dx falls (issue 8, item 7: outputs then depended on the time
+    more as dx falls (taken explicitly, the outputs depended on the time
     step, and the two second-order schemes converged to different values).
     The stage took the stress at k(v_x^n); :func:`ramp_run` adds the change
     of k over the stage by backward Euler, linearised.  Only faces with both

@@ -1,56 +1,88 @@
 """The time stepper of Iverson's (1997) eq. (1), built for one scene's effects and scheme.
 
-:func:`make_stepper` is a factory: the effects a scene calls for, its scheme
-and its pore-pressure frame become frozen booleans (``BED_FRICTION``,
-``SECOND_ORDER``, ...) captured by the functions it defines, so ``if
-VISCOUS:`` tests a compile-time constant and numba drops the branch that is
-not taken: an effect that is off is not in the compiled code
-(tests/test_kernels.py reads the LLVM IR).  The code that runs is the code
-below; nothing is generated.
+The equations (Iverson 1997, eq. 1, doi:10.1029/97RG00426), for the depth h
+normal to the bed, the momentum q = h v and, in the material frame, the
+pore-pressure tracer lam h, on a bed of slope th(x) and curvature kappa(x):
 
-How the pieces are compiled, and why (numba 0.68, measured): the two entry
-points, :func:`advance` and :func:`coefficients` of the returned
-:class:`Stepper`, are ``njit(cache=True)`` closures; numba's cache key holds
-a closure's bytecode and the pickled values it captures, so each choice of
-effects and scheme has its own cached machine code that a new process (a
-dask worker) loads.  The pieces they call are ``register_jitable`` closures,
-compiled into their caller: an njit closure that captured another njit
-closure never hit the cache (a dispatcher pickles with a per-process uuid),
-and first-class function arguments recompile in every process.  For the
-same reason the pieces reach module-level numba functions through their
-module (``physics.minmod``), which pickles by name.  numba's cache does not
-follow calls into other files, so :data:`SOURCE_DIGEST`, a hash of every
-kernel source file, is captured by the entry points: an edit of any of them
-is a new key.
+    h_t      + (h v)_x     = 0
+    (h v)_t  + (h v^2)_x   = - g cos(th) h [k ((1 - lam) h)_x + (lam h)_x]    longitudinal stress
+                             + g sin(th) h                                      gravity
+                             - g_n (1 - lam) tan(phi_bed) h sgn(v)              Coulomb friction
+                             - nu v / h                                         viscous drag
+    (lam h)_t + (lam h v)_x = - (pi^2/4) D / h^2 (lam h - lam_hyd h)            consolidation
+                                                         (an excess over lam_hyd only)
 
-Discretisation (finite volumes on a uniform grid along the bed, two ghost
-cells at each end; index i = 2 .. n+1 are the real cells):
+with g_n = g cos(th) + kappa v^2, nu = v_f (m + 2) mu / rho and k between the
+active and passive coefficients k_a, k_p by the strain rate v_x (eq. 1c; a
+ramp over EP_RATE, physics.earth_k).  In the flow frame lam is a profile laid
+over the flow's extent; in the material frame it is carried, lam = (lam h) / h.
+The stress splits, with beta = g cos(th) (k (1 - lam) + lam), into a pressure
+gradient beta (h^2 / 2)_x and a source -g cos(th) (1 - k) h^2 lam_x.
 
-* HLL face fluxes (``physics.hll_face``) on reconstructed depth and
-  velocity, piecewise constant (``hll1``) or minmod-limited linear (MUSCL),
-  advanced by one MUSCL-Hancock stage (van Leer 1984, doi:10.1137/0905001;
-  ``hll1`` and the default ``hll2``) or by two stages of SSP-RK2 (Shu &
-  Osher 1988, doi:10.1016/0021-9991(88)90177-5; ``hll2-rk2``).
-* The longitudinal stress -g cos(th) h [k d/dx((1 - lam) h) + d/dx(lam h)]
-  with k multiplying the gradient: each cell multiplies the difference of its
-  two faces' pressure weights by its own beta = g cos(th) (k (1 - lam) + lam);
-  the rest of the term, -g cos(th) (1 - k) h^2 dlam/dx, is a cell source
-  (lam_x from :func:`coefficients`, row W_DLAM), in the Hancock predictor too;
-  the one-stage MUSCL-Hancock update takes the sources' depth at mid-step.
-* The material-frame tracer lam h moves with the mass flux, lam at each face
-  from the same limited reconstruction as the depth (``lam_face``).
-* Faces between two cells at rest (q = 0 exactly on both sides) carry no mass
-  and no numerical diffusion (``physics.rest_face``), so a heap that friction
-  holds stays exactly at rest.
-* Inside the earth-pressure ramp (k between k_a and k_p) the stress's
-  response to the strain rate, a stiff diffusion of v, by linearised
-  backward Euler in every stage (:mod:`solver.kernels.ramp`), before friction.
-* Gravity explicit; Coulomb friction and viscous drag implicit in every stage
-  (``resistance``), after every other force of the stage.
-* Consolidation (effect ``consolidation``, material frame only): after each
-  step the excess of every wet cell's lam over hydrostatic relaxes at its own
-  depth by the exact exponential over dt (``drain``, ``physics.consolidate``),
-  a Lie splitting that moves no mass and no momentum.
+The semi-discrete system (LeVeque 2002, Finite Volume Methods for Hyperbolic
+Problems: finite volumes, limiters, approximate Riemann solvers, source terms):
+cell averages H_i, Q_i, M_i (= lam h) of cells of width dx; face i lies
+between cells i - 1 and i, and each cell reads its west face i and its east
+face i + 1 (the code's names in brackets):
+
+    dH_i/dt = -(FH_{i+1} - FH_i) / dx                                 [fhs, row W_FH]
+    dQ_i/dt = -[(FA_{i+1} - FA_i) + beta_i (PW_{i+1} - PW_i)] / dx    [fad W_FADV, pws W_PW,
+                                                                       beta W_BETA]
+              + g sin(th_i) H_i                                       [gravity: new_momenta]
+              - g cos(th_i) (1 - k_i) H_i^2 lam_x,i                   [src; k W_K, dlam W_DLAM
+                                                                       = lam_x 2 dx]
+              + ramp_i                                                [ramp: the stress's
+                                                                       response to v_x]
+              + R_i                                                   [resistance: friction,
+                                                                       drag]
+    dM_i/dt = -(FM_{i+1} - FM_i) / dx - C_i                           [fms W_FM; C_i: drain]
+
+where (FH, FA, PW) is the HLL flux (Harten, Lax & van Leer 1983;
+``physics.hll_face``) split into an advective part and a pressure weight, so
+that each cell multiplies the pressure difference by its own beta_i (the
+earth-pressure coefficient multiplies the gradient and is not differentiated),
+on the face values of a minmod-limited linear reconstruction (``face_values``:
+``reconstruct``, or the Hancock predictor ``predict``); FM = FH lam_face.
+Between two cells at rest the face carries no mass and no numerical diffusion
+(``physics.rest_face``).  A speed cap (``resist``) bounds |v| by the fastest
+signal that can reach the cell, |v| + 2 sqrt(beta h) of the neighbours plus
+what gravity and the source add over the stage.
+
+In time (the scheme, options.SCHEMES): one MUSCL-Hancock stage (van Leer
+1984, doi:10.1137/0905001; ``hll1`` with zero slopes, the default ``hll2``),
+its sources at the mid-step depth (H^n + H^{n+1}) / 2; or two stages of SSP-RK2
+(Shu & Osher 1988, doi:10.1016/0021-9991(88)90177-5; ``hll2-rk2``).  In every
+stage: the explicit fluxes and sources (``new_depths``, ``new_momenta``), then
+the ramp by linearised backward Euler (:mod:`solver.kernels.ramp`), then
+friction and drag, implicit and last, so that they see every other force
+(``resist_all``, ``resistance``).  Consolidation is a Lie splitting after each
+step: the exact exponential over dt at each cell's depth (``drain``,
+``physics.consolidate``), moving no mass and no momentum.
+
+How the code is laid out.  :func:`make_stepper` is a factory: the effects a
+scene calls for, its scheme, its pore-pressure frame and whether it has a
+gate become frozen booleans (a :class:`Choice`) captured by the functions the
+factories below define, so ``if VISCOUS:`` tests a compile-time constant and
+numba drops the branch that is not taken: an effect that is off is not in the
+compiled code (tests/test_kernels.py reads the LLVM IR).  The code that runs
+is the code below; nothing is generated.  The factories, in the order a stage
+calls them:
+
+* :func:`make_resistance`: friction, drag and the speed cap of one cell;
+* :func:`make_cells`: the cells' velocity, lam, beta, k and signal speeds
+  (``cell_coefficients``), a new state's tally, and consolidation;
+* :func:`make_gate`: the gate's opening and the blend of its face with a wall;
+* :func:`make_faces`: the face values and fluxes;
+* :func:`make_update`: the new depths and momenta of a stage;
+* :func:`make_stages`: a stage (``sweep``) and the two-stage average;
+* :func:`make_entry_points`: ``coefficients`` and ``advance``, the time loop;
+* the gauges, hydrographs and snapshots, which depend on no choice, are
+  :mod:`solver.kernels.record`'s, compiled and cached once for every choice.
+
+Details of the discretisation:
+
+* The material-frame tracer moves with the mass flux, lam at each face from
+  the same limited reconstruction as the depth (``lam_face``).
 * The gate (``release.gate``, switch ``GATE``): the face at x = 0 (c.gate_face)
   is a blend of the open face and a wall by the opening fraction f(t)
   (``gate_fraction``): its mass and tracer fluxes are f times the open
@@ -66,53 +98,67 @@ cells at each end; index i = 2 .. n+1 are the real cells):
   the early stop waits until the gate is fully open.  Without a gate the
   switch is off and none of this is compiled.
 * Curvature (``physics.normal_acceleration``) enters the normal stress of
-  the friction only, not the pressure's g cos(th) (README, the model's limits).
+  the friction only, not the pressure's g cos(th) (the model's limits).
+* A one-stage scheme takes a step from complete rest with two stages (Heun):
+  from rest every face is a rest face, so one stage would accelerate cells
+  without moving mass.
 * Only cells within two of the wet region are updated.  A one-stage step
   writes its result into a spare state, which then swaps with the state
   (no pass copies it back); what the next step needs of a new state (wet
   range, largest depth, whether anything moves) is tallied right after it
   is made (``checked_tally``, ``wet_summary``).
 
-How a stage runs, and why (issue 9, measured): as passes over the wet range,
-each a loop that writes rows of the work array and carries nothing from one
-cell to the next, so that LLVM vectorises it (8 doubles at a time with
-AVX-512): the cells' velocity and pore-pressure ratio (``cell_state``), their
-coefficients and signal speeds (``cell_terms``), the face values
-(``face_values``: the Hancock predictor or the reconstruction), the face
-fluxes (``face_fluxes``), the new depths and momenta (``new_depths``,
-``new_momenta``), the ramp's implicit step run by run and friction
-(``resist_all``), and the new state's flags.  What keeps a loop scalar is
-kept out of it: a running maximum (``physics.largest``, a vectorised maxnum
-reduction, is taken apart), a sum's chain of dependent additions (``wet_mass``
-adds in four chains, ``physics.mass_sum``), an early exit (the scans for the
-wet range and for a bad cell), and any call: the
-per-cell pieces (``@point``) and the point-wise plug-ins (``physics.POINT``)
-are inlined by numba, and min, max and sqrt are compare-and-select and LLVM
-intrinsics (``physics.fmin``, ``fmax``, ``sqrt``: numba's builtins are calls).
-Every cell's arithmetic was the IEEE value of the same expressions as before
-that round, so the outputs were the same to the bit (the flume, hll2: 0.51 ->
-0.68 of a bare kernel's speed at 622 cells, 0.55 -> 0.81 at 2487;
-benchmarks/bare_kernel.py).  The four-chain mass sum came later and changes
-flow-frame runs in the last bits (benchmarks/mass_sum.py: 531 -> 135 ns a
-622-cell sum).
-"""
+How the pieces are compiled, and why (numba 0.68, measured): the two entry
+points, ``advance`` and ``coefficients`` of the returned :class:`Stepper`,
+are ``njit(cache=True)`` closures; numba's cache key holds a closure's
+bytecode and the pickled values it captures, so each choice has its own
+cached machine code that a new process (a dask worker) loads.  The pieces
+they call are ``register_jitable`` closures, compiled into their caller: an
+njit closure that captured another njit closure never hit the cache (a
+dispatcher pickles with a per-process uuid), and first-class function
+arguments recompile in every process.  For the same reason the pieces reach
+module-level numba functions through their module (``physics.minmod``,
+``record.observe``), which pickles by name.  numba's cache does not follow
+calls into other files, so :data:`SOURCE_DIGEST`, a hash of every kernel
+source file, is captured by the entry points: an edit of any of them is a
+new key.
 
+How a stage runs, and why (measured): as passes over the wet range, each a
+loop that writes rows of the work array and carries nothing from one cell to
+the next, so that LLVM vectorises it: the cells' velocity and pore-pressure
+ratio (``cell_state``), their coefficients and signal speeds (``cell_terms``),
+the face values (``face_values``), the face fluxes (``face_fluxes``), the new
+depths and momenta (``new_depths``, ``new_momenta``), the ramp's implicit step
+run by run and friction (``resist_all``), and the new state's flags.  What
+keeps a loop scalar is kept out of it: a running maximum (``physics.largest``,
+a vectorised maxnum reduction, is taken apart), a sum's chain of dependent
+additions (``wet_mass`` adds in four chains, ``physics.mass_sum``), an early
+exit (the scans for the wet range and for a bad cell), and any call: the
+per-cell pieces (``point``) and the point-wise plug-ins (:mod:`physics`)
+are inlined by LLVM, and min, max and sqrt are compare-and-select and LLVM
+intrinsics (``physics.fmin``, ``fmax``, ``sqrt``: numba's builtins are calls).
+Every cell's arithmetic is the IEEE value of the expressions as written
+(fast-math nsz only: physics.FASTMATH), so a change of layout that computes
+the same expressions gives the same outputs to the bit
+(benchmarks/kernel_bits.py checks that); benchmarks/bare_kernel.py compares
+the speed with a bare MUSCL-Hancock kernel.
+"""
 from __future__ import annotations
 
 import hashlib
 import math
-import warnings
+from collections import namedtuple
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 from numba import njit
-from numba.core.errors import NumbaIRAssumptionWarning
 from numba.extending import register_jitable
 
-from solver.kernels import grid, physics, ramp
+from solver.kernels import grid, physics, ramp, record
 from solver.kernels.layout import (
     B_COS, B_KAPPA, B_SIN, B_X, DEPTH, EXTENT_FRACTION, F_CLIP, F_DT, F_OUT, F_T,
-    G_ARRIVAL, G_NEW, G_PEAK, G_PREV, I_CELLS, I_FAIL, I_HI, I_HYD, I_LO, I_SNAP,
+    I_CELLS, I_FAIL, I_HI, I_LO,
     I_STATUS, I_STEPS, MOMENTUM, ST_EMPTY, ST_FAILED, ST_STEPS, ST_STOPPED, ST_TIME,
     STAGE_NEGATIVE, STAGE_NONFINITE, STAGE_OK, TRACER, W_BETA, W_DLAM, W_EPA, W_FADV,
     W_FH, W_FM, W_H1, W_H2, W_K, W_LAM, W_M1, W_M2, W_PW, W_Q1, W_Q2, W_C, W_V, W_VCAP,
@@ -154,34 +200,36 @@ def choice_tag(*names) -> str:
     return "__" + "_".join(str(n).replace("-", "_") for n in names)
 
 
-# numba's inliner (inline="always") leaves some of an inlined piece's variables out of
-# the caller's scope, and its SSA pass then warns, as a "pedantic check", that they are
-# not in scope (numba issue #9489, open: Python 3.11 only; the compiled code is right).
-# Only that warning, and only about the stepper's own pieces (named _build.<locals>...):
-# the kernel's results are checked bit for bit against a slow reference and across
-# fresh and cached compiles (tests/test_kernels.py).
-warnings.filterwarnings("ignore", message=r"variable '_build__locals__[\w.]+' is not in scope",
-                        category=NumbaIRAssumptionWarning)
+#: a per-cell piece (called in a pass's loop, on plain floats): compiled as a piece is;
+#: LLVM inlines it into the loop (physics says why numba does not)
+point = piece
 
 
-def point(fn):
-    """A per-cell piece: inlined by numba into the pass that calls it (physics.INLINE says why).
-
-    (A fresh decorator each time: numba's register_jitable forgets ``inline``
-    after the first function it decorates.)
-    """
-    return register_jitable(inline=physics.POINT["inline"], **PIECE)(fn)
-
-
-#: the two decorators as _build's tagged ones call them
+#: the two decorators as the tagged ones (decorators) call them
 _as_piece = piece
 _as_point = point
+
+
+def decorators(tag: str):
+    """(piece, point, entry_point): the decorators of one choice's functions, each of which
+    also names the function after the choice (:func:`named`)."""
+
+    def tagged_piece(fn):
+        return _as_piece(named(fn, tag))
+
+    def tagged_point(fn):
+        return _as_point(named(fn, tag))
+
+    def entry_point(fn):
+        return njit(**JIT)(named(fn, tag))
+
+    return tagged_piece, tagged_point, entry_point
 
 _HERE = Path(__file__).resolve().parent
 #: every file whose code is compiled into a stepper (see the module header)
 SOURCE_DIGEST = hashlib.sha256(b"".join(
     (_HERE / f).read_bytes() for f in ("stepper.py", "physics.py", "ramp.py", "grid.py",
-                                       "layout.py")) + bytes([physics.INLINE])).hexdigest()[:16]
+                                       "layout.py", "record.py"))).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
@@ -198,12 +246,41 @@ class Stepper:
     frame: str
     advance: object
     coefficients: object
+    gate: bool = False
     fill_ghosts: object = grid.fill_ghosts
     gauge_depth: object = grid.gauge_depth
 
 
-_made: dict = {}
+#: a kernel's choice as the constants its functions test (frozen: numba folds them), and
+#: the tag its functions are named with (:func:`named`)
+Choice = namedtuple("Choice", [
+    "bed_friction", "pore_pressure", "earth_pressure", "viscous", "curvature",
+    "second_order",    # limited-linear reconstruction (else piecewise constant)
+    "hancock",         # one MUSCL-Hancock stage; else SSP-RK2
+    "material_frame", "flow_frame",  # where lam lives (with pore pressure only)
+    "consolidation",   # (material frame only: checked_choice)
+    "gate",            # the face at x = 0 is a gate that opens (release.gate)
+    "tag",
+])
 
+
+def choice(effects: frozenset, scheme: str, frame: str, gate: bool) -> Choice:
+    """The :class:`Choice` of a checked (effects, scheme, frame, gate)."""
+    pore = "pore_pressure" in effects
+    second_order, integrator = SCHEMES[scheme]
+    material = pore and frame == "material"
+    # (a kernel without a gate keeps the tag, and so the names and code, it had before)
+    tag = choice_tag(*sorted(effects), scheme, frame, *(("gate",) if gate else ()))
+    return Choice(bed_friction="bed_friction" in effects, pore_pressure=pore,
+                  earth_pressure="earth_pressure" in effects, viscous="viscous" in effects,
+                  curvature="curvature" in effects, second_order=second_order,
+                  hancock=integrator == "hancock", material_frame=material,
+                  flow_frame=pore and not material,
+                  consolidation="consolidation" in effects and material, gate=bool(gate),
+                  tag=tag)
+
+
+_made: dict = {}
 
 def checked_choice(effects, frame: str) -> tuple:
     """(frozenset of effects, frame) after checking the names; the frame is "flow"
@@ -251,41 +328,12 @@ def make_stepper(effects, scheme: str, frame: str = "flow", gate: bool = False) 
     return _made[key]
 
 
-def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> Stepper:
-    # The choice, as the constants the pieces test (frozen: numba folds them).
-    BED_FRICTION = "bed_friction" in effects
-    PORE_PRESSURE = "pore_pressure" in effects
-    EARTH_PRESSURE = "earth_pressure" in effects
-    VISCOUS = "viscous" in effects
-    CURVATURE = "curvature" in effects
-    SECOND_ORDER, integrator = SCHEMES[scheme]
-    HANCOCK = integrator == "hancock"     # one MUSCL-Hancock stage; else SSP-RK2
-    MATERIAL_FRAME = PORE_PRESSURE and frame == "material"
-    FLOW_FRAME = PORE_PRESSURE and not MATERIAL_FRAME
-    CONSOLIDATION = "consolidation" in effects and MATERIAL_FRAME  # (checked_choice)
-    GATE = bool(gate)      # the face at x = 0 is a gate that opens (release.gate)
-    DIGEST = SOURCE_DIGEST
-    # (a kernel without a gate keeps the tag, and so the names and code, it had before)
-    tag = choice_tag(*sorted(effects), scheme, frame, *(("gate",) if GATE else ()))
-    # this choice's pieces and entry points, under names that say the choice (named)
-
-    def piece(fn):
-        return _as_piece(named(fn, tag))
-
-    def point(fn):
-        return _as_point(named(fn, tag))
-
-    def entry_point(fn):
-        return njit(**JIT)(named(fn, tag))
-
-    # ------------------------------------------------------------ plug-ins
-
-    @point
-    def slope(d_minus, d_plus):
-        """The limited slope (per cell) from the differences to the two neighbours."""
-        if SECOND_ORDER:
-            return physics.minmod(d_minus, d_plus)
-        return 0.0
+def make_resistance(ch: Choice, point):
+    """Friction, drag and the speed cap of one cell (the implicit, last part of a stage)."""
+    BED_FRICTION = ch.bed_friction
+    PORE_PRESSURE = ch.pore_pressure
+    VISCOUS = ch.viscous
+    CURVATURE = ch.curvature
 
     @point
     def basal_friction(v, lam, cos_t, kappa, g, tan_phi):
@@ -315,120 +363,27 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
         return qq
 
     @point
-    def gate_fraction(t, c):
-        """The gate's opening fraction f at time t (s) (called only with GATE).
+    def resist(qs, hn, vcap, v, lam, cos_t, kappa, c, dt):
+        """Momentum (m2/s) of a cell of new depth hn after friction, drag and the speed cap.
 
-        clip((t - start) / duration, 0, 1), a jump at start for a duration of
-        0; exactly 1 once the gate is open.
+        qs is its momentum from every other force of the stage; vcap its speed
+        cap (m/s, update); v, lam its velocity and pore-pressure ratio at the
+        stage's start, cos_t and kappa its bed.  0 in a cell at or below h_dry.
         """
-        if c.gate_duration > 0.0:
-            return physics.fmin(physics.fmax((t - c.gate_start) / c.gate_duration, 0.0), 1.0)
-        return 1.0 if t >= c.gate_start else 0.0
+        qq = resistance(qs, hn, dt, v, lam, cos_t, kappa, c.g, c.tan_phi, c.nu)
+        if abs(qq) > vcap * hn:
+            qq = vcap * hn if qq > 0.0 else -vcap * hn
+        return 0.0 if hn <= c.h_dry else qq
 
-    @piece
-    def gate_blend(beta, hw, vw, he, ve, fhs, fad, pws, fms, fspeed, gcorr, c, a, b, fg):
-        """The gate's face (c.gate_face) as f = fg of the open face and 1 - f of a wall.
+    return SimpleNamespace(resistance=resistance, resist=resist)
 
-        The mass and tracer fluxes become f times the open face's.  The open
-        face's momentum flux stays in fad and pws, which both cells read; each
-        gate cell's correction to its blend, (1 - f) (its wall's flux less the
-        open one's, with its own beta), goes into its gcorr (row W_GATE), which
-        new_momenta subtracts: the upslope cell's wall is the HLL flux against
-        its mirror state (hl, -vl), the downslope cell's against (hr, -vr);
-        neither moves mass.  The face's wave speed is the largest of the three
-        (a wave reflected at a closed gate sets dt).  Nothing changes at f = 1.
-        """
-        g = c.gate_face
-        gcorr[g - 1] = 0.0
-        gcorr[g] = 0.0
-        if fg >= 1.0 or g < a or g > b + 1:
-            return
-        h_dry = c.h_dry
-        hl = he[g - 1]
-        vl = ve[g - 1]
-        hr = hw[g]
-        vr = vw[g]
-        _, fal, pwl, sl = physics.hll_face(hl, vl, hl, -vl, beta[g - 1], h_dry)
-        _, far, pwr, sr = physics.hll_face(hr, -vr, hr, vr, beta[g], h_dry)
-        shut = 1.0 - fg
-        fa = fad[g]
-        pw = pws[g]
-        # cell g - 1 has the face on its east (its update subtracts the east flux),
-        # cell g on its west (it adds the west flux)
-        gcorr[g - 1] = shut * ((fal - fa) + beta[g - 1] * (pwl - pw))
-        gcorr[g] = -shut * ((far - fa) + beta[g] * (pwr - pw))
-        fhs[g] = fg * fhs[g]
-        if MATERIAL_FRAME:
-            fms[g] = fg * fms[g]
-        fspeed[g] = physics.fmax(physics.fmax(fspeed[g], sl), sr)
 
-    # ---------------------------------------------------------- face values
-
-    @point
-    def reconstruct(h, v, i, h_dry):
-        """Limited-linear depth and velocity at the west and east faces of cell i.
-
-        Face depths lie between neighbouring cell depths, so they are never
-        negative; velocity slopes ignore dry neighbours.
-        """
-        sh = slope(h[i] - h[i - 1], h[i + 1] - h[i])
-        if h[i] > h_dry:
-            dl = v[i] - v[i - 1] if h[i - 1] > h_dry else 0.0
-            dr = v[i + 1] - v[i] if h[i + 1] > h_dry else 0.0
-            sv = slope(dl, dr)
-            return h[i] - 0.5 * sh, v[i] - 0.5 * sv, h[i] + 0.5 * sh, v[i] + 0.5 * sv
-        return h[i] - 0.5 * sh, 0.0, h[i] + 0.5 * sh, 0.0
-
-    @point
-    def predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx):
-        """MUSCL-Hancock: face values of cell i advanced by half a step.
-
-        The primitive equations h_t = -(v h_x + h v_x), v_t = -(v v_x + beta h_x)
-        - g cos(th) (1 - k) h lam_x + g sin(th) move the limited-linear face
-        values by hdt = dt / 2 (the lam_x term, with earth and pore pressure, is
-        the update's cell source divided by h, with the same gradient); friction
-        and drag act on the predicted velocity as in the update (a projection),
-        so a cell that friction holds predicts no motion.  If a predicted face
-        depth would be negative the cell falls back to first order.
-        """
-        h_dry = c.h_dry
-        sh = slope(h[i] - h[i - 1], h[i + 1] - h[i])
-        hc = h[i]
-        if hc <= h_dry:
-            return hc - 0.5 * sh, 0.0, hc + 0.5 * sh, 0.0
-        vc = v[i]
-        dl = vc - v[i - 1] if h[i - 1] > h_dry else 0.0
-        dr = v[i + 1] - vc if h[i + 1] > h_dry else 0.0
-        sv = slope(dl, dr)
-        hs = hc - hdx * (vc * sh + hc * sv)
-        vs = vc - hdx * (vc * sv + beta[i] * sh) + hdt * c.g * sin_t[i]
-        if EARTH_PRESSURE and PORE_PRESSURE:
-            vs -= hdx * c.g * cos_t[i] * (1.0 - kk[i]) * hc * 0.5 * dlam[i]
-        vs = resistance(vs, 1.0, hdt, vc, lam[i], cos_t[i], kappa[i],
-                        c.g, c.tan_phi, c.nu / (hc * hc))
-        hw = hs - 0.5 * sh
-        he = hs + 0.5 * sh
-        if hw < 0.0 or he < 0.0:
-            return hc, vc, hc, vc
-        return hw, vs - 0.5 * sv, he, vs + 0.5 * sv
-
-    @point
-    def lam_face(h, v, lam, i, side, h_dry, hdx):
-        """The tracer's ratio lam at the east (side 1) or west (side -1) face of cell i.
-
-        The same limited-linear reconstruction as the depth (dry neighbours give
-        no slope, as for the velocity), moved half a step by lam_t = -v lam_x
-        in the Hancock step (hdx = dt / (2 dx); 0 for SSP-RK2): with |v| dt <= dx
-        the value lies between the cell's and its neighbour's, so in [0, 1], and
-        a dry head stays dry as long as its own cells are dry.
-        """
-        lc = lam[i]
-        dl = lc - lam[i - 1] if h[i - 1] > h_dry else 0.0
-        dr = lam[i + 1] - lc if h[i + 1] > h_dry else 0.0
-        face = lc + slope(dl, dr) * (0.5 * side - hdx * v[i])
-        return lc if h[i] <= h_dry else face
-
-    # ----------------------------------------------------------- the stage
+def make_cells(ch: Choice, piece, point):
+    """The cells' coefficients, a new state's tally, and consolidation."""
+    PORE_PRESSURE = ch.pore_pressure
+    EARTH_PRESSURE = ch.earth_pressure
+    HANCOCK = ch.hancock
+    FLOW_FRAME = ch.flow_frame
 
     @point
     def frame_lam(h, lh, x, i, x_front, inv_length, c):
@@ -556,13 +511,6 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
         return 0.0
 
     @point
-    def cell_faces(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx):
-        """Depth and velocity at the west and east faces of cell i (predict or reconstruct)."""
-        if HANCOCK:
-            return predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx)
-        return reconstruct(h, v, i, c.h_dry)
-
-    @point
     def empty_tally(a, b):
         """The summary (:func:`checked_tally`) of no cells of the range a..b."""
         return False, False, b + 1, a - 1, 0.0, 0.0
@@ -615,12 +563,204 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
         lo, hi, h_scale, mass = wet_summary(hn, a, b)
         return -1, (moving, changed, lo, hi, h_scale, mass)
 
-    # ------------------------------------------------------------- the passes
+    @piece
+    def drain(h, lh, a, b, c, dt):
+        """Consolidation over the step on cells a..b of the new state (lh in place).
+
+        The excess of each wet cell's lam over hydrostatic relaxes at its own
+        depth by the exact solution over dt (physics.consolidate), after the
+        step's fluxes: a splitting that leaves mass and momentum as they are.
+        Returns whether any tracer changed (a state whose lam still relaxes is
+        not at rest for good: the early stop waits for it).
+        """
+        changed = False
+        h_dry = c.h_dry
+        for i in range(a, b + 1):
+            grid.assume(i >= 2)
+            hh = h[i]
+            if hh > h_dry:
+                old = lh[i]
+                new = physics.consolidate(old, hh, c.lam_hydrostatic, c.consolidation_rate, dt)
+                lh[i] = new
+                changed |= new != old
+        return changed
+
+    return SimpleNamespace(wet_mass=wet_mass, cell_coefficients=cell_coefficients,
+                           empty_tally=empty_tally, wet_summary=wet_summary,
+                           checked_tally=checked_tally, drain=drain)
+
+
+def make_gate(ch: Choice, piece, point):
+    """The gate's opening fraction and the blend of its face with a wall (called only with GATE)."""
+    MATERIAL_FRAME = ch.material_frame
+
+    @point
+    def gate_fraction(t, c):
+        """The gate's opening fraction f at time t (s) (called only with GATE).
+
+        clip((t - start) / duration, 0, 1), a jump at start for a duration of
+        0; exactly 1 once the gate is open.
+        """
+        if c.gate_duration > 0.0:
+            return physics.fmin(physics.fmax((t - c.gate_start) / c.gate_duration, 0.0), 1.0)
+        return 1.0 if t >= c.gate_start else 0.0
 
     @piece
-    def face_values(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, hw, vw, he, ve, c, a, b,
-                    hdt, hdx):
-        """Depth and velocity at the west (hw, vw) and east (he, ve) faces of cells a-1..b+1."""
+    def gate_blend(w, c, a, b, fg):
+        """The gate's face (c.gate_face) as f = fg of the open face and 1 - f of a wall.
+
+        The mass and tracer fluxes become f times the open face's.  The open
+        face's momentum flux stays in fad and pws, which both cells read; each
+        gate cell's correction to its blend, (1 - f) (its wall's flux less the
+        open one's, with its own beta), goes into its gcorr (row W_GATE), which
+        new_momenta subtracts: the upslope cell's wall is the HLL flux against
+        its mirror state (hl, -vl), the downslope cell's against (hr, -vr);
+        neither moves mass.  The face's wave speed is the largest of the three
+        (a wave reflected at a closed gate sets dt).  Nothing changes at f = 1.
+        """
+        beta = w[W_BETA]
+        hw = w[W_HW]
+        vw = w[W_VW]
+        he = w[W_HE]
+        ve = w[W_VE]
+        fhs = w[W_FH]
+        fad = w[W_FADV]
+        pws = w[W_PW]
+        fms = w[W_FM]
+        fspeed = w[W_S]
+        gcorr = w[W_GATE]
+        g = c.gate_face
+        gcorr[g - 1] = 0.0
+        gcorr[g] = 0.0
+        if fg >= 1.0 or g < a or g > b + 1:
+            return
+        h_dry = c.h_dry
+        hl = he[g - 1]
+        vl = ve[g - 1]
+        hr = hw[g]
+        vr = vw[g]
+        _, fal, pwl, sl = physics.hll_face(hl, vl, hl, -vl, beta[g - 1], h_dry)
+        _, far, pwr, sr = physics.hll_face(hr, -vr, hr, vr, beta[g], h_dry)
+        shut = 1.0 - fg
+        fa = fad[g]
+        pw = pws[g]
+        # cell g - 1 has the face on its east (its update subtracts the east flux),
+        # cell g on its west (it adds the west flux)
+        gcorr[g - 1] = shut * ((fal - fa) + beta[g - 1] * (pwl - pw))
+        gcorr[g] = -shut * ((far - fa) + beta[g] * (pwr - pw))
+        fhs[g] = fg * fhs[g]
+        if MATERIAL_FRAME:
+            fms[g] = fg * fms[g]
+        fspeed[g] = physics.fmax(physics.fmax(fspeed[g], sl), sr)
+
+    return SimpleNamespace(gate_fraction=gate_fraction, gate_blend=gate_blend)
+
+
+def make_faces(ch: Choice, piece, point, res, gate):
+    """The face values (reconstruction or Hancock predictor) and the face fluxes."""
+    PORE_PRESSURE = ch.pore_pressure
+    EARTH_PRESSURE = ch.earth_pressure
+    SECOND_ORDER = ch.second_order
+    HANCOCK = ch.hancock
+    MATERIAL_FRAME = ch.material_frame
+    GATE = ch.gate
+    resistance = res.resistance
+    gate_blend = gate.gate_blend
+
+    @point
+    def slope(d_minus, d_plus):
+        """The limited slope (per cell) from the differences to the two neighbours."""
+        if SECOND_ORDER:
+            return physics.minmod(d_minus, d_plus)
+        return 0.0
+
+    @point
+    def reconstruct(h, v, i, h_dry):
+        """Limited-linear depth and velocity at the west and east faces of cell i.
+
+        Face depths lie between neighbouring cell depths, so they are never
+        negative; velocity slopes ignore dry neighbours.
+        """
+        sh = slope(h[i] - h[i - 1], h[i + 1] - h[i])
+        if h[i] > h_dry:
+            dl = v[i] - v[i - 1] if h[i - 1] > h_dry else 0.0
+            dr = v[i + 1] - v[i] if h[i + 1] > h_dry else 0.0
+            sv = slope(dl, dr)
+            return h[i] - 0.5 * sh, v[i] - 0.5 * sv, h[i] + 0.5 * sh, v[i] + 0.5 * sv
+        return h[i] - 0.5 * sh, 0.0, h[i] + 0.5 * sh, 0.0
+
+    @point
+    def predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx):
+        """MUSCL-Hancock: face values of cell i advanced by half a step.
+
+        The primitive equations h_t = -(v h_x + h v_x), v_t = -(v v_x + beta h_x)
+        - g cos(th) (1 - k) h lam_x + g sin(th) move the limited-linear face
+        values by hdt = dt / 2 (the lam_x term, with earth and pore pressure, is
+        the update's cell source divided by h, with the same gradient); friction
+        and drag act on the predicted velocity as in the update (a projection),
+        so a cell that friction holds predicts no motion.  If a predicted face
+        depth would be negative the cell falls back to first order.
+        """
+        h_dry = c.h_dry
+        sh = slope(h[i] - h[i - 1], h[i + 1] - h[i])
+        hc = h[i]
+        if hc <= h_dry:
+            return hc - 0.5 * sh, 0.0, hc + 0.5 * sh, 0.0
+        vc = v[i]
+        dl = vc - v[i - 1] if h[i - 1] > h_dry else 0.0
+        dr = v[i + 1] - vc if h[i + 1] > h_dry else 0.0
+        sv = slope(dl, dr)
+        hs = hc - hdx * (vc * sh + hc * sv)
+        vs = vc - hdx * (vc * sv + beta[i] * sh) + hdt * c.g * sin_t[i]
+        if EARTH_PRESSURE and PORE_PRESSURE:
+            vs -= hdx * c.g * cos_t[i] * (1.0 - kk[i]) * hc * 0.5 * dlam[i]
+        vs = resistance(vs, 1.0, hdt, vc, lam[i], cos_t[i], kappa[i],
+                        c.g, c.tan_phi, c.nu / (hc * hc))
+        hw = hs - 0.5 * sh
+        he = hs + 0.5 * sh
+        if hw < 0.0 or he < 0.0:
+            return hc, vc, hc, vc
+        return hw, vs - 0.5 * sv, he, vs + 0.5 * sv
+
+    @point
+    def lam_face(h, v, lam, i, side, h_dry, hdx):
+        """The tracer's ratio lam at the east (side 1) or west (side -1) face of cell i.
+
+        The same limited-linear reconstruction as the depth (dry neighbours give
+        no slope, as for the velocity), moved half a step by lam_t = -v lam_x
+        in the Hancock step (hdx = dt / (2 dx); 0 for SSP-RK2): with |v| dt <= dx
+        the value lies between the cell's and its neighbour's, so in [0, 1], and
+        a dry head stays dry as long as its own cells are dry.
+        """
+        lc = lam[i]
+        dl = lc - lam[i - 1] if h[i - 1] > h_dry else 0.0
+        dr = lam[i + 1] - lc if h[i + 1] > h_dry else 0.0
+        face = lc + slope(dl, dr) * (0.5 * side - hdx * v[i])
+        return lc if h[i] <= h_dry else face
+
+    @point
+    def cell_faces(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx):
+        """Depth and velocity at the west and east faces of cell i (predict or reconstruct)."""
+        if HANCOCK:
+            return predict(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i, hdt, hdx)
+        return reconstruct(h, v, i, c.h_dry)
+
+    @piece
+    def face_values(h, w, bed, c, a, b, hdt, hdx):
+        """Depth and velocity at the west (rows W_HW, W_VW) and east (W_HE, W_VE) faces of
+        cells a-1..b+1, from the cells' coefficients in w; hdt = dt / 2, hdx = dt / (2 dx)."""
+        v = w[W_V]
+        beta = w[W_BETA]
+        lam = w[W_LAM]
+        kk = w[W_K]
+        dlam = w[W_DLAM]
+        hw = w[W_HW]
+        vw = w[W_VW]
+        he = w[W_HE]
+        ve = w[W_VE]
+        sin_t = bed[B_SIN]
+        cos_t = bed[B_COS]
+        kappa = bed[B_KAPPA]
         for i in range(a - 1, b + 2):
             grid.assume(i >= 1)
             hw_, vw_, he_, ve_ = cell_faces(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, c, i,
@@ -631,15 +771,28 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
             ve[i] = ve_
 
     @piece
-    def face_fluxes(h, q, v, lam, beta, hw, vw, he, ve, fhs, fad, pws, fms, fspeed, gcorr, c, a,
-                    b, lhdx, fg):
+    def face_fluxes(h, q, w, c, a, b, lhdx, fg):
         """The fluxes at faces a..b+1 (rows W_FH, W_FADV, W_PW, W_FM); returns the largest speed.
 
         Face f lies between cells f - 1 and f; between two cells at rest
         physics.rest_face, else physics.hll_face.  Face 2 is the upslope wall:
         nothing crosses it.  With a gate, its face is then blended with a wall
-        by its opening fraction fg (gate_blend, into gcorr).
+        by its opening fraction fg (gate_blend, into row W_GATE).  The face
+        values are face_values', the cells' coefficients cell_coefficients'
+        (both in w); lhdx moves the tracer's face values (lam_face).
         """
+        v = w[W_V]
+        lam = w[W_LAM]
+        beta = w[W_BETA]
+        hw = w[W_HW]
+        vw = w[W_VW]
+        he = w[W_HE]
+        ve = w[W_VE]
+        fhs = w[W_FH]
+        fad = w[W_FADV]
+        pws = w[W_PW]
+        fms = w[W_FM]
+        fspeed = w[W_S]
         h_dry = c.h_dry
         for f in range(a, b + 2):
             grid.assume(f >= 2)  # a >= 2, the first real cell (see grid.assume)
@@ -663,12 +816,25 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
                     fms[f] = fh * lam_face(h, v, lam, f, -1.0, h_dry, lhdx)
         if GATE:
             # one face, after the loop: the loop itself stays as it is (and vectorised)
-            gate_blend(beta, hw, vw, he, ve, fhs, fad, pws, fms, fspeed, gcorr, c, a, b, fg)
+            gate_blend(w, c, a, b, fg)
         if a == 2:
             fhs[2] = 0.0
             if MATERIAL_FRAME:
                 fms[2] = 0.0
         return physics.largest(fspeed, a, b + 1)
+
+    return SimpleNamespace(face_values=face_values, face_fluxes=face_fluxes)
+
+
+def make_update(ch: Choice, piece, res):
+    """A stage's new depths and momenta (the explicit fluxes and sources), and its friction."""
+    PORE_PRESSURE = ch.pore_pressure
+    EARTH_PRESSURE = ch.earth_pressure
+    SECOND_ORDER = ch.second_order
+    HANCOCK = ch.hancock
+    MATERIAL_FRAME = ch.material_frame
+    GATE = ch.gate
+    resist = res.resist
 
     @piece
     def new_depths(h, fhs, hn, a, b, r, neg):
@@ -698,15 +864,32 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
         return b, clipped
 
     @piece
-    def new_momenta(h, q, lh, hn, qn, lhn, v, lam, beta, kk, dlam, csig, vcaps, fad, pws, fms,
-                    gcorr, sin_t, cos_t, kappa, c, a, e, dt, r):
+    def new_momenta(h, q, lh, hn, qn, lhn, w, bed, c, a, e, dt, r):
         """The stage's momenta of cells a..e into qn (and the tracer into lhn).
 
         The explicit fluxes and sources; then, without earth pressure,
         friction, drag and the speed cap (:func:`resist`), which act last.  With
         earth pressure they wait for the ramp's implicit step, and qn holds the
-        momentum before them and vcaps the speed caps.
+        momentum before them and vcaps (row W_VCAP) the speed caps.
+
+        (h, q, lh) is the stage's start, (hn, qn, lhn) its result (hn from
+        :func:`new_depths`); w holds the cells' coefficients (cell_coefficients)
+        and the face fluxes (face_fluxes), bed the bed's rows; r = dt / dx.
         """
+        v = w[W_V]
+        lam = w[W_LAM]
+        beta = w[W_BETA]
+        kk = w[W_K]
+        dlam = w[W_DLAM]
+        csig = w[W_C]
+        vcaps = w[W_VCAP]
+        fad = w[W_FADV]
+        pws = w[W_PW]
+        fms = w[W_FM]
+        gcorr = w[W_GATE]
+        sin_t = bed[B_SIN]
+        cos_t = bed[B_COS]
+        kappa = bed[B_KAPPA]
         h_dry = c.h_dry
         g = c.g
         half_inv_dx = 1.0 / (2.0 * c.dx)
@@ -742,7 +925,7 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
             # region {u + 2c <= M} that the shallow-water equations keep).  It acts
             # only where a cell's depth comes from a tiny difference of mass fluxes
             # while its momentum gets a full update (a draining tail or a film at a
-            # front: issue 8 measured 2.3 m/s beyond free fall in a 1.6e-9 m cell):
+            # front: 2.3 m/s beyond free fall was measured in a 1.6e-9 m cell):
             # a cap on q = h v, mass untouched, kinetic energy only lowered,
             # continuous in the state.
             cj = physics.fmax(physics.fmax(physics.fmax(0.0, csig[i - 1]), csig[i]), csig[i + 1])
@@ -758,11 +941,34 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
                 lhn[i] = physics.fmin(physics.fmax(lhs, 0.0), hi_)
 
     @piece
-    def resist_all(hn, qn, v, lam, vcaps, cos_t, kappa, c, a, b, dt):
+    def resist_all(hn, qn, w, bed, c, a, b, dt):
         """Friction, drag and the speed cap on cells a..b, after the ramp's implicit step."""
+        v = w[W_V]
+        lam = w[W_LAM]
+        vcaps = w[W_VCAP]
+        cos_t = bed[B_COS]
+        kappa = bed[B_KAPPA]
         for i in range(a, b + 1):
             grid.assume(i >= 2)
             qn[i] = resist(qn[i], hn[i], vcaps[i], v[i], lam[i], cos_t[i], kappa[i], c, dt)
+
+    return SimpleNamespace(new_depths=new_depths, new_momenta=new_momenta, resist_all=resist_all)
+
+
+def make_stages(ch: Choice, piece, cells, face_pieces, update_pieces):
+    """A stage of the scheme (sweep: fluxes, update, or both) and the two-stage average."""
+    EARTH_PRESSURE = ch.earth_pressure
+    HANCOCK = ch.hancock
+    MATERIAL_FRAME = ch.material_frame
+    cell_coefficients = cells.cell_coefficients
+    empty_tally = cells.empty_tally
+    wet_summary = cells.wet_summary
+    checked_tally = cells.checked_tally
+    face_values = face_pieces.face_values
+    face_fluxes = face_pieces.face_fluxes
+    new_depths = update_pieces.new_depths
+    new_momenta = update_pieces.new_momenta
+    resist_all = update_pieces.resist_all
 
     def make_sweep(FLUX, UPDATE):
         """A stage's passes over cells a..b: the face fluxes (FLUX), the update (UPDATE), or both.
@@ -805,34 +1011,18 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
                 The new state's summary over a..b (:func:`checked_tally`; empty without
                 UPDATE, or after a bad cell).
             """
-            v = w[W_V]
-            lam = w[W_LAM]
-            beta = w[W_BETA]
             fhs = w[W_FH]
-            fad = w[W_FADV]
-            pws = w[W_PW]
-            fms = w[W_FM]
-            kk = w[W_K]
-            dlam = w[W_DLAM]
-            sin_t = bed[B_SIN]
-            cos_t = bed[B_COS]
-            kappa = bed[B_KAPPA]
             # 0.5 r is exactly (0.5 dt) / dx (a power of 2)
             r = dt / c.dx
             smax = 0.0
             if FLUX:
-                face_values(h, v, beta, lam, kk, dlam, sin_t, cos_t, kappa, w[W_HW], w[W_VW],
-                            w[W_HE], w[W_VE], c, a, b, 0.5 * dt, 0.5 * r)
+                face_values(h, w, bed, c, a, b, 0.5 * dt, 0.5 * r)
                 # the tracer's face values move half a step with the Hancock step only
-                smax = face_fluxes(h, q, v, lam, beta, w[W_HW], w[W_VW], w[W_HE], w[W_VE],
-                                   fhs, fad, pws, fms, w[W_S], w[W_GATE], c, a, b,
-                                   0.5 * r if HANCOCK else 0.0, fg)
+                smax = face_fluxes(h, q, w, c, a, b, 0.5 * r if HANCOCK else 0.0, fg)
             if not UPDATE:
                 return smax, STAGE_OK, -1, 0.0, empty_tally(a, b)
             e, clipped = new_depths(h, fhs, hn, a, b, r, -NEG_TOL * h_scale)
-            vcaps = w[W_VCAP]
-            new_momenta(h, q, lh, hn, qn, lhn, v, lam, beta, kk, dlam, w[W_C], vcaps, fad, pws,
-                        fms, w[W_GATE], sin_t, cos_t, kappa, c, a, e, dt, r)
+            new_momenta(h, q, lh, hn, qn, lhn, w, bed, c, a, e, dt, r)
             if EARTH_PRESSURE:
                 if e < b:
                     return smax, STAGE_NEGATIVE, e + 1, clipped, empty_tally(a, b)
@@ -847,7 +1037,7 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
                         if en > s:
                             ramp.ramp_run(hn, qn, w, s, en, r2)
                     s = en + 1
-                resist_all(hn, qn, v, lam, vcaps, cos_t, kappa, c, a, b, dt)
+                resist_all(hn, qn, w, bed, c, a, b, dt)
             bad, summary = checked_tally(h, hn, qn, a, e)
             if bad >= 0:
                 return smax, STAGE_NONFINITE, bad, clipped, summary
@@ -866,82 +1056,6 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
         """Cell coefficients and face fluxes for cells a..b; returns the max face speed."""
         cell_coefficients(h, q, lh, w, bed, c, a, b, mass)
         return fluxes(h, q, lh, h, q, lh, w, bed, c, a, b, dt, 0.0, fg)[0]
-
-    @point
-    def resist(qs, hn, vcap, v, lam, cos_t, kappa, c, dt):
-        """Momentum (m2/s) of a cell of new depth hn after friction, drag and the speed cap.
-
-        qs is its momentum from every other force of the stage; vcap its speed
-        cap (m/s, update); v, lam its velocity and pore-pressure ratio at the
-        stage's start, cos_t and kappa its bed.  0 in a cell at or below h_dry.
-        """
-        qq = resistance(qs, hn, dt, v, lam, cos_t, kappa, c.g, c.tan_phi, c.nu)
-        if abs(qq) > vcap * hn:
-            qq = vcap * hn if qq > 0.0 else -vcap * hn
-        return 0.0 if hn <= c.h_dry else qq
-
-
-    # ---------------------------------------------------------- bookkeeping
-
-    @piece
-    def observe(h, q, lh, t, dt, a, b, gauge_i, gauge_w, gst, hyd, hyd_dt, threshold,
-                snap_t, snap, st_i):
-        """Record what the step from t to t + dt crossed: snapshots, gauges, hydrographs.
-
-        Snapshots: the state at each ``snap_t`` inside the step, interpolated
-        linearly between its start (which :func:`keep_snapshot_starts` left in ``snap``)
-        and its end, so the time steps never depend on what is written out.
-        Gauges: arrival interpolated within the step, peak over every step.
-        Hydrographs: every sample inside the step, interpolated.
-        """
-        t_new = t + dt
-        ks0 = st_i[I_SNAP]
-        ks1 = ks0
-        while ks1 < snap_t.shape[0] and snap_t[ks1] <= t_new:
-            ks1 += 1
-        for ks in range(ks0, ks1):
-            fr = (snap_t[ks] - t) / dt
-            for i in range(a, b + 1):
-                s_h = snap[DEPTH, ks, i]
-                s_q = snap[MOMENTUM, ks, i]
-                s_lh = snap[TRACER, ks, i]
-                snap[DEPTH, ks, i] = s_h + fr * (h[i] - s_h)
-                snap[MOMENTUM, ks, i] = s_q + fr * (q[i] - s_q)
-                snap[TRACER, ks, i] = s_lh + fr * (lh[i] - s_lh)
-        st_i[I_SNAP] = ks1
-        gprev = gst[G_PREV]
-        gnew = gst[G_NEW]
-        for k in range(gauge_i.shape[0]):
-            d = grid.gauge_depth(h, gauge_i[k], gauge_w[k])
-            gnew[k] = d
-            if d > threshold and math.isnan(gst[G_ARRIVAL, k]):
-                gst[G_ARRIVAL, k] = t + dt * (threshold - gprev[k]) / (d - gprev[k])
-            if d > gst[G_PEAK, k]:
-                gst[G_PEAK, k] = d
-        kh = st_i[I_HYD]
-        while kh < hyd.shape[1] and kh * hyd_dt <= t_new * (1.0 + 1.0e-12):
-            frac = (kh * hyd_dt - t) / dt
-            frac = min(max(frac, 0.0), 1.0)
-            for k in range(gauge_i.shape[0]):
-                hyd[k, kh] = gprev[k] + frac * (gnew[k] - gprev[k])
-            kh += 1
-        st_i[I_HYD] = kh
-        for k in range(gauge_i.shape[0]):
-            gprev[k] = gnew[k]
-
-    @piece
-    def keep_snapshot_starts(h, q, lh, a, b, t_new, snap_t, snap, st_i):
-        """Keep the state at the start of every snapshot the step to t_new crosses in ``snap``.
-
-        :func:`observe` then interpolates between it and the step's end.
-        """
-        ks = st_i[I_SNAP]
-        while ks < snap_t.shape[0] and snap_t[ks] <= t_new:
-            for i in range(a, b + 1):
-                snap[DEPTH, ks, i] = h[i]
-                snap[MOMENTUM, ks, i] = q[i]
-                snap[TRACER, ks, i] = lh[i]
-            ks += 1
 
     @piece
     def average(h, q, lh, hn, qn, lhn, q2, a, b, h_dry):
@@ -973,41 +1087,24 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
         lo, hi, h_scale, mass = wet_summary(h, a, b)
         return moving, changed, lo, hi, h_scale, mass
 
-    @piece
-    def drain(h, lh, a, b, c, dt):
-        """Consolidation over the step on cells a..b of the new state (lh in place).
+    return SimpleNamespace(update=update, flux_update=flux_update, faces=faces, average=average)
 
-        The excess of each wet cell's lam over hydrostatic relaxes at its own
-        depth by the exact solution over dt (physics.consolidate), after the
-        step's fluxes: a splitting that leaves mass and momentum as they are.
-        Returns whether any tracer changed (a state whose lam still relaxes is
-        not at rest for good: the early stop waits for it).
-        """
-        changed = False
-        h_dry = c.h_dry
-        for i in range(a, b + 1):
-            grid.assume(i >= 2)
-            hh = h[i]
-            if hh > h_dry:
-                old = lh[i]
-                new = physics.consolidate(old, hh, c.lam_hydrostatic, c.consolidation_rate, dt)
-                lh[i] = new
-                changed |= new != old
-        return changed
 
-    @piece
-    def clear_outside(h, q, lh, a, b, na, nb):
-        """Zero cells a..b of a state buffer outside na..nb (see advance: the spare state)."""
-        for i in range(a, min(na, b + 1)):
-            h[i] = 0.0
-            q[i] = 0.0
-            lh[i] = 0.0
-        for i in range(max(nb + 1, a), b + 1):
-            h[i] = 0.0
-            q[i] = 0.0
-            lh[i] = 0.0
-
-    # ----------------------------------------------------- the entry points
+def make_entry_points(ch: Choice, entry_point, cells, gate, stages):
+    """The compiled entry points: ``coefficients`` and the time loop ``advance``."""
+    HANCOCK = ch.hancock
+    CONSOLIDATION = ch.consolidation
+    GATE = ch.gate
+    DIGEST = SOURCE_DIGEST
+    wet_mass = cells.wet_mass
+    cell_coefficients = cells.cell_coefficients
+    empty_tally = cells.empty_tally
+    drain = cells.drain
+    gate_fraction = gate.gate_fraction
+    update = stages.update
+    flux_update = stages.flux_update
+    faces = stages.faces
+    average = stages.average
 
     @entry_point
     def coefficients(u, w, bed, c, a, b):
@@ -1063,7 +1160,7 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
         # The state (h, q, lh) and a spare state (h2, q2, lh2), into which a
         # one-stage step writes its result; the two then swap, so no pass copies
         # a result back.  The spare is zero at every cell outside the range the
-        # next step writes (clear_outside keeps it so), so after the swap it
+        # next step writes (record.clear_outside keeps it so), so after the swap it
         # holds the whole new state; u gets the state back at the end.
         h = u[DEPTH]
         q = u[MOMENTUM]
@@ -1071,9 +1168,12 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
         h2 = w[W_H2]
         q2 = w[W_Q2]
         lh2 = w[W_M2]
-        h2[:] = h
-        q2[:] = q
-        lh2[:] = lh
+        # (loops, not slice assignments: numba compiles a slice assignment's
+        # broadcasting and its error messages, seconds of every first compile)
+        for i in range(n + 4):
+            h2[i] = h[i]
+            q2[i] = q[i]
+            lh2[i] = lh[i]
         swapped = False
         hn = w[W_H1]
         qn = w[W_Q1]
@@ -1095,7 +1195,7 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
         # Gravity alone moves material by (g sin th) dt^2 / 2 in a step, whatever
         # the wave speeds: a layer micrometres deep has c ~ 4 mm/s, so the wave
         # CFL allowed dt ~ 15 s from rest, gravity made 70 m/s in one stage and the
-        # step fell to negative depths and halvings (issue 8, micrometre-layer-flume).
+        # step fell to negative depths and halvings (a micrometre layer on the flume).
         # So dt is also at most sqrt(cfl dx / a_max), a_max = g max |sin th|: then a
         # step moves nothing by more than cfl dx through gravity.  Inactive in
         # ordinary runs (the flume: 0.13 s against ~0.008 s from the waves).
@@ -1211,7 +1311,7 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
             t_new = t + dt
             # The step's result becomes the state: the average of the start and
             # stage 2 in place with two stages, else the swap with the spare.
-            keep_snapshot_starts(h, q, lh, a, b, t_new, snap_t, snap, st_i)
+            record.keep_snapshot_starts(h, q, lh, a, b, t_new, snap_t, snap, st_i)
             if two:
                 summary = average(h, q, lh, hn, qn, lhn, q2, a, b, h_dry)
             else:
@@ -1233,8 +1333,8 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
             st_f[F_DT] = dt
             steps += 1
             cells += b - a + 1
-            observe(h, q, lh, t, dt, a, b, gauge_i, gauge_w, gst, hyd, c.hyd_dt, c.threshold,
-                    snap_t, snap, st_i)
+            record.observe(h, q, lh, t, dt, a, b, gauge_i, gauge_w, gst, hyd, c.hyd_dt,
+                           c.threshold, snap_t, snap, st_i)
             t = t_new
             if nhi < nlo:
                 status = ST_EMPTY
@@ -1245,7 +1345,7 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
             hi = nhi
             # the spare (the state before the step, or stage 1) is zero outside the
             # range the next step writes
-            clear_outside(h2, q2, lh2, a, b, max(2, lo - 2), min(n + 1, hi + 2))
+            record.clear_outside(h2, q2, lh2, a, b, max(2, lo - 2), min(n + 1, hi + 2))
             if (c.early_stop and at_rest and not moving and not changed and not drained
                     and gate_open):
                 # This step started and ended with every cell at rest and moved no
@@ -1258,9 +1358,10 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
                 break
             at_rest = not moving
         if swapped:
-            u[DEPTH, :] = h
-            u[MOMENTUM, :] = q
-            u[TRACER, :] = lh
+            for i in range(n + 4):
+                u[DEPTH, i] = h[i]
+                u[MOMENTUM, i] = q[i]
+                u[TRACER, i] = lh[i]
         st_f[F_T] = t
         st_i[I_STEPS] = steps
         st_i[I_CELLS] = cells
@@ -1268,4 +1369,17 @@ def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> S
         st_i[I_LO] = lo
         st_i[I_HI] = hi
 
-    return Stepper(effects, scheme, frame, advance, coefficients)
+    return coefficients, advance
+
+
+def _build(effects: frozenset, scheme: str, frame: str, gate: bool = False) -> Stepper:
+    ch = choice(effects, scheme, frame, gate)
+    piece, point, entry_point = decorators(ch.tag)
+    res = make_resistance(ch, point)
+    cells = make_cells(ch, piece, point)
+    gates = make_gate(ch, piece, point)
+    faces = make_faces(ch, piece, point, res, gates)
+    update = make_update(ch, piece, res)
+    stages = make_stages(ch, piece, cells, faces, update)
+    coefficients, advance = make_entry_points(ch, entry_point, cells, gates, stages)
+    return Stepper(effects, scheme, frame, advance, coefficients, gate=ch.gate)
