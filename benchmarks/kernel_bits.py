@@ -120,13 +120,16 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("mode", choices=("record", "compare", "list"))
     ap.add_argument("path", nargs="?", help="the reference (.npz; not for list)")
-    ap.add_argument("-k", default="", help="only the cases whose name contains this")
+    ap.add_argument("-k", action="append", default=[],
+                    help="only the cases whose name contains this (repeat: any of them)")
     a = ap.parse_args(argv)
-    todo = [c for c in cases() if a.k in c[0]]
+    todo = [c for c in cases() if not a.k or any(k in c[0] for k in a.k)]
     if a.mode == "list":
         for name, scene, ov in todo:
             print(name, scene, ov)
         return 0
+    if not a.path:
+        ap.error(f"{a.mode} needs the reference's path (.npz)")
     ref = None
     saved = {}
     if a.mode == "compare":
