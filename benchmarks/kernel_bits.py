@@ -139,6 +139,7 @@ def main(argv=None):
         with np.load(a.path) as f:
             saved = dict(f)
     bad = []
+    missing = 0
     t0 = time.perf_counter()
     for name, scene, ov in todo:
         t1 = time.perf_counter()
@@ -146,6 +147,7 @@ def main(argv=None):
             continue
         if ref is not None and f"{name}:counts" not in ref:
             print(f"{name:62s} not in the reference", flush=True)
+            missing += 1
             continue
         got = outputs(scene, ov)
         for key, arr in got.items():
@@ -172,7 +174,9 @@ def main(argv=None):
     if bad:
         print(f"{len(bad)} arrays differ: {bad[:20]}")
         return 1
-    print(f"all {len(todo)} cases the same to the bit ({time.perf_counter() - t0:.0f} s)")
+    print(f"all {len(todo) - missing} cases compared the same to the bit"
+          f"{f' ({missing} not in the reference)' if missing else ''} "
+          f"({time.perf_counter() - t0:.0f} s)")
     return 0
 
 

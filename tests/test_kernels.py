@@ -47,8 +47,8 @@ def params(p, scheme, effects, frame):
     order2, integrator = SCHEMES[scheme]
     lim = "minmod" if order2 else "zero"
     return dict(hancock=integrator == "hancock", g=p.g, dx=p.grid.dx, h_dry=p.h_dry, cfl=p.cfl,
-                k_a=p.k_a, k_p=p.k_p, tan_phi=p.tan_phi, nu=p.nu, lam=p.lam, cos_t=p.cos_t, sin_t=p.sin_t,
-                kappa=p.kappa, order2=order2, limiter=lim, frame=frame,
+                k_a=p.k_a, k_p=p.k_p, tan_phi=p.tan_phi, nu=p.nu, lam=p.lam, cos_t=p.cos_t,
+                sin_t=p.sin_t, kappa=p.kappa, order2=order2, limiter=lim, frame=frame,
                 pore="pore_pressure" in effects, earth="earth_pressure" in effects,
                 friction="bed_friction" in effects, viscous="viscous" in effects,
                 curvature="curvature" in effects, consolidation="consolidation" in effects,
@@ -178,7 +178,8 @@ def test_effects_not_compiled_in(tmp_path):
         if "bed_friction" not in effects:
             on.discard("curvature")  # curvature acts through friction's normal stress only
         ours = [n for n in names if "solver7kernels" in n]
-        assert any("advance" in n for n in ours) and any("hll_face" in n for n in ours)
+        # (every kernel calls desingularise; numba inlines the face fluxes: physics.POINT)
+        assert any("advance" in n for n in ours) and any("desingularise" in n for n in ours)
         for what, marks in OWNED.items():
             for mark in marks:
                 found = any(mark in n for n in ours)

@@ -46,12 +46,14 @@ from numba.extending import intrinsic
 # alone every result is the IEEE value of the expression as written.
 FASTMATH = {"nsz"}
 JIT = dict(cache=True, error_model="numpy", fastmath=FASTMATH, nogil=True)
-# numba does not inline these functions into their callers (no inline="always"): its
-# inliner types every inlined function again inside each caller, and the stepper's
+# numba inlines only the two face fluxes (POINT: inline="always") into their callers:
+# its inliner types every inlined function again inside each caller, and the stepper's
 # pieces nest (face_values > cell_faces > predict > resistance > basal_friction), so
-# the flume kernel's first compile took 46 s with it and 26 s without (CPU s, a loaded
-# machine; benchmarks/compile_time.py).  LLVM inlines them into the loops that call
-# them, which stay vectorised: the runs were as fast (benchmarks/speed.py).
+# the flume kernel's first compile took 42-46 s with every piece and plug-in inlined by
+# numba and 26-29 s this way (CPU s, a loaded machine; benchmarks/compile_time.py).
+# LLVM inlines the rest into the loops that call them; it left hll_face a call in the
+# face-flux loop, which cost about 3 % of the flume's run time (measured, loaded).
+POINT = dict(JIT, inline="always")
 
 
 @intrinsic
@@ -241,7 +243,7 @@ def neighbour_weight(hn, hc, fraction, h_dry):
     return fmin(fmax(r, 0.0), 1.0)
 
 
-@njit(**JIT)
+@njit(**POINT)
 def hll_face(hl, vl, hr, vr, beta, h_dry):
     """HLL flux at one face, split for a non-conservative pressure term.
 
@@ -298,7 +300,7 @@ def hll_face(hl, vl, hr, vr, beta, h_dry):
     return fh, fadv, pw, smax
 
 
-@njit(**JIT)
+@njit(**POINT)
 def rest_face(hl, hr, beta, h_dry):
     """Face between two cells at rest: no mass flux, no numerical diffusion.
 
