@@ -12,20 +12,23 @@ other jobs than about the compile.
 
 What it found (numba 0.68, the default flume kernel, hll2 with bed friction,
 pore pressure, earth pressure and curvature; CPU s on a 2-core machine shared
-with other jobs, so each figure is higher than on an idle one):
+with other jobs, load 1.7-12, so each figure is higher than on an idle one):
 
-* before: 46 s; about 11.5 s under LLVM; 80 compiled functions, of which numba's
-  own overloads for the stepper's three slice assignments (their broadcasting
-  and its error messages) took about 5 s;
+* before: 41-46 s (43 s wall at load 1.7); about 11 s under LLVM; 80 compiled
+  functions, of which numba's own overloads for the stepper's three slice
+  assignments (their broadcasting and its error messages) took about 5 s;
 * most of the rest was numba's inlining (``inline="always"``) of the per-cell
   pieces and plug-ins: it types every inlined piece again inside each caller,
   and the pieces nest (face_values > cell_faces > predict > resistance >
-  basal_friction).  Without it (the same code; LLVM inlines the pieces into the
-  loops, which stay vectorised) and without the slice assignments the compile
-  took 25.5 s, and the runs were as fast (the flume, 600 cells: 44.1 ms against
-  44.2 ms, the best of 9 runs, CPU; benchmarks/speed.py);
+  basal_friction);
+* after (no slice assignments; numba inlines only the two face fluxes,
+  physics.POINT; LLVM inlines the other pieces into the loops, which stay
+  vectorised): 25-29 s (27 s wall at load 1.7; ``debrisflow run
+  usgs-flume-1995`` 21 s wall), 9-10 s under LLVM, 48 functions; the runs as
+  fast (benchmarks/speed.py);
 * the pieces that no choice changes (the gauges, hydrographs and snapshots:
-  solver.kernels.record) are compiled once and cached for every choice.
+  solver.kernels.record, and physics' module-level functions) are compiled
+  once and cached for every choice: a second kernel choice compiled in 18 s.
 
 What is left is numba's work per compiled function (about 40 of them, each
 typed, lowered and optimised on its own, and linked into its caller, whose

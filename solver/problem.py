@@ -213,9 +213,9 @@ def advance_in_chunks(advance, chunk, st_i, st_f, t_end, failed, progress, name,
                      f"{now - t0:.1f} s wall{label}")
     return steps, cells, status, time.perf_counter() - t0, time.process_time() - c0
 
-#: about how long (s) numba takes to compile one kernel choice on an idle core (the flume's
-#: default kernel: 25.5 s of CPU on a loaded machine, where the kernel before took 46 s
-#: and about 35 s idle; benchmarks/compile_time.py)
+#: about how long (s) numba takes to compile one kernel choice (the flume's default kernel:
+#: `debrisflow run usgs-flume-1995` on an empty cache took 21 s, where the kernel before
+#: took 43 s, on a 2-core machine with other jobs; benchmarks/compile_time.py)
 COMPILE_SECONDS = 20
 
 
