@@ -35,13 +35,13 @@ import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
-from numba import njit  # noqa: E402
+import numpy as np
+from numba import njit
 
-from solver.kernels import layout as T  # noqa: E402
-from solver.kernels.physics import JIT  # noqa: E402
-from solver.scene import load_scene  # noqa: E402
-from solver.simulate import Problem, run  # noqa: E402
+from solver.kernels import layout as T
+from solver.kernels.physics import JIT
+from solver.scene import load_scene
+from solver.simulate import Problem, run
 
 
 @njit(**JIT)

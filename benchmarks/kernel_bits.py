@@ -26,11 +26,11 @@ import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from solver.kernels.options import DEFAULT_SCHEME, SCHEMES  # noqa: E402
-from solver.scene import load_scene  # noqa: E402
-from solver.simulate import run  # noqa: E402
+from solver.kernels.options import DEFAULT_SCHEME, SCHEMES
+from solver.scene import load_scene
+from solver.simulate import run
 
 FLUME = ["numerics.cells=200", "numerics.t_end=6", "output.times=[0.5, 1, 3, 6]"]
 SHORT = {  # scene -> overrides that keep it small and short

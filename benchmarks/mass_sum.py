@@ -36,7 +36,7 @@ def _many(fn, h, n, b):
     """n sums by ``fn`` (a dispatcher argument: numba compiles one _many per ``fn``, with a
     direct call)."""
     x = 0.0
-    for k in range(n):
+    for _ in range(n):
         x += fn(h, 2, b)
         h[2] += 1.0e-300  # a new input each time: nothing is hoisted out of the loop
     return x

@@ -9,7 +9,8 @@ times time steps; ``active`` counts only the cells the solver actually updated
 its wall time (``--clock wall``, the run summary's figure); on an idle machine
 the two agree.
 
-    python benchmarks/speed.py [--repeat 15] [--clock cpu|wall] [--plot docs/figures/solver_speed.png]
+    python benchmarks/speed.py [--repeat 15] [--clock cpu|wall] \
+        [--plot docs/figures/solver_speed.png]
 """
 
 from __future__ import annotations
@@ -91,9 +92,9 @@ def main(argv=None):
           "cost = time per active cell-update relative to the cheapest case")
     if a.plot:
         # only with --plot: matplotlib's import took 2.9 s (measured, a loaded machine)
-        import matplotlib  # noqa: PLC0415
+        import matplotlib
         matplotlib.use("Agg")
-        import matplotlib.pyplot as plt  # noqa: PLC0415
+        import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(8, 4.5))
         names = [r[0] for r in rows][::-1]
         ax.barh(names, [r[1] / 1e6 for r in rows][::-1], color="tab:blue")

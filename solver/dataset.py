@@ -1,4 +1,4 @@
-"""The run dataset (docs/interface.md): a :class:`~solver.simulate.Result` as xarray / zarr."""
+"""The run dataset (docs/interface.md): a :class:`~solver.problem.Result` as xarray / zarr."""
 
 from __future__ import annotations
 

@@ -20,9 +20,15 @@ from solver.errors import SimulationError
 from solver.kernels import lagrangian as K
 from solver.kernels import layout as T
 from solver.kernels.physics import flow_frame_lambda
+from solver.problem import (
+    Result,
+    SceneArrays,
+    advance_in_chunks,
+    compile_message,
+    compile_notice,
+    run_summary,
+)
 from solver.scene import Scene
-from solver.problem import (Result, SceneArrays, advance_in_chunks, compile_message,
-                            compile_notice, run_summary)
 
 CHUNK_STEPS = 4000  # steps per kernel call (solver.problem.advance_in_chunks)
 

@@ -20,8 +20,14 @@ from solver.kernels.options import SCHEMES
 from solver.kernels.physics import flow_frame_profile
 from solver.kernels.stepper import make_stepper
 from solver.lagrangian import run_lagrangian
-from solver.problem import (Result, SceneArrays, advance_in_chunks, compile_message,
-                            compile_notice, run_summary)
+from solver.problem import (
+    Result,
+    SceneArrays,
+    advance_in_chunks,
+    compile_message,
+    compile_notice,
+    run_summary,
+)
 from solver.scene import Scene
 
 CHUNK_STEPS = 4000  # steps per kernel call (advance_in_chunks)
@@ -122,7 +128,8 @@ def run_problem(p: Problem, progress) -> Result:
     arrival, peak, gprev = gst[T.G_ARRIVAL], gst[T.G_PEAK], gst[T.G_PREV]
     arrival[:] = np.nan
     p.kernel.fill_ghosts(h, q, lh, n)
-    gprev[:] = [p.kernel.gauge_depth(h, int(j), float(wk)) for j, wk in zip(p.gauge_i, p.gauge_w)]
+    gprev[:] = [p.kernel.gauge_depth(h, int(j), float(wk))
+                for j, wk in zip(p.gauge_i, p.gauge_w, strict=True)]
     peak[:] = gprev
     for k in range(ng):
         if gprev[k] > p.threshold:

@@ -26,16 +26,9 @@ def limiter(name, a, b):
     if name == "zero":
         return np.zeros_like(a)
     same = a * b > 0
-    if name == "minmod":
-        out = np.where(np.abs(a) < np.abs(b), a, b)
-    elif name == "vanleer":
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            out = 2 * a * b / (a + b)
-    else:  # mc
-        c = 0.5 * (a + b)
-        s = np.where(np.abs(a) < np.abs(b), 2 * a, 2 * b)
-        out = np.where(np.abs(c) < np.abs(s), c, s)
-    return np.where(same, out, 0.0)
+    if name != "minmod":
+        raise ValueError(f"limiter {name!r}: the kernels have zero and minmod")
+    return np.where(same, np.where(np.abs(a) < np.abs(b), a, b), 0.0)
 
 
 def ghosts(h, q, m):

@@ -168,7 +168,7 @@ def test_effects_not_compiled_in(tmp_path):
     res = subprocess.run([sys.executable, "-c", IR_SCRIPT, json.dumps(IR_CASES)], env=env,
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-3000:]
-    for (effects, scheme, frame, gate), names in zip(IR_CASES, json.loads(res.stdout)):
+    for (effects, scheme, frame, gate), names in zip(IR_CASES, json.loads(res.stdout), strict=True):
         pore = "pore_pressure" in effects
         on = set(effects) | {"hancock" if SCHEMES[scheme][1] == "hancock" else "rk2"}
         if gate:
@@ -282,7 +282,7 @@ def test_minmod_against_reference():
     rng = np.random.default_rng(5)
     a, b = rng.normal(size=1000), rng.normal(size=1000)
     a[:50] = 0.0
-    got = np.array([ph.minmod(x, y) for x, y in zip(a, b)])
+    got = np.array([ph.minmod(x, y) for x, y in zip(a, b, strict=True)])
     np.testing.assert_allclose(got, ref.limiter("minmod", a, b), rtol=1e-14, atol=0)
 
 

@@ -49,8 +49,24 @@ from numba import njit
 
 from solver.kernels import physics
 from solver.kernels.layout import (
-    EXTENT_FRACTION, F_DT, F_OUT, F_T, G_ARRIVAL, G_NEW, G_PEAK, G_PREV, I_FAIL, I_HYD,
-    I_SNAP, I_STATUS, I_STEPS, ST_EMPTY, ST_FAILED, ST_STEPS, ST_STOPPED, ST_TIME,
+    EXTENT_FRACTION,
+    F_DT,
+    F_OUT,
+    F_T,
+    G_ARRIVAL,
+    G_NEW,
+    G_PEAK,
+    G_PREV,
+    I_FAIL,
+    I_HYD,
+    I_SNAP,
+    I_STATUS,
+    I_STEPS,
+    ST_EMPTY,
+    ST_FAILED,
+    ST_STEPS,
+    ST_STOPPED,
+    ST_TIME,
 )
 from solver.kernels.stepper import JIT, SOURCE_DIGEST, checked_choice, choice_tag, named
 from solver.kernels.stepper import piece as _piece

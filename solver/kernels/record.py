@@ -10,8 +10,17 @@ import math
 from numba import njit
 
 from solver.kernels import grid
-from solver.kernels.layout import (DEPTH, G_ARRIVAL, G_NEW, G_PEAK, G_PREV, I_HYD, I_SNAP,
-                                   MOMENTUM, TRACER)
+from solver.kernels.layout import (
+    DEPTH,
+    G_ARRIVAL,
+    G_NEW,
+    G_PEAK,
+    G_PREV,
+    I_HYD,
+    I_SNAP,
+    MOMENTUM,
+    TRACER,
+)
 from solver.kernels.physics import JIT
 
 
