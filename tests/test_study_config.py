@@ -286,8 +286,7 @@ def test_what_snakemake_imports_is_light():
     code = (
         "import sys, json\n"
         "from solver.study import config as C\n"
-        "from solver.study.testing import tiny_config\n"
-        "cfg = C.validate_config(tiny_config())\n"
+        f"cfg = C.validate_config(json.loads({json.dumps(tiny_config())!r}))\n"
         "C.check_study(cfg)\n"
         "C.scene_identity(cfg)\n"
         "import solver.accuracy.settings, solver.study.rules, solver.study.markers\n"

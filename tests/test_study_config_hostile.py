@@ -127,25 +127,32 @@ def test_scheduler_address_malformed(addr, why):
     assert "SCHEME://HOST:PORT" in msg and why in msg
 
 
-def _serve_once(reply):
-    """A listener on 127.0.0.1 that accepts one connection, sends ``reply`` (None: closes at
-    once) and ends; returns (address, thread)."""
+def _serve(reply):
+    """A listener on 127.0.0.1 that answers every connection as one peer would: sends
+    ``reply`` (None: closes at once), until the checker hangs up after a reply, or for the
+    dask connect's retries when it closes; returns (address, stop event, thread)."""
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen()
+    srv.settimeout(0.1)
+    stop = threading.Event()
 
     def serve():
-        conn, _ = srv.accept()
-        with conn:
-            if reply is not None:
-                with contextlib.suppress(OSError):  # the checker may hang up first
-                    conn.sendall(reply)
-                    conn.recv(1)  # until the checker hangs up
+        while not stop.is_set():
+            try:
+                conn, _ = srv.accept()
+            except TimeoutError:
+                continue
+            with conn:
+                if reply is not None:
+                    with contextlib.suppress(OSError):  # the checker may hang up first
+                        conn.sendall(reply)
+                        conn.recv(1)  # until the checker hangs up
         srv.close()
 
     t = threading.Thread(target=serve, daemon=True)
     t.start()
-    return f"tcp://127.0.0.1:{srv.getsockname()[1]}", t
+    return f"tcp://127.0.0.1:{srv.getsockname()[1]}", stop, t
 
 
 @pytest.fixture(scope="module")
@@ -189,8 +196,9 @@ def test_scheduler_reachable(refused_address, scheduler):
         assert "needs dask's TLS settings" in why(addr.replace("tcp://", "tls://"), 0.2)
     for reply, text in [(b"SSH-2.0-OpenSSH_9.2\r\n", "it is not a dask scheduler"),
                         (None, "closed the connection without a dask handshake")]:
-        addr, t = _serve_once(reply)
+        addr, stop, t = _serve(reply)
         assert text in why(addr)
+        stop.set()
         t.join()
 
 
@@ -373,9 +381,9 @@ def _jobs(out: str) -> set:
 
 @pytest.mark.slow
 def test_study_follows_its_scene(tmp_path):
-    """Editing the scene file reruns simulate (which samples) and analyze (it used to rerun
-    none), through the file's mtime and through the resolved scene's hash alone; a comment
-    does not change the hash."""
+    """Editing the scene file reruns every step that follows it (sample, simulate, noise,
+    analyze), through the file's mtime and through the resolved scene's hash alone; a
+    comment does not change the hash."""
     scene = tmp_path / "scene.yaml"
     shutil.copy(FLUME, scene)
     cfg = tiny_config(N=8, workers=1, parameters=ONE_PARAM)
@@ -396,9 +404,9 @@ def test_study_follows_its_scene(tmp_path):
     flume = FLUME.read_text()
     assert edit(flume + "# a comment\n", keep_mtime=True) == set()
     denser = flume.replace("density: 2000.0", "density: 2100.0")
-    assert edit(denser, keep_mtime=True) == {"simulate", "analyze"}
-    assert edit(denser, keep_mtime=False) == {"simulate", "analyze"}
-    # rule sample, for the matrix alone, follows the scene too
+    assert edit(denser, keep_mtime=True) == {"sample", "simulate", "noise", "analyze"}
+    assert edit(denser, keep_mtime=False) == {"sample", "simulate", "noise", "analyze"}
+    # the matrix alone follows the scene too
     assert _jobs(_snakemake(tmp_path, cfg, "-n", "results/tiny/samples.csv").stdout) == {
         "sample"}
     r = _snakemake(tmp_path, cfg, "results/tiny/study.zarr.done")  # simulate again
@@ -407,8 +415,8 @@ def test_study_follows_its_scene(tmp_path):
 
     with xr.open_zarr(tmp_path / "results/tiny/study.zarr", consolidated=False) as ds:
         assert yaml.safe_load(ds.attrs["scene"])["material"]["density"] == 2100.0
-    # the simulate job made the noise store too: only analyze is left
-    assert _jobs(_snakemake(tmp_path, cfg, "-n", target).stdout) == {"analyze"}
+    # the noise and the indices are left
+    assert _jobs(_snakemake(tmp_path, cfg, "-n", target).stdout) == {"noise", "analyze"}
     spec = json.loads((tmp_path / "results/tiny/study.json").read_text())
     assert spec["scene_file"] == str(scene.resolve())
     assert spec["scene_sha256"] == C.scene_sha256(spec["scene_yaml"])

@@ -682,6 +682,9 @@ def _unreachable(e: Exception, host: str, timeout: float) -> str:
     while (chain[-1].__cause__ or chain[-1].__context__) is not None and len(chain) < 16:
         chain.append(chain[-1].__cause__ or chain[-1].__context__)
 
+    # loaded by _identity, whose error this is
+    from distributed.comm.core import CommClosedError  # noqa: PLC0415
+
     def has(*types):
         return any(isinstance(x, types) for x in chain)
 
@@ -689,6 +692,10 @@ def _unreachable(e: Exception, host: str, timeout: float) -> str:
         why = f"no dask scheduler answered within {timeout:g} s"
         if has(ConnectionRefusedError):
             return f"{why}: nothing listens there, connection refused"
+        if has(ConnectionResetError, BrokenPipeError, CommClosedError):
+            # dask retried, and every connection was closed at once: a peer, but not dask
+            return ("something listens there, but closed the connection without a dask "
+                    "handshake")
         if has(socket.gaierror):
             return f"{why}: the host {host!r} is not known"
         return why
