@@ -129,13 +129,11 @@ OWNED = {
     "rk2": ["reconstruct"],
     "gate": ["gate_blend", "gate_fraction"],
 }
-IR_CASES = [([], "hll2", "flow", False), (ALL, "hll2", "material", False),
-            (ALL, "hll2-rk2", "flow", False), (["viscous"], "hll1", "flow", False),
-            (["bed_friction", "pore_pressure"], "hll2", "flow", False),
-            (["bed_friction", "curvature", "earth_pressure"], "hll2-rk2", "flow", False),
-            (ALL + ["consolidation"], "hll2", "material", False),
-            (["pore_pressure", "consolidation"], "hll2-rk2", "material", False),
-            (ALL, "hll2", "material", True), (["bed_friction"], "hll2-rk2", "flow", True)]
+# every effect, frame, gate and integrator both on and off, in four compiles (each ~16 s):
+# nothing, first order; all five effects, flow frame, SSP-RK2; all with consolidation, the
+# material frame and the gate, Hancock
+IR_CASES = [([], "hll2", "flow", False), (["viscous"], "hll1", "flow", False),
+            (ALL, "hll2-rk2", "flow", False), (ALL + ["consolidation"], "hll2", "material", True)]
 IR_SCRIPT = """
 import json, re, sys
 from solver.scene import load_scene
